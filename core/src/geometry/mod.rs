@@ -1,0 +1,8 @@
+//! Triangle meshes, their file formats, and ray casting against them.
+
+pub mod mesh;
+pub mod mesh_io;
+pub mod raycast;
+
+pub use mesh::{Aabb, Mesh, MeshError, SurfacePoint};
+pub use raycast::{Hit, Ray, RayCaster};

@@ -1,0 +1,11 @@
+//! All computation of lumitexel: geometry and ray casting, the camera model, BRDF models,
+//! the renderer, built-in objects with ground truth, and image files.
+//! Pure and synchronous: no device I/O, no tokio.
+
+pub mod brdf;
+pub mod camera;
+pub mod export;
+pub mod geometry;
+pub mod linear_image;
+pub mod objects;
+pub mod render;

@@ -1,0 +1,83 @@
+//! One concrete device error: a kind generic code can act on, the device, and the driver's cause.
+
+use std::fmt;
+
+/// What went wrong, coarse enough for generic code to decide (retry, pause, tell the user).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum DeviceErrorKind {
+    Timeout,
+    Disconnected,
+    Busy,
+    OutOfRange,
+    Unsupported,
+    NotHomed,
+    Alarm,
+    Protocol,
+    PermissionDenied,
+    /// The device reported a fault of its own; the message carries its words.
+    Fault,
+    /// A frame or reply arrived but its content is unusable.
+    Corrupted,
+    Other,
+}
+
+impl DeviceErrorKind {
+    /// Stable snake_case code used in API errors and events.
+    pub fn code(self) -> &'static str {
+        match self {
+            Self::Timeout => "timeout",
+            Self::Disconnected => "disconnected",
+            Self::Busy => "busy",
+            Self::OutOfRange => "out_of_range",
+            Self::Unsupported => "unsupported",
+            Self::NotHomed => "not_homed",
+            Self::Alarm => "alarm",
+            Self::Protocol => "protocol",
+            Self::PermissionDenied => "permission_denied",
+            Self::Fault => "device_fault",
+            Self::Corrupted => "corrupted",
+            Self::Other => "device_error",
+        }
+    }
+}
+
+/// A device failure naming the device, with the driver's own error as the source.
+#[derive(Debug, thiserror::Error)]
+pub struct DeviceError {
+    pub kind: DeviceErrorKind,
+    pub device: String,
+    pub message: String,
+    #[source]
+    pub source: Option<Box<dyn std::error::Error + Send + Sync>>,
+}
+
+impl fmt::Display for DeviceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.device, self.message)
+    }
+}
+
+impl DeviceError {
+    pub fn new(kind: DeviceErrorKind, device: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { kind, device: device.into(), message: message.into(), source: None }
+    }
+
+    /// Attach the driver's own error as the cause.
+    pub fn with_source(mut self, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        self.source = Some(Box::new(source));
+        self
+    }
+
+    pub fn kind(&self) -> DeviceErrorKind {
+        self.kind
+    }
+
+    pub fn out_of_range(device: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(DeviceErrorKind::OutOfRange, device, message)
+    }
+
+    pub fn unsupported(device: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(DeviceErrorKind::Unsupported, device, message)
+    }
+}

@@ -1,0 +1,21 @@
+//! The device traits every camera, axis, lamp and operator implements, their one error type,
+//! and the registry that builds devices from configuration by driver name.
+//! Blocking by design: the daemon runs each device on its own actor thread.
+
+pub mod axis;
+pub mod camera;
+pub mod device;
+pub mod error;
+pub mod faults;
+pub mod lamp;
+pub mod operator;
+pub mod registry;
+
+pub use axis::Axis;
+pub use camera::{Camera, ExposureSettings, Frame, FrameData};
+pub use device::{Device, DeviceInfo};
+pub use error::{DeviceError, DeviceErrorKind};
+pub use faults::FaultInjection;
+pub use lamp::Lamp;
+pub use operator::{Operator, OperatorAnswer, OperatorRequest};
+pub use registry::{AnyDevice, DeviceSpec, DriverFactory, Registry};

@@ -1,0 +1,201 @@
+//! Devices as the API shows them: identity, kind, state and what they can do.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// What sort of device this is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DeviceKind {
+    Camera,
+    Axis,
+    Lamp,
+}
+
+/// Where a device is in its life cycle, as its actor last saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DeviceState {
+    Idle,
+    Busy,
+    Moving,
+    /// A command failed or timed out; the next command retries the device.
+    Faulted,
+    Disconnected,
+}
+
+/// A device in `GET /api/v1/devices`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct DeviceDescription {
+    pub id: String,
+    pub kind: DeviceKind,
+    /// Driver name from the configuration (`sim`, `gphoto2`, `grbl`, ...).
+    pub driver: String,
+    pub state: DeviceState,
+    pub capabilities: Capabilities,
+    /// Last known status; absent until the device has been polled.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub status: Option<DeviceStatus>,
+    /// Message of the last fault, when `state` is `faulted`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<String>,
+}
+
+/// What a device can do, served as is by the API.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Capabilities {
+    Camera(CameraCapabilities),
+    Axis(AxisCapabilities),
+    Lamp(LampCapabilities),
+}
+
+/// Pixel formats a camera delivers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PixelFormat {
+    /// Linear sensor values (RAW-like), `bit_depth` significant bits in 16-bit words.
+    RawLinear,
+    /// 8-bit values through the camera's non-linear response curve (JPEG-like).
+    Rgb8,
+}
+
+/// Exposure, gain and format ranges of a camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct CameraCapabilities {
+    pub width: u32,
+    pub height: u32,
+    pub exposure_min_s: f64,
+    pub exposure_max_s: f64,
+    /// Discrete exposure times the camera accepts; empty when any time in range works.
+    pub exposure_steps_s: Vec<f64>,
+    /// Exposures beyond the longest step are taken in bulb mode.
+    pub bulb: bool,
+    pub iso_values: Vec<u32>,
+    pub formats: Vec<PixelFormat>,
+    /// Significant bits of `raw_linear` frames.
+    pub bit_depth: u32,
+    /// The camera can cover its lens (or close its shutter) for dark frames.
+    pub lens_cap: bool,
+}
+
+/// Whether an axis turns or slides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AxisMotion {
+    /// Position in radians.
+    Rotary,
+    /// Position in metres.
+    Linear,
+}
+
+/// Travel, speed and homing of an axis, in radians or metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct AxisCapabilities {
+    pub motion: AxisMotion,
+    pub min: f64,
+    pub max: f64,
+    /// Maximum speed, units per second.
+    pub max_speed: f64,
+    /// Acceleration, units per second squared.
+    pub acceleration: f64,
+    pub homing: bool,
+    /// Placement error the device may have, standard deviation in its units (0 when unknown).
+    pub repeatability: f64,
+}
+
+/// What a lamp can do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LampCapabilities {
+    pub dimmable: bool,
+    /// Radiant intensity at full power, W/sr per RGB channel, where known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intensity_w_sr: Option<[f64; 3]>,
+}
+
+/// Last status a device reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum DeviceStatus {
+    Axis(AxisStatus),
+    Lamp(LampStatus),
+    Camera(CameraStatus),
+}
+
+/// What an axis reports: measured, not commanded, position.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct AxisStatus {
+    pub position: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<f64>,
+    pub moving: bool,
+    pub homed: bool,
+}
+
+/// What a lamp reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LampStatus {
+    pub on: bool,
+    /// 0..1 of full power.
+    pub intensity: f64,
+}
+
+/// What a camera reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct CameraStatus {
+    pub captures: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature_c: Option<f64>,
+}
+
+/// Body of `POST /api/v1/devices/{id}/move`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MoveRequest {
+    /// Target in radians (rotary) or metres (linear).
+    pub position: f64,
+    /// Wait until the axis stands still before answering (default true).
+    #[serde(default)]
+    pub wait: Option<bool>,
+}
+
+/// Body of `POST /api/v1/devices/{id}/lamp`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LampRequest {
+    pub on: bool,
+    /// 0..1 of full power; unchanged when absent.
+    #[serde(default)]
+    pub intensity: Option<f64>,
+}
+
+/// A fault to inject into a device that supports it (simulated devices and emulators).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The next commands fail with a timeout error.
+    Timeout,
+    /// The device is gone until faults are cleared.
+    Disconnect,
+    /// The next commands block for `duration_s` before answering (a hung device).
+    Stall,
+    /// The next frames arrive with damaged content.
+    CorruptFrame,
+    /// The next commands answer busy (a wedged camera).
+    Busy,
+    /// The next exposure changes are silently not applied, but read back as applied.
+    StaleExposure,
+}
+
+/// Body of `POST /api/v1/devices/{id}/faults`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FaultRequest {
+    pub fault: FaultKind,
+    /// How many commands (or frames) the fault affects; default 1. Ignored by `disconnect`.
+    #[serde(default)]
+    pub count: Option<u32>,
+    /// How long a `stall` blocks, seconds.
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+}

@@ -1,0 +1,41 @@
+//! Events streamed over the WebSocket at `/api/v1/events`.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use crate::{DeviceState, DeviceStatus};
+
+/// One event; `type` names the variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Event {
+    /// A device changed state (idle, moving, faulted, ...).
+    DeviceState {
+        device: String,
+        state: DeviceState,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        status: Option<DeviceStatus>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        message: Option<String>,
+    },
+    /// A command to a device failed.
+    DeviceError {
+        device: String,
+        code: String,
+        message: String,
+    },
+    /// A capture began.
+    CaptureStarted { capture: String, camera: String, frames: u32 },
+    /// One frame of a capture is on disk.
+    FrameStored {
+        capture: String,
+        index: u32,
+        of: u32,
+    },
+    /// A capture is complete and its record stored.
+    CaptureDone { capture: String },
+    /// A capture failed; frames stored so far stay on disk.
+    CaptureFailed { capture: String, message: String },
+    /// Every axis was stopped and every lamp switched off.
+    EmergencyStop { reason: String },
+}

@@ -1,0 +1,14 @@
+//! Wire types of the lumitexel HTTP/WebSocket API and of the metadata stored beside captures.
+//! Serde and OpenAPI schemas only; no logic lives here.
+
+pub mod capture;
+pub mod device;
+pub mod error;
+pub mod event;
+pub mod health;
+
+pub use capture::*;
+pub use device::*;
+pub use error::*;
+pub use event::*;
+pub use health::*;
