@@ -4,11 +4,13 @@
 pub mod capture;
 pub mod device;
 pub mod error;
+pub mod estop;
 pub mod event;
 pub mod health;
 
 pub use capture::*;
 pub use device::*;
 pub use error::*;
+pub use estop::*;
 pub use event::*;
 pub use health::*;

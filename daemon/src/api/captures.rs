@@ -1,0 +1,407 @@
+//! `/api/v1/captures`: take a capture, list and read records, download stored files (with
+//! HTTP Range and a SHA-256 header).
+
+use axum::Json;
+use axum::body::Body;
+use axum::extract::{Path, Request, State};
+use axum::http::{HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use lumitexel_protocol::{CaptureRecord, CaptureRequest, ErrorBody};
+use tower::ServiceExt;
+use tower_http::services::ServeFile;
+
+use super::{ApiError, AppJson, AppState};
+use crate::capture;
+
+/// Take a capture: check the request, then expose, verify and store every frame (darks, HDR).
+/// The capture runs to its end even when the client goes away.
+#[utoipa::path(post, path = "/api/v1/captures", tag = "captures",
+    request_body = CaptureRequest,
+    responses((status = 201, description = "Stored; the record lists every file", body = CaptureRecord),
+        (status = 400, description = "Malformed body", body = ErrorBody),
+        (status = 404, description = "No such camera", body = ErrorBody),
+        (status = 409, description = "Not a camera, or busy", body = ErrorBody),
+        (status = 422, description = "Settings outside the camera's range", body = ErrorBody),
+        (status = 502, description = "The camera failed or frames came out wrong", body = ErrorBody),
+        (status = 504, description = "The camera did not answer", body = ErrorBody)))]
+pub async fn create(
+    State(state): State<AppState>,
+    AppJson(request): AppJson<CaptureRequest>,
+) -> Result<(StatusCode, Json<CaptureRecord>), ApiError> {
+    let task = tokio::spawn(capture::run(
+        state.rig.clone(),
+        state.storage.clone(),
+        request,
+    ));
+    let record = task
+        .await
+        .map_err(|e| ApiError::internal(format!("capture task: {e}")))??;
+    Ok((StatusCode::CREATED, Json(record)))
+}
+
+/// Every complete capture, oldest first.
+#[utoipa::path(get, path = "/api/v1/captures", tag = "captures",
+    responses((status = 200, body = Vec<CaptureRecord>)))]
+pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<CaptureRecord>>, ApiError> {
+    let storage = state.storage.clone();
+    let records = tokio::task::spawn_blocking(move || storage.list())
+        .await
+        .map_err(|e| ApiError::internal(format!("listing task: {e}")))??;
+    Ok(Json(records))
+}
+
+/// The record of one capture.
+#[utoipa::path(get, path = "/api/v1/captures/{id}", tag = "captures",
+    params(("id" = String, Path, description = "Capture id")),
+    responses((status = 200, body = CaptureRecord), (status = 404, body = ErrorBody)))]
+pub async fn get_one(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<CaptureRecord>, ApiError> {
+    let storage = state.storage.clone();
+    let record = tokio::task::spawn_blocking(move || storage.record(&id))
+        .await
+        .map_err(|e| ApiError::internal(format!("record task: {e}")))??;
+    Ok(Json(record))
+}
+
+/// A file of a capture (only those its record lists, and `capture.json`); supports `Range`.
+#[utoipa::path(get, path = "/api/v1/captures/{id}/files/{name}", tag = "captures",
+    params(("id" = String, Path, description = "Capture id"), ("name" = String, Path, description = "File name")),
+    responses((status = 200, description = "The file; `x-checksum-sha256` carries its SHA-256",
+            content_type = "application/octet-stream"),
+        (status = 206, description = "The requested byte range"),
+        (status = 400, description = "Not a file name", body = ErrorBody),
+        (status = 404, body = ErrorBody),
+        (status = 416, description = "Range outside the file", body = ErrorBody)))]
+pub async fn file(
+    State(state): State<AppState>,
+    Path((id, name)): Path<(String, String)>,
+    request: Request,
+) -> Result<Response, ApiError> {
+    let storage = state.storage.clone();
+    let (path, sha256) = tokio::task::spawn_blocking(move || {
+        let path = storage.file_path(&id, &name)?;
+        let record = storage.record(&id)?;
+        let sha256 = crate::storage::stored_files(&record)
+            .find(|f| f.name == name)
+            .map(|f| f.sha256.clone());
+        Ok::<_, crate::storage::StorageError>((path, sha256))
+    })
+    .await
+    .map_err(|e| ApiError::internal(format!("file task: {e}")))??;
+    let served = ServeFile::new(path)
+        .oneshot(request)
+        .await
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    let mut response = served.map(Body::new).into_response();
+    if let Some(value) = sha256.and_then(|s| HeaderValue::from_str(&s).ok()) {
+        response.headers_mut().insert("x-checksum-sha256", value);
+    }
+    Ok(response)
+}
+
+#[cfg(test)]
+mod tests {
+    use axum::body::Body;
+    use axum::http::{Request, StatusCode};
+    use lumitexel_core::linear_image::LinearImage;
+    use lumitexel_protocol::{CaptureRecord, Event};
+
+    use crate::api::test_support::*;
+    use crate::fake;
+    use crate::storage::sha256_hex;
+
+    async fn capture(state: &crate::api::AppState, body: &str) -> CaptureRecord {
+        let (status, record) = post(state, "/api/v1/captures", body).await;
+        assert_eq!(status, StatusCode::CREATED, "{record}");
+        serde_json::from_value(record).unwrap()
+    }
+
+    #[tokio::test]
+    async fn a_capture_stores_every_file_with_matching_checksums() {
+        let (state, _world, dir) = fake::state(None);
+        let mut events = state.events.subscribe();
+        let record = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "darks": 1, "iso": 200}"#,
+        )
+        .await;
+        assert_eq!(record.frames.len(), 4);
+        let folder = dir.path().join("captures").join(&record.id);
+        let on_disk: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(folder.join("capture.json")).unwrap()).unwrap();
+        assert_eq!(
+            on_disk,
+            serde_json::to_value(&record).unwrap(),
+            "capture.json is the record returned"
+        );
+        let names: Vec<&str> = crate::storage::stored_files(&record)
+            .map(|f| f.name.as_str())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "frame_000.png",
+                "frame_000.exr",
+                "truth_000.exr",
+                "frame_001.png",
+                "frame_001.exr",
+                "truth_001.exr",
+                "dark_002.png",
+                "dark_002.exr",
+                "dark_003.png",
+                "dark_003.exr"
+            ]
+        );
+        for file in crate::storage::stored_files(&record) {
+            let bytes = std::fs::read(folder.join(&file.name)).unwrap();
+            assert_eq!(sha256_hex(&bytes), file.sha256, "{}", file.name);
+            assert_eq!(bytes.len() as u64, file.bytes);
+        }
+        let frame = &record.frames[1];
+        assert_eq!((frame.settings.exposure_s, frame.settings.iso), (0.1, 200));
+        assert!(record.frames[3].settings.lens_capped);
+        assert_eq!(
+            record.request.format,
+            Some(lumitexel_protocol::PixelFormat::RawLinear)
+        );
+        let rig: Vec<&str> = record.rig.iter().map(|s| s.device.as_str()).collect();
+        assert_eq!(rig, ["arm", "lamp", "turntable"]);
+        // The PNG holds the values the sensor delivered: black + gain · L · t · ISO/100.
+        let png = image::open(folder.join("frame_001.png"))
+            .unwrap()
+            .into_rgb16();
+        let expected = fake::BLACK + fake::GAIN * fake::radiance(3, 2, 1) * 0.1 * 2.0;
+        assert_eq!(f64::from(png.get_pixel(3, 2)[1]), expected.round());
+        let exr = LinearImage::read_exr(&folder.join("frame_001.exr")).unwrap();
+        let normalised = (expected.round() - fake::BLACK) / (fake::WHITE - fake::BLACK);
+        assert!((f64::from(exr.get(3, 2)[1]) - normalised).abs() < 1e-6);
+        let events: Vec<Event> = std::iter::from_fn(|| events.try_recv().ok()).collect();
+        assert!(events.contains(&Event::CaptureStarted {
+            capture: record.id.clone(),
+            camera: "camera".into(),
+            frames: 4
+        }));
+        assert!(events.contains(&Event::FrameStored {
+            capture: record.id.clone(),
+            index: 3,
+            of: 4
+        }));
+        assert_eq!(
+            events.last(),
+            Some(&Event::CaptureDone {
+                capture: record.id.clone()
+            })
+        );
+        let (_, listed) = get(&state, "/api/v1/captures").await;
+        assert_eq!(listed[0]["id"], record.id.as_str());
+        let (status, one) = get(&state, &format!("/api/v1/captures/{}", record.id)).await;
+        assert_eq!((status, &one), (StatusCode::OK, &on_disk));
+    }
+
+    #[tokio::test]
+    async fn hdr_captures_store_the_merged_radiance_beside_the_truth() {
+        let (state, _world, dir) = fake::state(None);
+        let record = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.01, 0.1, 1.0], "hdr": true}"#,
+        )
+        .await;
+        let folder = dir.path().join("captures").join(&record.id);
+        assert_eq!(record.hdr.as_ref().unwrap().name, "hdr.exr");
+        assert_eq!(record.truth.as_ref().unwrap().name, "truth.exr");
+        let hdr = LinearImage::read_exr(&folder.join("hdr.exr")).unwrap();
+        let truth = LinearImage::read_exr(&folder.join("truth.exr")).unwrap();
+        for (h, t) in hdr.pixels.iter().zip(&truth.pixels) {
+            for c in 0..3 {
+                let (h, t) = (f64::from(h[c]) / fake::GAIN, f64::from(t[c]));
+                assert!((h - t).abs() <= 0.01 * t, "hdr {h} vs truth {t}");
+            }
+        }
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures",
+            r#"{"camera": "camera", "exposures_s": [0.1], "hdr": true, "format": "rgb8"}"#,
+        )
+        .await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(error_of(&body).1.as_deref(), Some("hdr"));
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("needs a response curve")
+        );
+    }
+
+    #[tokio::test]
+    async fn bad_requests_name_the_field_and_capture_nothing() {
+        let (state, world, dir) = fake::state(None);
+        let cases = [
+            (
+                r#"{"camera": "camera", "exposures_s": [0.1, -0.5]}"#,
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "exposures_s[1]",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": [40]}"#,
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "exposures_s[0]",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": []}"#,
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "exposures_s",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": [0.1], "iso": 300}"#,
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "iso",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": [0.1], "iso": 0}"#,
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "iso",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": [0.1], "darks": 99}"#,
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "darks",
+            ),
+            (
+                r#"{"camera": "lens", "exposures_s": [0.1]}"#,
+                StatusCode::NOT_FOUND,
+                "camera",
+            ),
+            (
+                r#"{"camera": "arm", "exposures_s": [0.1]}"#,
+                StatusCode::CONFLICT,
+                "camera",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": "0.1"}"#,
+                StatusCode::BAD_REQUEST,
+                "exposures_s",
+            ),
+            (
+                r#"{"camera": "camera", "exposure": [0.1]}"#,
+                StatusCode::BAD_REQUEST,
+                "exposure",
+            ),
+        ];
+        for (body, status, field) in cases {
+            let (got, answer) = post(&state, "/api/v1/captures", body).await;
+            assert_eq!(got, status, "{body}: {answer}");
+            assert_eq!(error_of(&answer).1.as_deref(), Some(field), "{body}");
+        }
+        let (_, answer) = post(&state, "/api/v1/captures", cases[1].0).await;
+        assert_eq!(
+            answer["error"]["message"],
+            "exposures_s[0]: exposure 40 s exceeds camera `camera` maximum 30 s"
+        );
+        assert_eq!(world.knobs().frames_taken, 0);
+        assert_eq!(
+            std::fs::read_dir(dir.path().join("captures"))
+                .unwrap()
+                .count(),
+            0
+        );
+    }
+
+    #[tokio::test]
+    async fn a_setting_that_did_not_take_is_retaken_once_then_reported() {
+        let (state, world, _dir) = fake::state(None);
+        capture(&state, r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
+        world.knobs().stale_frames = 1;
+        let record = capture(&state, r#"{"camera": "camera", "exposures_s": [0.1]}"#).await;
+        assert_eq!(record.frames[0].settings.exposure_s, 0.1);
+        assert_eq!(
+            world.knobs().frames_taken,
+            3,
+            "one frame, one stale frame retaken, one good"
+        );
+        world.knobs().wrong_read_back = 2;
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures",
+            r#"{"camera": "camera", "exposures_s": [0.1]}"#,
+        )
+        .await;
+        assert_eq!(status, StatusCode::BAD_GATEWAY);
+        assert_eq!(error_of(&body).0, "verify_failed");
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("read back as 0.2 s, asked for 0.1 s")
+        );
+        assert_eq!(
+            world.knobs().frames_taken,
+            3,
+            "a setting not read back as asked takes no frame"
+        );
+    }
+
+    #[tokio::test]
+    async fn a_stalled_camera_times_out_and_is_marked_faulted() {
+        let (state, world, _dir) = fake::state(None);
+        world.stall("camera");
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures",
+            r#"{"camera": "camera", "exposures_s": [0.01]}"#,
+        )
+        .await;
+        world.release("camera");
+        assert_eq!(status, StatusCode::BAD_GATEWAY, "{body}");
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("no answer to `configure`"),
+            "{body}"
+        );
+        let (_, devices) = get(&state, "/api/v1/devices").await;
+        assert_eq!(devices[1]["state"], "faulted");
+        capture(&state, r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
+        let (_, devices) = get(&state, "/api/v1/devices").await;
+        assert_eq!(devices[1]["state"], "idle");
+    }
+
+    #[tokio::test]
+    async fn files_are_served_with_ranges_and_checksums_and_nothing_else() {
+        let (state, _world, dir) = fake::state(None);
+        let record = capture(&state, r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
+        let png = &record.frames[0].image;
+        let bytes =
+            std::fs::read(dir.path().join("captures").join(&record.id).join(&png.name)).unwrap();
+        let request = Request::get(&png.url)
+            .header("range", "bytes=8-23")
+            .body(Body::empty())
+            .unwrap();
+        let (status, headers, body) = send(&state, request).await;
+        assert_eq!(status, StatusCode::PARTIAL_CONTENT);
+        assert_eq!(body, bytes[8..24]);
+        assert_eq!(
+            headers["content-range"],
+            format!("bytes 8-23/{}", bytes.len()).as_str()
+        );
+        assert_eq!(headers["x-checksum-sha256"], png.sha256.as_str());
+        let (status, _, whole) =
+            send(&state, Request::get(&png.url).body(Body::empty()).unwrap()).await;
+        assert_eq!((status, whole), (StatusCode::OK, bytes));
+        let base = format!("/api/v1/captures/{}/files/", record.id);
+        for (name, expected) in [
+            ("..%2F..%2Fsecret", StatusCode::BAD_REQUEST),
+            ("%2Eetc", StatusCode::BAD_REQUEST),
+            ("other.png", StatusCode::NOT_FOUND),
+        ] {
+            let (status, body) = get(&state, &format!("{base}{name}")).await;
+            assert_eq!(status, expected, "{name}");
+            error_of(&body);
+        }
+        let (status, _) = get(&state, &format!("{base}capture.json")).await;
+        assert_eq!(status, StatusCode::OK);
+    }
+}

@@ -1,0 +1,209 @@
+//! The HTTP API under `/api/v1` (one file per resource), the OpenAPI document, the events
+//! WebSocket and the dashboard, behind token auth, error shaping and request tracing.
+
+pub mod auth;
+pub mod captures;
+pub mod dashboard;
+pub mod devices;
+pub mod error;
+pub mod estop;
+pub mod events;
+pub mod health;
+pub mod openapi;
+
+use std::sync::Arc;
+
+use axum::Router;
+use axum::http::header;
+use axum::routing::get;
+use lumitexel_protocol::Event;
+use tokio::sync::broadcast;
+use tower_http::limit::RequestBodyLimitLayer;
+use tower_http::trace::{DefaultMakeSpan, DefaultOnResponse, TraceLayer};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+pub use error::{ApiError, AppJson};
+
+use crate::rig::Rig;
+use crate::storage::Storage;
+
+/// Largest request body accepted.
+pub const BODY_LIMIT: usize = 1 << 20;
+
+/// What every handler shares: the rig, the data directory, the event channel, the token.
+#[derive(Clone)]
+pub struct AppState {
+    pub rig: Arc<Rig>,
+    pub storage: Arc<Storage>,
+    pub events: broadcast::Sender<Event>,
+    /// When set, every request must carry it.
+    pub token: Option<Arc<str>>,
+}
+
+impl AppState {
+    pub fn new(rig: Arc<Rig>, storage: Arc<Storage>, token: Option<String>) -> Self {
+        let events = rig.events().clone();
+        Self {
+            rig,
+            storage,
+            events,
+            token: token.map(Arc::from),
+        }
+    }
+}
+
+/// The whole HTTP service.
+pub fn router(state: AppState) -> Router {
+    let (api, document) = OpenApiRouter::with_openapi(openapi::base())
+        .routes(routes!(health::health))
+        .routes(routes!(devices::list))
+        .routes(routes!(devices::get_one))
+        .routes(routes!(devices::move_axis))
+        .routes(routes!(devices::home))
+        .routes(routes!(devices::stop))
+        .routes(routes!(devices::lamp))
+        .routes(routes!(devices::inject_fault, devices::clear_faults))
+        .routes(routes!(captures::create, captures::list))
+        .routes(routes!(captures::get_one))
+        .routes(routes!(captures::file))
+        .routes(routes!(estop::estop))
+        .routes(routes!(events::events))
+        .split_for_parts();
+    let document = Arc::new(document.to_pretty_json().unwrap_or_default());
+    api.route(
+        "/api/v1/openapi.json",
+        get(move || {
+            let document = document.clone();
+            async move {
+                (
+                    [(header::CONTENT_TYPE, "application/json")],
+                    document.as_str().to_owned(),
+                )
+            }
+        }),
+    )
+    .route("/", get(dashboard::page))
+    .fallback(|| async {
+        ApiError::new(
+            axum::http::StatusCode::NOT_FOUND,
+            "not_found",
+            "no such route",
+        )
+    })
+    .layer(axum::middleware::from_fn_with_state(
+        state.clone(),
+        auth::require_token,
+    ))
+    .layer(RequestBodyLimitLayer::new(BODY_LIMIT))
+    .layer(axum::middleware::from_fn(error::shape_errors))
+    .layer(
+        TraceLayer::new_for_http()
+            .make_span_with(DefaultMakeSpan::new().level(tracing::Level::INFO))
+            .on_response(DefaultOnResponse::new().level(tracing::Level::DEBUG))
+            .on_failure(()),
+    )
+    .with_state(state)
+}
+
+#[cfg(test)]
+pub(crate) mod test_support {
+    //! Requests through `router(state).oneshot(..)` and their JSON answers.
+
+    use axum::body::Body;
+    use axum::http::{Request, StatusCode};
+    use tower::ServiceExt;
+
+    use super::*;
+
+    pub async fn send(
+        state: &AppState,
+        request: Request<Body>,
+    ) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+        let response = router(state.clone()).oneshot(request).await.unwrap();
+        let (parts, body) = response.into_parts();
+        let bytes = axum::body::to_bytes(body, usize::MAX).await.unwrap();
+        (parts.status, parts.headers, bytes.to_vec())
+    }
+
+    pub async fn get(state: &AppState, uri: &str) -> (StatusCode, serde_json::Value) {
+        let (status, _, body) = send(state, Request::get(uri).body(Body::empty()).unwrap()).await;
+        (
+            status,
+            serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null),
+        )
+    }
+
+    pub async fn post(state: &AppState, uri: &str, body: &str) -> (StatusCode, serde_json::Value) {
+        let request = Request::post(uri)
+            .header("content-type", "application/json")
+            .body(Body::from(body.to_string()));
+        let (status, _, body) = send(state, request.unwrap()).await;
+        (
+            status,
+            serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null),
+        )
+    }
+
+    /// Assert the error shape and return (code, field).
+    pub fn error_of(body: &serde_json::Value) -> (String, Option<String>) {
+        let error = &body["error"];
+        assert!(
+            error["message"].as_str().is_some_and(|m| !m.is_empty()),
+            "no message in {body}"
+        );
+        (
+            error["code"].as_str().unwrap().to_string(),
+            error["field"].as_str().map(str::to_string),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use axum::http::StatusCode;
+
+    use super::test_support::*;
+    use crate::fake;
+
+    #[tokio::test]
+    async fn unknown_routes_and_methods_answer_in_the_error_shape() {
+        let (state, _world, _dir) = fake::state(None);
+        let (status, body) = get(&state, "/api/v1/nothing").await;
+        assert_eq!(status, StatusCode::NOT_FOUND);
+        assert_eq!(error_of(&body).0, "not_found");
+        let (status, body) = post(&state, "/api/v1/health", "{}").await;
+        assert_eq!(status, StatusCode::METHOD_NOT_ALLOWED);
+        assert_eq!(error_of(&body).0, "method_not_allowed");
+    }
+
+    #[tokio::test]
+    async fn oversized_bodies_are_refused_in_the_error_shape() {
+        let (state, _world, _dir) = fake::state(None);
+        let big = format!(
+            "{{\"position\": 0.1, \"pad\": \"{}\"}}",
+            "x".repeat(super::BODY_LIMIT)
+        );
+        let (status, body) = post(&state, "/api/v1/devices/arm/move", &big).await;
+        assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
+        assert_eq!(error_of(&body).0, "payload_too_large");
+    }
+
+    #[tokio::test]
+    async fn the_dashboard_is_served_at_the_root() {
+        let (state, _world, _dir) = fake::state(None);
+        let request = axum::http::Request::get("/")
+            .body(axum::body::Body::empty())
+            .unwrap();
+        let (status, headers, body) = send(&state, request).await;
+        assert_eq!(status, StatusCode::OK);
+        assert!(
+            headers["content-type"]
+                .to_str()
+                .unwrap()
+                .starts_with("text/html")
+        );
+        let html = String::from_utf8(body).unwrap();
+        assert!(html.contains("/api/v1/devices") && html.contains("/api/v1/events"));
+    }
+}

@@ -1,0 +1,157 @@
+//! `lumitexel capture`: place axes and lamp, then take one capture in-process with the same
+//! code as `POST /api/v1/captures`, showing a progress bar; prints the capture folder.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use lumitexel_daemon::{Rig, Storage, config, motion};
+use lumitexel_protocol::{AxisMotion, CaptureRequest, DeviceKind, DeviceStatus, Event};
+use tokio::sync::broadcast;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LampSwitch {
+    On,
+    Off,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Rig configuration (TOML); without it, the built-in simulated turntable rig
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Data directory; the capture goes to DIR/captures/<id>/
+    #[arg(long, value_name = "DIR", default_value = "lumitexel-data")]
+    pub data: PathBuf,
+    /// Camera id (default: the rig's only camera)
+    #[arg(long, value_name = "ID")]
+    pub camera: Option<String>,
+    /// Exposure time in seconds; repeat for a bracket
+    #[arg(long = "exposure", value_name = "S", required = true, allow_negative_numbers = true)]
+    pub exposures_s: Vec<f64>,
+    /// ISO (default: 100 where offered)
+    #[arg(long, value_name = "N")]
+    pub iso: Option<u32>,
+    /// Dark frames per exposure
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub darks: u32,
+    /// Merge the bracket into hdr.exr
+    #[arg(long)]
+    pub hdr: bool,
+    /// Move an axis first: degrees for rotary axes, metres for linear ones; repeatable
+    #[arg(long = "move", value_name = "AXIS=VALUE")]
+    pub moves: Vec<String>,
+    /// Switch every lamp on (at its last intensity) or off first
+    #[arg(long, value_name = "on|off")]
+    pub lamp: Option<LampSwitch>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = config::load(args.config.as_deref())?;
+    let storage = Arc::new(Storage::open(&args.data)?);
+    let record = super::runtime()?.block_on(async {
+        let (events, _) = broadcast::channel(1024);
+        let rig = super::open_rig(&config, events.clone()).await?;
+        for spec in &args.moves {
+            place(&rig, spec).await?;
+        }
+        if let Some(switch) = args.lamp {
+            for lamp in rig
+                .devices()
+                .iter()
+                .filter(|d| d.kind() == DeviceKind::Lamp)
+            {
+                let intensity = match lamp.last_status() {
+                    Some(DeviceStatus::Lamp(s)) if s.intensity > 0.0 => s.intensity,
+                    _ => 1.0,
+                };
+                lamp.lamp_set(switch == LampSwitch::On, intensity).await?;
+            }
+        }
+        let camera = match &args.camera {
+            Some(id) => id.clone(),
+            None => only_camera(&rig)?,
+        };
+        let request = CaptureRequest {
+            camera,
+            exposures_s: args.exposures_s.clone(),
+            auto_bracket: false,
+            iso: args.iso,
+            darks: args.darks,
+            hdr: args.hdr,
+            format: None,
+        };
+        let progress = tokio::spawn(show_progress(events.subscribe()));
+        let result = lumitexel_daemon::capture::run(rig.clone(), storage.clone(), request).await;
+        progress.abort();
+        anyhow::Ok(result?)
+    })?;
+    let folder = storage.root().join("captures").join(&record.id);
+    println!("{}", folder.display());
+    Ok(())
+}
+
+/// `AXIS=VALUE`: move the axis there and wait for it.
+async fn place(rig: &Rig, spec: &str) -> anyhow::Result<()> {
+    let (id, value) = spec
+        .split_once('=')
+        .with_context(|| format!("--move `{spec}`: write AXIS=VALUE"))?;
+    let value: f64 = value
+        .trim()
+        .parse()
+        .with_context(|| format!("--move `{spec}`: `{value}` is not a number"))?;
+    let axis = rig.device(id.trim())?;
+    let position = match motion::axis_limits(axis)?.motion {
+        AxisMotion::Rotary => value.to_radians(),
+        AxisMotion::Linear => value,
+    };
+    let status = motion::move_to(axis, position, true).await?;
+    tracing::info!(axis = id, position = status.position, "placed");
+    Ok(())
+}
+
+fn only_camera(rig: &Rig) -> anyhow::Result<String> {
+    let cameras: Vec<&str> = rig
+        .devices()
+        .iter()
+        .filter(|d| d.kind() == DeviceKind::Camera)
+        .map(|d| d.id())
+        .collect();
+    match cameras.as_slice() {
+        [one] => Ok(one.to_string()),
+        [] => bail!("the rig has no camera"),
+        many => bail!(
+            "the rig has several cameras ({}); choose one with --camera",
+            many.join(", ")
+        ),
+    }
+}
+
+async fn show_progress(mut events: broadcast::Receiver<Event>) {
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} capture {msg} [{bar:30}] {pos}/{len} frames ({elapsed})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    loop {
+        match events.recv().await {
+            Ok(Event::CaptureStarted {
+                capture, frames, ..
+            }) => {
+                bar.set_length(u64::from(frames));
+                bar.set_message(capture);
+            }
+            Ok(Event::FrameStored { index, .. }) => bar.set_position(u64::from(index) + 1),
+            Ok(Event::CaptureDone { .. }) | Ok(Event::CaptureFailed { .. }) => {
+                bar.finish_and_clear();
+                return;
+            }
+            Ok(_) | Err(broadcast::error::RecvError::Lagged(_)) => {}
+            Err(broadcast::error::RecvError::Closed) => return,
+        }
+    }
+}

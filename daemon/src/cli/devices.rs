@@ -1,0 +1,188 @@
+//! `lumitexel devices`: open the rig in-process and print its devices as a table or JSON.
+
+use std::path::PathBuf;
+
+use lumitexel_daemon::config;
+use lumitexel_protocol::{AxisMotion, Capabilities, DeviceDescription, DeviceState, PixelFormat};
+use tokio::sync::broadcast;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Rig configuration (TOML); without it, the built-in simulated turntable rig
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Print the array `GET /api/v1/devices` returns
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = config::load(args.config.as_deref())?;
+    let descriptions = super::runtime()?.block_on(async {
+        let (events, _) = broadcast::channel(64);
+        let rig = super::open_rig(&config, events).await?;
+        anyhow::Ok(
+            rig.devices()
+                .iter()
+                .map(|d| d.describe())
+                .collect::<Vec<_>>(),
+        )
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&descriptions)?);
+    } else {
+        print!("{}", table(&descriptions));
+    }
+    Ok(())
+}
+
+/// Aligned columns: id, kind, driver, state, key capabilities.
+fn table(devices: &[DeviceDescription]) -> String {
+    let rows: Vec<[String; 5]> = devices
+        .iter()
+        .map(|d| {
+            [
+                d.id.clone(),
+                format!("{:?}", d.kind).to_lowercase(),
+                d.driver.clone(),
+                state_name(d.state).to_string(),
+                summary(&d.capabilities),
+            ]
+        })
+        .collect();
+    let header = ["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES"].map(String::from);
+    let mut widths = [0; 5];
+    for row in std::iter::once(&header).chain(&rows) {
+        for (w, cell) in widths.iter_mut().zip(row) {
+            *w = (*w).max(cell.chars().count());
+        }
+    }
+    let mut out = String::new();
+    for row in std::iter::once(&header).chain(&rows) {
+        let line: Vec<String> = row
+            .iter()
+            .zip(widths)
+            .map(|(cell, w)| format!("{cell:<w$}"))
+            .collect();
+        out.push_str(line.join("  ").trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+fn state_name(state: DeviceState) -> &'static str {
+    match state {
+        DeviceState::Idle => "idle",
+        DeviceState::Busy => "busy",
+        DeviceState::Moving => "moving",
+        DeviceState::Faulted => "faulted",
+        DeviceState::Disconnected => "disconnected",
+    }
+}
+
+fn summary(capabilities: &Capabilities) -> String {
+    match capabilities {
+        Capabilities::Camera(c) => {
+            let formats: Vec<&str> = c
+                .formats
+                .iter()
+                .map(|f| match f {
+                    PixelFormat::RawLinear => "raw",
+                    PixelFormat::Rgb8 => "rgb8",
+                })
+                .collect();
+            let iso = match (c.iso_values.first(), c.iso_values.last()) {
+                (Some(lo), Some(hi)) => format!(", ISO {lo}–{hi}"),
+                _ => String::new(),
+            };
+            format!(
+                "{}×{}, {}–{} s{}{iso}, {} {}-bit{}",
+                c.width,
+                c.height,
+                c.exposure_min_s,
+                c.exposure_max_s,
+                if c.bulb { " (bulb)" } else { "" },
+                formats.join("/"),
+                c.bit_depth,
+                if c.lens_cap { ", darks" } else { "" }
+            )
+        }
+        Capabilities::Axis(a) => match a.motion {
+            AxisMotion::Rotary => format!(
+                "rotary {:.1}°..{:.1}°, {:.1}°/s{}",
+                a.min.to_degrees(),
+                a.max.to_degrees(),
+                a.max_speed.to_degrees(),
+                if a.homing { ", homing" } else { "" }
+            ),
+            AxisMotion::Linear => format!(
+                "linear {} m..{} m, {} m/s{}",
+                a.min,
+                a.max,
+                a.max_speed,
+                if a.homing { ", homing" } else { "" }
+            ),
+        },
+        Capabilities::Lamp(l) => {
+            let dimmable = if l.dimmable { "dimmable" } else { "on/off" };
+            match l.intensity_w_sr {
+                Some(i) => format!(
+                    "{dimmable}, {} W/sr",
+                    i.iter()
+                        .map(|v| v.to_string())
+                        .collect::<Vec<_>>()
+                        .join("/")
+                ),
+                None => dimmable.to_string(),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use lumitexel_protocol::{AxisCapabilities, DeviceKind, LampCapabilities};
+
+    use super::*;
+
+    #[test]
+    fn the_table_aligns_columns_and_summarises_capabilities() {
+        let devices = [
+            DeviceDescription {
+                id: "turntable".into(),
+                kind: DeviceKind::Axis,
+                driver: "sim".into(),
+                state: DeviceState::Idle,
+                capabilities: Capabilities::Axis(AxisCapabilities {
+                    motion: AxisMotion::Rotary,
+                    min: -std::f64::consts::PI,
+                    max: std::f64::consts::PI,
+                    max_speed: std::f64::consts::FRAC_PI_4,
+                    acceleration: 1.0,
+                    homing: true,
+                    repeatability: 0.0,
+                }),
+                status: None,
+                fault: None,
+            },
+            DeviceDescription {
+                id: "lamp".into(),
+                kind: DeviceKind::Lamp,
+                driver: "sim".into(),
+                state: DeviceState::Faulted,
+                capabilities: Capabilities::Lamp(LampCapabilities {
+                    dimmable: true,
+                    intensity_w_sr: None,
+                }),
+                status: None,
+                fault: Some("gone".into()),
+            },
+        ];
+        let expected = "\
+ID         KIND  DRIVER  STATE    CAPABILITIES
+turntable  axis  sim     idle     rotary -180.0°..180.0°, 45.0°/s, homing
+lamp       lamp  sim     faulted  dimmable
+";
+        assert_eq!(table(&devices), expected);
+    }
+}

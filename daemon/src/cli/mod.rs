@@ -1,0 +1,60 @@
+//! The subcommands, one file each with its `Args` and `run`; they use the same library code
+//! as the API.
+
+pub mod capture;
+pub mod devices;
+pub mod objects;
+pub mod serve;
+
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use lumitexel_daemon::{Rig, RigConfig};
+use tokio::sync::broadcast;
+
+/// Runs image-based appearance-acquisition rigs: camera, turntable and light arms.
+#[derive(Debug, Parser)]
+#[command(name = "lumitexel", version)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the daemon: HTTP API, events WebSocket and dashboard
+    Serve(serve::Args),
+    /// List the rig's devices and what they can do
+    Devices(devices::Args),
+    /// Take one capture in-process (bracket, darks, HDR) and store it
+    Capture(capture::Args),
+    /// List and export the built-in objects with their ground-truth materials
+    Objects(objects::Args),
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Serve(args) => serve::run(args),
+        Command::Devices(args) => devices::run(args),
+        Command::Capture(args) => capture::run(args),
+        Command::Objects(args) => objects::run(args),
+    }
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Runtime::new().context("cannot start the async runtime")
+}
+
+/// Open every device of `config` (off the async threads: drivers may block) and poll them once.
+async fn open_rig(
+    config: &RigConfig,
+    events: broadcast::Sender<lumitexel_protocol::Event>,
+) -> anyhow::Result<Arc<Rig>> {
+    let config = config.clone();
+    let rig = tokio::task::spawn_blocking(move || Rig::open_configured(&config, events))
+        .await
+        .context("opening the rig")??;
+    rig.refresh().await;
+    Ok(Arc::new(rig))
+}

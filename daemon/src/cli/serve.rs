@@ -1,0 +1,133 @@
+//! `lumitexel serve`: open the rig, bind, print `listening on http://ADDR`, serve until Ctrl-C or SIGTERM.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use lumitexel_daemon::{AppState, Storage, config, router};
+use tokio::sync::broadcast;
+
+/// Default listen address: loopback only.
+pub const DEFAULT_LISTEN: &str = "127.0.0.1:7878";
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Rig configuration (TOML); without it, the built-in simulated turntable rig
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Address to listen on; anything but loopback requires a token
+    #[arg(long, value_name = "ADDR", default_value = DEFAULT_LISTEN)]
+    pub listen: String,
+    /// Data directory; captures go to DIR/captures/<id>/
+    #[arg(long, value_name = "DIR", default_value = "lumitexel-data")]
+    pub data: PathBuf,
+    /// Token every request must carry as `Authorization: Bearer <token>`
+    #[arg(
+        long,
+        value_name = "T",
+        env = "LUMITEXEL_TOKEN",
+        hide_env_values = true
+    )]
+    pub token: Option<String>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = config::load(args.config.as_deref())?;
+    super::runtime()?.block_on(async move {
+        let addresses: Vec<SocketAddr> = tokio::net::lookup_host(&args.listen)
+            .await
+            .with_context(|| format!("cannot resolve listen address `{}`", args.listen))?
+            .collect();
+        let token = args.token.filter(|t| !t.trim().is_empty());
+        check_exposure(&addresses, token.is_some(), &args.listen)?;
+        let (events, _) = broadcast::channel(1024);
+        let rig = super::open_rig(&config, events).await?;
+        let storage = Storage::open(&args.data)?;
+        let listener = tokio::net::TcpListener::bind(&addresses[..])
+            .await
+            .with_context(|| format!("cannot listen on `{}`", args.listen))?;
+        let local = listener.local_addr()?;
+        tracing::info!(rig = rig.name(), devices = rig.devices().len(), data = %args.data.display(), "serving");
+        let state = AppState::new(rig, Arc::new(storage), token);
+        println!("listening on http://{local}");
+        use std::io::Write;
+        std::io::stdout().flush()?;
+        let stopping = Arc::new(tokio::sync::Notify::new());
+        let server = axum::serve(listener, router(state)).with_graceful_shutdown({
+            let stopping = stopping.clone();
+            async move {
+                shutdown_signal().await;
+                tracing::info!("shutting down");
+                stopping.notify_one();
+            }
+        });
+        tokio::select! {
+            served = server.into_future() => served.context("server failed")?,
+            () = async {
+                stopping.notified().await;
+                tokio::time::sleep(Duration::from_secs(5)).await;
+            } => tracing::warn!("connections still open after 5 s; exiting anyway"),
+        }
+        Ok(())
+    })
+}
+
+/// Refuse to listen beyond loopback without a token.
+fn check_exposure(addresses: &[SocketAddr], has_token: bool, listen: &str) -> anyhow::Result<()> {
+    if addresses.is_empty() {
+        bail!("listen address `{listen}` resolves to nothing");
+    }
+    if !has_token && !addresses.iter().all(|a| a.ip().is_loopback()) {
+        bail!(
+            "refusing to listen on `{listen}` (not loopback) without a token: pass --token or set \
+             LUMITEXEL_TOKEN, or listen on 127.0.0.1"
+        );
+    }
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut signal) => {
+                signal.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = terminate => {},
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_loopback_may_go_without_a_token() {
+        let loopback: Vec<SocketAddr> = vec![
+            "127.0.0.1:7878".parse().unwrap(),
+            "[::1]:7878".parse().unwrap(),
+        ];
+        assert!(check_exposure(&loopback, false, "localhost:7878").is_ok());
+        let everywhere: Vec<SocketAddr> = vec!["0.0.0.0:7878".parse().unwrap()];
+        let err = check_exposure(&everywhere, false, "0.0.0.0:7878")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("without a token") && err.contains("LUMITEXEL_TOKEN"),
+            "{err}"
+        );
+        assert!(check_exposure(&everywhere, true, "0.0.0.0:7878").is_ok());
+    }
+}

@@ -1,0 +1,190 @@
+//! Rig configuration: one TOML file (or the built-in simulated rig), parsed by `raw`, checked by `rig`.
+
+pub mod raw;
+pub mod rig;
+
+use std::path::Path;
+
+pub use rig::{DeviceConfig, Kinematics, RigConfig};
+
+/// The built-in simulated turntable rig used when no configuration file is given.
+pub const DEFAULT_RIG_TOML: &str = include_str!("default_rig.toml");
+
+/// Why a configuration could not be used; every message names the file and the key.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read the configuration")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{origin}: {message}")]
+    Parse { origin: String, message: String },
+    #[error("{origin}: {key}: {message}")]
+    Invalid {
+        origin: String,
+        key: String,
+        message: String,
+    },
+}
+
+/// Parse and check configuration text; `origin` names it in errors (a path, or `built-in rig`).
+pub fn parse(text: &str, origin: &str) -> Result<RigConfig, ConfigError> {
+    let raw = raw::parse(text).map_err(|e| ConfigError::Parse {
+        origin: origin.to_string(),
+        message: e.to_string(),
+    })?;
+    rig::validate(raw, origin)
+}
+
+/// Load the file at `path`, or the built-in rig when there is none.
+pub fn load(path: Option<&Path>) -> Result<RigConfig, ConfigError> {
+    match path {
+        None => parse(DEFAULT_RIG_TOML, "built-in rig"),
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: path.display().to_string(),
+                source,
+            })?;
+            parse(&text, &path.display().to_string())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use lumitexel_protocol::DeviceKind;
+
+    use super::*;
+
+    /// Parse `text` and expect an error whose message contains every one of `expected`.
+    fn check_error(text: &str, expected: &[&str]) {
+        let message = parse(text, "test.toml")
+            .expect_err("configuration should be rejected")
+            .to_string();
+        for part in expected {
+            assert!(
+                message.contains(part),
+                "`{message}` should contain `{part}`"
+            );
+        }
+    }
+
+    #[test]
+    fn default_rig_has_the_documented_devices() {
+        let rig = load(None).unwrap();
+        let ids: Vec<(&str, DeviceKind)> = rig
+            .devices
+            .iter()
+            .map(|d| (d.spec.id.as_str(), d.spec.kind))
+            .collect();
+        assert_eq!(
+            ids,
+            [
+                ("camera", DeviceKind::Camera),
+                ("camera_arc", DeviceKind::Axis),
+                ("lamp", DeviceKind::Lamp),
+                ("lamp_azimuth", DeviceKind::Axis),
+                ("lamp_elevation", DeviceKind::Axis),
+                ("turntable", DeviceKind::Axis),
+            ]
+        );
+        assert!(rig.uses_simulator());
+        assert_eq!(
+            rig.simulation.get("object").and_then(|v| v.as_str()),
+            Some("figurine")
+        );
+        assert_eq!(
+            rig.kinematics.camera_elevation.as_deref(),
+            Some("camera_arc")
+        );
+        let turntable = rig
+            .devices
+            .iter()
+            .find(|d| d.spec.id == "turntable")
+            .unwrap();
+        assert_eq!(
+            turntable
+                .spec
+                .options
+                .get("min_deg")
+                .and_then(|v| v.as_float()),
+            Some(-360.0)
+        );
+        assert!(
+            !turntable.spec.options.contains_key("kind"),
+            "kind is the daemon's, not a driver option"
+        );
+        assert_eq!(turntable.timeout, rig::DEFAULT_AXIS_TIMEOUT);
+    }
+
+    #[test]
+    fn timeout_is_taken_out_of_driver_options() {
+        let rig = parse(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"x\"\ntimeout_s = 2.5\nwidth = 4\n",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(rig.devices[0].timeout, Duration::from_millis(2500));
+        assert_eq!(
+            rig.devices[0].spec.options.keys().collect::<Vec<_>>(),
+            ["width"]
+        );
+        assert!(!rig.uses_simulator());
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        check_error(
+            "[devics.camera]\nkind = \"camera\"\n",
+            &["test.toml", "devics"],
+        );
+        check_error(
+            "[devices.cam]\ndriver = \"sim\"\n",
+            &["devices.cam.kind", "missing"],
+        );
+        check_error(
+            "[devices.cam]\nkind = \"projector\"\ndriver = \"sim\"\n",
+            &["devices.cam.kind", "projector"],
+        );
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\n",
+            &["devices.cam.driver"],
+        );
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = 3\n",
+            &["devices.cam.driver", "string"],
+        );
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\ntimeout_s = -1\n",
+            &["devices.cam.timeout_s", "-1"],
+        );
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\n[kinematics]\nturntable = \"cam\"\n",
+            &["kinematics.turntable", "no axis `cam`"],
+        );
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\n[kinematics]\nturntabel = \"x\"\n",
+            &["turntabel"],
+        );
+        check_error("[rig]\nname = \"r\"\n", &["devices", "no devices"]);
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\nwidth = \n",
+            &["test.toml", "line 4"],
+        );
+    }
+
+    #[test]
+    fn read_error_names_the_path() {
+        let err = load(Some(Path::new("/nonexistent/rig.toml")))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("/nonexistent/rig.toml: cannot read"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,51 @@
+//! The configuration file as written: a serde mirror of the TOML, checked by `rig.rs`.
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+
+/// The whole file; unknown top-level keys are an error naming the key.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfig {
+    #[serde(default)]
+    pub rig: RawRig,
+    /// Handed as is to the simulator when a device uses `driver = "sim"`.
+    #[serde(default)]
+    pub simulation: Option<toml::Table>,
+    /// Device id → table with `kind`, `driver`, optional `timeout_s`, and driver options.
+    #[serde(default)]
+    pub devices: BTreeMap<String, toml::Table>,
+    #[serde(default)]
+    pub kinematics: RawKinematics,
+}
+
+/// `[rig]`: a name people recognise in listings and records.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRig {
+    pub name: String,
+}
+
+impl Default for RawRig {
+    fn default() -> Self {
+        Self {
+            name: "unnamed rig".into(),
+        }
+    }
+}
+
+/// `[kinematics]`: which axis device moves which joint of the rig.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawKinematics {
+    pub turntable: Option<String>,
+    pub camera_elevation: Option<String>,
+    pub lamp_azimuth: Option<String>,
+    pub lamp_elevation: Option<String>,
+}
+
+/// Parse the TOML text; the error is toml's own, which names the line and the key.
+pub fn parse(text: &str) -> Result<RawConfig, toml::de::Error> {
+    toml::from_str(text)
+}

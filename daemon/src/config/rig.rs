@@ -1,0 +1,198 @@
+//! The validated rig: device specs ready for the driver registry, timeouts and kinematics.
+
+use std::time::Duration;
+
+use lumitexel_drivers::DeviceSpec;
+use lumitexel_protocol::DeviceKind;
+
+use super::ConfigError;
+use super::raw::{RawConfig, RawKinematics};
+
+/// Answer time allowed to axes and lamps per command unless `timeout_s` says otherwise.
+pub const DEFAULT_AXIS_TIMEOUT: Duration = Duration::from_secs(10);
+/// Margin beyond the exposure time allowed to a camera per command unless `timeout_s` says otherwise.
+pub const DEFAULT_CAMERA_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// A checked configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigConfig {
+    pub name: String,
+    /// The `[simulation]` table, empty when absent.
+    pub simulation: toml::Table,
+    /// Devices in id order.
+    pub devices: Vec<DeviceConfig>,
+    pub kinematics: Kinematics,
+}
+
+/// One device: what the registry opens, and how long its actor waits for an answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceConfig {
+    pub spec: DeviceSpec,
+    /// For cameras, the margin added to the exposure time of a capture.
+    pub timeout: Duration,
+}
+
+/// Axis device ids by the joint they move; sessions use them to place camera and lamp.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Kinematics {
+    pub turntable: Option<String>,
+    pub camera_elevation: Option<String>,
+    pub lamp_azimuth: Option<String>,
+    pub lamp_elevation: Option<String>,
+}
+
+impl RigConfig {
+    /// Whether any device is opened by the simulator's driver.
+    pub fn uses_simulator(&self) -> bool {
+        self.devices.iter().any(|d| d.spec.driver == "sim")
+    }
+}
+
+/// Check the raw file: kinds known, drivers named, timeouts positive, kinematics naming axes.
+pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> {
+    let invalid = |key: String, message: String| ConfigError::Invalid {
+        origin: origin.to_string(),
+        key,
+        message,
+    };
+    if raw.devices.is_empty() {
+        return Err(invalid(
+            "devices".into(),
+            "no devices configured; add a [devices.<id>] table".into(),
+        ));
+    }
+    let mut devices = Vec::with_capacity(raw.devices.len());
+    for (id, mut table) in raw.devices {
+        let key = format!("devices.{id}");
+        if id.is_empty()
+            || !id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(invalid(
+                key,
+                "device ids use letters, digits, `_` and `-` only".into(),
+            ));
+        }
+        let kind =
+            match take_string(&mut table, "kind").map_err(|m| invalid(format!("{key}.kind"), m))? {
+                Some(k) => parse_kind(&k).ok_or_else(|| {
+                    invalid(
+                        format!("{key}.kind"),
+                        format!("unknown kind `{k}`; use camera, axis or lamp"),
+                    )
+                })?,
+                None => {
+                    return Err(invalid(
+                        format!("{key}.kind"),
+                        "missing; use camera, axis or lamp".into(),
+                    ));
+                }
+            };
+        let driver = take_string(&mut table, "driver")
+            .map_err(|m| invalid(format!("{key}.driver"), m))?
+            .ok_or_else(|| {
+                invalid(
+                    format!("{key}.driver"),
+                    "missing; name a driver such as \"sim\"".into(),
+                )
+            })?;
+        let timeout = match table.remove("timeout_s") {
+            None if kind == DeviceKind::Camera => DEFAULT_CAMERA_TIMEOUT,
+            None => DEFAULT_AXIS_TIMEOUT,
+            Some(value) => seconds(&value).ok_or_else(|| {
+                invalid(
+                    format!("{key}.timeout_s"),
+                    format!(
+                        "expected a positive number of seconds, got {}",
+                        show(&value)
+                    ),
+                )
+            })?,
+        };
+        devices.push(DeviceConfig {
+            spec: DeviceSpec {
+                id,
+                kind,
+                driver,
+                options: table,
+            },
+            timeout,
+        });
+    }
+    let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;
+    Ok(RigConfig {
+        name: raw.rig.name,
+        simulation: raw.simulation.unwrap_or_default(),
+        devices,
+        kinematics,
+    })
+}
+
+fn take_string(table: &mut toml::Table, key: &str) -> Result<Option<String>, String> {
+    match table.remove(key) {
+        None => Ok(None),
+        Some(toml::Value::String(s)) => Ok(Some(s)),
+        Some(other) => Err(format!("expected a string, got {}", show(&other))),
+    }
+}
+
+/// A value as a person reads it in an error (toml's own printer is not built in).
+fn show(value: &toml::Value) -> String {
+    match value {
+        toml::Value::Integer(i) => i.to_string(),
+        toml::Value::Float(f) => f.to_string(),
+        toml::Value::Boolean(b) => b.to_string(),
+        toml::Value::String(s) => format!("\"{s}\""),
+        other => format!("a {}", other.type_str()),
+    }
+}
+
+fn parse_kind(kind: &str) -> Option<DeviceKind> {
+    match kind {
+        "camera" => Some(DeviceKind::Camera),
+        "axis" => Some(DeviceKind::Axis),
+        "lamp" => Some(DeviceKind::Lamp),
+        _ => None,
+    }
+}
+
+fn seconds(value: &toml::Value) -> Option<Duration> {
+    let s = match value {
+        toml::Value::Float(f) => *f,
+        toml::Value::Integer(i) => *i as f64,
+        _ => return None,
+    };
+    (s.is_finite() && s > 0.0 && s < 1.0e6).then(|| Duration::from_secs_f64(s))
+}
+
+fn kinematics(
+    raw: RawKinematics,
+    devices: &[DeviceConfig],
+) -> Result<Kinematics, (String, String)> {
+    let check = |joint: &str, id: Option<String>| -> Result<Option<String>, (String, String)> {
+        let Some(id) = id else { return Ok(None) };
+        let axes: Vec<&str> = devices
+            .iter()
+            .filter(|d| d.spec.kind == DeviceKind::Axis)
+            .map(|d| d.spec.id.as_str())
+            .collect();
+        if axes.contains(&id.as_str()) {
+            Ok(Some(id))
+        } else {
+            Err((
+                format!("kinematics.{joint}"),
+                format!(
+                    "no axis `{id}` among the devices (axes: {})",
+                    axes.join(", ")
+                ),
+            ))
+        }
+    };
+    Ok(Kinematics {
+        turntable: check("turntable", raw.turntable)?,
+        camera_elevation: check("camera_elevation", raw.camera_elevation)?,
+        lamp_azimuth: check("lamp_azimuth", raw.lamp_azimuth)?,
+        lamp_elevation: check("lamp_elevation", raw.lamp_elevation)?,
+    })
+}

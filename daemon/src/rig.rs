@@ -1,0 +1,265 @@
+//! The opened rig: every configured device on its own actor, looked up by id, plus the
+//! rig-wide commands (status refresh, snapshot for capture records, emergency stop).
+
+use std::sync::Arc;
+
+use lumitexel_drivers::{DeviceError, Registry};
+use lumitexel_protocol::{
+    DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
+};
+use tokio::sync::broadcast;
+use tokio::task::JoinSet;
+
+use crate::actor::DeviceHandle;
+use crate::config::{Kinematics, RigConfig};
+
+/// Why the rig could not be opened or a device not found.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    #[error("simulation: {0}")]
+    Simulation(String),
+    #[error("cannot open device `{id}`")]
+    Open {
+        id: String,
+        #[source]
+        source: DeviceError,
+    },
+    #[error("device `{id}`: cannot start its thread")]
+    Thread {
+        id: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("no device `{id}`; devices: {known}")]
+    UnknownDevice { id: String, known: String },
+}
+
+/// The real drivers, plus the simulator's when any device uses `driver = "sim"`.
+pub fn registry(config: &RigConfig) -> Result<Registry, RigError> {
+    let mut registry = Registry::with_builtin_drivers();
+    if config.uses_simulator() {
+        let world = lumitexel_simulator::World::from_config(&config.simulation)
+            .map_err(|e| RigError::Simulation(e.to_string()))?;
+        registry.add(Box::new(lumitexel_simulator::SimFactory::new(
+            world.shared(),
+        )));
+    }
+    Ok(registry)
+}
+
+/// All devices of a rig, each behind its actor.
+pub struct Rig {
+    name: String,
+    devices: Vec<Arc<DeviceHandle>>,
+    kinematics: Kinematics,
+    events: broadcast::Sender<Event>,
+}
+
+impl Rig {
+    /// Open every configured device with `registry` and start its actor.
+    pub fn open(
+        config: &RigConfig,
+        registry: &Registry,
+        events: broadcast::Sender<Event>,
+    ) -> Result<Self, RigError> {
+        let mut devices = Vec::with_capacity(config.devices.len());
+        for device in &config.devices {
+            let id = device.spec.id.clone();
+            let opened = registry
+                .open(&device.spec)
+                .map_err(|source| RigError::Open {
+                    id: id.clone(),
+                    source,
+                })?;
+            let handle = DeviceHandle::spawn(opened, device.timeout, events.clone())
+                .map_err(|source| RigError::Thread { id, source })?;
+            devices.push(Arc::new(handle));
+        }
+        Ok(Self {
+            name: config.name.clone(),
+            devices,
+            kinematics: config.kinematics.clone(),
+            events,
+        })
+    }
+
+    /// Open the rig with the drivers its configuration names (`registry`).
+    pub fn open_configured(
+        config: &RigConfig,
+        events: broadcast::Sender<Event>,
+    ) -> Result<Self, RigError> {
+        Self::open(config, &registry(config)?, events)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn devices(&self) -> &[Arc<DeviceHandle>] {
+        &self.devices
+    }
+
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kinematics
+    }
+
+    pub fn events(&self) -> &broadcast::Sender<Event> {
+        &self.events
+    }
+
+    /// The device with that id, or an error listing the ids there are.
+    pub fn device(&self, id: &str) -> Result<&Arc<DeviceHandle>, RigError> {
+        self.devices
+            .iter()
+            .find(|d| d.id() == id)
+            .ok_or_else(|| RigError::UnknownDevice {
+                id: id.to_string(),
+                known: self
+                    .devices
+                    .iter()
+                    .map(|d| d.id())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
+    /// Poll every axis and lamp once so their status is known; failures are reported as events.
+    pub async fn refresh(&self) {
+        let _ = self.poll_all().await;
+    }
+
+    /// Axis positions and lamp settings now, for the record of a capture; devices that do not
+    /// answer are left out (their error went out as an event).
+    pub async fn snapshot(&self) -> Vec<RigDeviceState> {
+        self.poll_all().await
+    }
+
+    async fn poll_all(&self) -> Vec<RigDeviceState> {
+        let mut tasks = JoinSet::new();
+        for (order, device) in self.devices.iter().enumerate() {
+            let device = device.clone();
+            tasks.spawn(async move {
+                let status = match device.kind() {
+                    DeviceKind::Axis => device.axis_status().await.ok().map(DeviceStatus::Axis),
+                    DeviceKind::Lamp => device.lamp_status().await.ok().map(DeviceStatus::Lamp),
+                    DeviceKind::Camera => None,
+                };
+                (
+                    order,
+                    status.map(|status| RigDeviceState {
+                        device: device.id().to_string(),
+                        status,
+                    }),
+                )
+            });
+        }
+        let mut states: Vec<(usize, RigDeviceState)> = tasks
+            .join_all()
+            .await
+            .into_iter()
+            .filter_map(|(order, state)| state.map(|s| (order, s)))
+            .collect();
+        states.sort_by_key(|(order, _)| *order);
+        states.into_iter().map(|(_, s)| s).collect()
+    }
+
+    /// Stop every axis and switch every lamp off at once, each on its own actor, so a device
+    /// busy with something long (or hung) delays nobody else.
+    pub async fn emergency_stop(&self, reason: &str) -> EstopResponse {
+        tracing::warn!(reason, "emergency stop");
+        let _ = self.events.send(Event::EmergencyStop {
+            reason: reason.to_string(),
+        });
+        let mut tasks = JoinSet::new();
+        for device in self
+            .devices
+            .iter()
+            .filter(|d| d.kind() != DeviceKind::Camera)
+        {
+            let device = device.clone();
+            tasks.spawn(async move {
+                let result = match device.kind() {
+                    DeviceKind::Axis => match device.with_axis("stop", |axis| axis.stop()).await {
+                        Ok(()) => device.axis_status().await.map(|_| ()),
+                        Err(e) => Err(e),
+                    },
+                    _ => device.lamp_set(false, 0.0).await.map(|_| ()),
+                };
+                (device.id().to_string(), result)
+            });
+        }
+        let mut response = EstopResponse {
+            stopped: Vec::new(),
+            errors: Vec::new(),
+        };
+        for (id, result) in tasks.join_all().await {
+            match result {
+                Ok(()) => response.stopped.push(id),
+                Err(e) => response.errors.push(DeviceFailure {
+                    device: id,
+                    code: e.kind.code().to_string(),
+                    message: e.to_string(),
+                }),
+            }
+        }
+        response.stopped.sort();
+        response.errors.sort_by(|a, b| a.device.cmp(&b.device));
+        response
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use lumitexel_protocol::{DeviceState, LampStatus};
+
+    use crate::fake;
+
+    #[tokio::test]
+    async fn emergency_stop_reaches_every_axis_and_lamp_while_one_hangs() {
+        let (state, world, _dir) = fake::state(None);
+        let rig = &state.rig;
+        rig.device("lamp")
+            .unwrap()
+            .lamp_set(true, 0.8)
+            .await
+            .unwrap();
+        let turntable = rig.device("turntable").unwrap();
+        turntable
+            .with_axis("start_move", |a| a.start_move(2.0))
+            .await
+            .unwrap();
+        world.stall("arm");
+        let response = rig.emergency_stop("test").await;
+        world.release("arm");
+        assert_eq!(response.stopped, ["lamp", "turntable"]);
+        assert_eq!(response.errors.len(), 1);
+        assert_eq!(response.errors[0].device, "arm");
+        assert_eq!(response.errors[0].code, "timeout");
+        let lamp = rig.device("lamp").unwrap().lamp_status().await.unwrap();
+        assert_eq!(
+            lamp,
+            LampStatus {
+                on: false,
+                intensity: 0.0
+            }
+        );
+        let status = turntable.axis_status().await.unwrap();
+        assert!(!status.moving);
+        assert!(
+            status.position < 2.0,
+            "stopped short of the target, at {}",
+            status.position
+        );
+        assert_eq!(turntable.state(), DeviceState::Idle);
+    }
+
+    #[tokio::test]
+    async fn unknown_devices_are_named_with_the_known_ones() {
+        let (state, _world, _dir) = fake::state(None);
+        let err = state.rig.device("nope").err().unwrap().to_string();
+        assert_eq!(
+            err,
+            "no device `nope`; devices: arm, camera, lamp, turntable"
+        );
+    }
+}
