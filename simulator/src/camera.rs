@@ -9,7 +9,10 @@
 //! each axis), `seed` (the world's), `temperature_c` (25), `faults` (see `faults`).
 //! The camera starts at 1/60 s (snapped into range), ISO = the first of `iso_values`, RAW.
 
+use std::sync::Arc;
+
 use lumitexel_core::camera::Intrinsics;
+use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::render::renderer::{RenderOptions, render};
 use lumitexel_drivers::{
     Camera, Device, DeviceError, DeviceInfo, ExposureSettings, FaultInjection, Frame,
@@ -194,6 +197,16 @@ pub struct SimCamera {
     /// Settings really in effect.
     applied: ExposureSettings,
     sequence: u64,
+    /// The last radiance render and the rig state it shows: frames of a bracket reuse it.
+    last_render: Option<(RenderKey, Arc<LinearImage>)>,
+}
+
+/// What a render depends on that can change between frames (object and props are fixed).
+#[derive(Debug, Clone, PartialEq)]
+struct RenderKey {
+    camera: lumitexel_core::camera::Camera,
+    lights: Vec<lumitexel_core::render::scene::PointLight>,
+    object_to_world: nalgebra::Isometry3<f64>,
 }
 
 impl SimCamera {
@@ -235,6 +248,7 @@ impl SimCamera {
             faults,
             applied,
             sequence: 0,
+            last_render: None,
         })
     }
 
@@ -274,10 +288,36 @@ impl SimCamera {
         }
     }
 
+    /// Radiance the sensor sees now, rendered only when the rig moved since the last frame.
+    fn radiance(&mut self) -> Arc<LinearImage> {
+        let intrinsics = self.config.intrinsics();
+        let (scene, key) = {
+            let world = lock(&self.world);
+            let key = RenderKey {
+                camera: world.camera(&intrinsics),
+                lights: world.lights(),
+                object_to_world: world.object_to_world(),
+            };
+            (world.scene(), key)
+        };
+        if let Some((cached, image)) = &self.last_render {
+            if *cached == key {
+                return image.clone();
+            }
+        }
+        let options = RenderOptions {
+            shadows: true,
+            samples_per_axis: self.config.supersampling,
+        };
+        let image = Arc::new(render(&scene, &key.camera, &key.lights, &options));
+        self.last_render = Some((key, image.clone()));
+        image
+    }
+
     /// Expose `radiance` (None: lens capped), number and maybe corrupt the frame.
     fn expose(
         &mut self,
-        radiance: Option<&lumitexel_core::linear_image::LinearImage>,
+        radiance: Option<&LinearImage>,
     ) -> Result<Frame, DeviceError> {
         let mut frame = self
             .sensor
@@ -395,16 +435,7 @@ impl Camera for SimCamera {
 
     fn capture(&mut self) -> Result<Frame, DeviceError> {
         self.faults.before_command(&self.info.id)?;
-        let intrinsics = self.config.intrinsics();
-        let (scene, camera, lights) = {
-            let world = lock(&self.world);
-            (world.scene(), world.camera(&intrinsics), world.lights())
-        };
-        let options = RenderOptions {
-            shadows: true,
-            samples_per_axis: self.config.supersampling,
-        };
-        let radiance = render(&scene, &camera, &lights, &options);
+        let radiance = self.radiance();
         self.expose(Some(&radiance))
     }
 

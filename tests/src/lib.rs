@@ -1,1 +1,181 @@
-//! placeholder
+//! Harness for end-to-end tests: a real daemon on an ephemeral loopback port serving a
+//! simulated rig whose world the test can also read, plus a small blocking HTTP client.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use lumitexel_core::camera::Intrinsics;
+use lumitexel_core::linear_image::LinearImage;
+use lumitexel_daemon::{AppState, Rig, Storage, config, router};
+use lumitexel_drivers::Registry;
+use lumitexel_simulator::camera::SimCameraConfig;
+use lumitexel_simulator::{SharedWorld, SimFactory, World};
+use serde_json::Value;
+
+/// The built-in rig's configuration as a TOML table, for tests to adjust.
+pub fn default_rig() -> toml::Table {
+    lumitexel_daemon::DEFAULT_RIG_TOML.parse().expect("built-in rig parses")
+}
+
+/// The built-in rig with a smaller camera, so a test renders quickly.
+pub fn small_rig(width: u32, height: u32) -> toml::Table {
+    let mut rig = default_rig();
+    let camera = rig["devices"]["camera"].as_table().cloned().expect("camera table");
+    let mut camera = camera;
+    camera.insert("width".into(), i64::from(width).into());
+    camera.insert("height".into(), i64::from(height).into());
+    rig["devices"].as_table_mut().expect("devices").insert("camera".into(), camera.into());
+    rig
+}
+
+/// A daemon serving a simulated rig on 127.0.0.1, with the simulated world at hand.
+pub struct TestDaemon {
+    pub base: String,
+    pub world: SharedWorld,
+    pub config: toml::Table,
+    pub data: tempfile::TempDir,
+    agent: ureq::Agent,
+    runtime: Option<tokio::runtime::Runtime>,
+}
+
+/// Status code and JSON body of a response.
+#[derive(Debug, Clone)]
+pub struct Reply {
+    pub status: u16,
+    pub body: Value,
+}
+
+impl Reply {
+    /// The `error.code` of an error body.
+    pub fn error_code(&self) -> &str {
+        self.body["error"]["code"].as_str().unwrap_or("")
+    }
+
+    pub fn error_message(&self) -> &str {
+        self.body["error"]["message"].as_str().unwrap_or("")
+    }
+}
+
+impl TestDaemon {
+    /// Start the daemon on an ephemeral port with `rig` as its configuration.
+    pub fn start(rig: toml::Table) -> Self {
+        Self::start_with_token(rig, None)
+    }
+
+    pub fn start_with_token(rig: toml::Table, token: Option<&str>) -> Self {
+        let text = toml::to_string(&rig).expect("rig serialises");
+        let parsed = config::parse(&text, "test rig").expect("test rig is valid");
+        let world = World::from_config(&parsed.simulation).expect("world").shared();
+        let mut registry = Registry::with_builtin_drivers();
+        registry.add(Box::new(SimFactory::new(world.clone())));
+        let data = tempfile::tempdir().expect("temp dir");
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let storage = Arc::new(Storage::open(data.path()).expect("storage"));
+        let (events, _) = tokio::sync::broadcast::channel(1024);
+        let address = runtime.block_on(async {
+            let rig = Arc::new(Rig::open(&parsed, &registry, events).expect("rig opens"));
+            let state = AppState::new(rig, storage, token.map(str::to_string));
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+            let address = listener.local_addr().expect("address");
+            tokio::spawn(async move { axum::serve(listener, router(state)).await });
+            address
+        });
+        let agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+        Self {
+            base: format!("http://{address}"),
+            world,
+            config: rig,
+            data,
+            agent,
+            runtime: Some(runtime),
+        }
+    }
+
+    pub fn get(&self, path: &str) -> Reply {
+        let response = self.agent.get(format!("{}{path}", self.base)).call().expect("GET answered");
+        reply(response)
+    }
+
+    pub fn post(&self, path: &str, body: &str) -> Reply {
+        let response = self
+            .agent
+            .post(format!("{}{path}", self.base))
+            .header("content-type", "application/json")
+            .send(body)
+            .expect("POST answered");
+        reply(response)
+    }
+
+    /// GET with extra headers, returning status, headers and raw bytes.
+    pub fn get_raw(&self, path: &str, headers: &[(&str, &str)]) -> (u16, Vec<(String, String)>, Vec<u8>) {
+        let mut request = self.agent.get(format!("{}{path}", self.base));
+        for (name, value) in headers {
+            request = request.header(*name, *value);
+        }
+        let mut response = request.call().expect("GET answered");
+        let status = response.status().as_u16();
+        let head = response
+            .headers()
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_str().unwrap_or("").to_string()))
+            .collect();
+        let bytes = response.body_mut().read_to_vec().expect("body");
+        (status, head, bytes)
+    }
+
+    /// Intrinsics of the simulated camera as configured.
+    pub fn intrinsics(&self) -> Intrinsics {
+        let mut options = self.config["devices"]["camera"].as_table().cloned().expect("camera");
+        for key in ["kind", "driver", "timeout_s"] {
+            options.remove(key);
+        }
+        SimCameraConfig::from_options(&options).expect("camera options").intrinsics()
+    }
+
+    /// Folder of a capture record on disk.
+    pub fn capture_dir(&self, record: &Value) -> PathBuf {
+        self.data.path().join("captures").join(record["id"].as_str().expect("capture id"))
+    }
+
+    /// Read an EXR file of a capture.
+    pub fn read_exr(&self, record: &Value, name: &str) -> LinearImage {
+        LinearImage::read_exr(&self.capture_dir(record).join(name)).expect("EXR reads")
+    }
+
+    pub fn data_dir(&self) -> &Path {
+        self.data.path()
+    }
+}
+
+impl Drop for TestDaemon {
+    fn drop(&mut self) {
+        if let Some(runtime) = self.runtime.take() {
+            runtime.shutdown_background();
+        }
+    }
+}
+
+fn reply(mut response: ureq::http::Response<ureq::Body>) -> Reply {
+    let status = response.status().as_u16();
+    let text = response.body_mut().read_to_string().unwrap_or_default();
+    let body = if text.is_empty() { Value::Null } else { serde_json::from_str(&text).unwrap_or(Value::String(text)) };
+    Reply { status, body }
+}
+
+/// Median of a list of values (NaN-free).
+pub fn median(mut values: Vec<f64>) -> f64 {
+    assert!(!values.is_empty(), "median of nothing");
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
+impl TestDaemon {
+    /// DELETE, returning the status code.
+    pub fn agent_delete(&self, path: &str) -> u16 {
+        self.agent.delete(format!("{}{path}", self.base)).call().expect("DELETE answered").status().as_u16()
+    }
+}
