@@ -44,3 +44,30 @@ pub struct Scene {
     pub props: Vec<Prop>,
     pub background: Background,
 }
+
+impl SceneObject {
+    /// Place `mesh` with its reflectance, building its ray caster.
+    pub fn new(
+        mesh: Arc<Mesh>,
+        brdf: Arc<dyn SpatialBrdf>,
+        object_to_world: Isometry3<f64>,
+    ) -> Self {
+        let caster = Arc::new(RayCaster::new(&mesh));
+        SceneObject {
+            mesh,
+            caster,
+            brdf,
+            object_to_world,
+        }
+    }
+}
+
+impl Background {
+    /// Radiance of a ray that meets nothing.
+    pub fn radiance(&self) -> [f64; 3] {
+        match *self {
+            Background::BlackFelt => [0.0; 3],
+            Background::LitBackdrop { radiance } => radiance,
+        }
+    }
+}
