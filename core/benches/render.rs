@@ -1,7 +1,7 @@
 //! Ray-casting throughput (primary closest-hit plus shadow rays) and a full shadowed frame.
 //!
 //! The object is a procedural displaced icosphere of 81 920 triangles, the size of the built-in
-//! figurine; swap `bench_mesh()` for `objects::builtin("figurine")` once that lands.
+//! figurine; `object_mesh` is the one line to change to bench the figurine itself.
 
 use std::hint::black_box;
 use std::sync::Arc;
@@ -18,6 +18,13 @@ use lumitexel_core::render::scene::{Background, PointLight, Scene, SceneObject};
 
 const WIDTH: u32 = 1024;
 const HEIGHT: u32 = 768;
+/// Focal length in pixel widths: the object fills about half the frame, as in acquisition.
+const FOCAL_PER_WIDTH: f64 = 2.2;
+
+/// The mesh both benches trace.
+fn object_mesh() -> Mesh {
+    bench_mesh(6)
+}
 
 /// An icosphere subdivided `levels` times (20·4^levels triangles), radius 0.1 m with a ±8 %
 /// bumpy displacement, resting on z = 0.
@@ -98,7 +105,7 @@ fn camera_rays() -> Vec<Ray> {
     let forward = (target - eye).normalize();
     let right = forward.cross(&Vector3::z()).normalize();
     let down = forward.cross(&right);
-    let focal = 1.6 * f64::from(WIDTH);
+    let focal = FOCAL_PER_WIDTH * f64::from(WIDTH);
     (0..HEIGHT)
         .flat_map(|y| (0..WIDTH).map(move |x| (x, y)))
         .map(|(x, y)| {
@@ -129,7 +136,7 @@ fn cast_frame(mesh: &Mesh, caster: &RayCaster, rays: &[Ray], light: &Point3<f64>
 }
 
 fn rays_per_second(c: &mut Criterion) {
-    let mesh = bench_mesh(6);
+    let mesh = object_mesh();
     let caster = RayCaster::new(&mesh);
     let rays = camera_rays();
     let light = Point3::new(-0.3, -0.5, 0.8);
@@ -139,7 +146,7 @@ fn rays_per_second(c: &mut Criterion) {
         .count();
     let mut group = c.benchmark_group("raycast");
     group.throughput(Throughput::Elements((rays.len() + hits) as u64));
-    group.bench_function("primary+shadow figurine-sized 82k tris 1024x768", |b| {
+    group.bench_function("primary+shadow 1024x768", |b| {
         b.iter(|| black_box(cast_frame(&mesh, &caster, &rays, &light)))
     });
     group.finish();
@@ -161,7 +168,7 @@ impl SpatialBrdf for Plastic {
 }
 
 fn full_frame(c: &mut Criterion) {
-    let mesh = Arc::new(bench_mesh(6));
+    let mesh = Arc::new(object_mesh());
     let channel = |rho_d| LafortuneChannel {
         rho_d,
         lobes: vec![Lobe {
@@ -183,7 +190,7 @@ fn full_frame(c: &mut Criterion) {
         props: vec![],
         background: Background::BlackFelt,
     };
-    let intrinsics = Intrinsics::from_fov(WIDTH, HEIGHT, 0.6);
+    let intrinsics = Intrinsics::from_fov(WIDTH, HEIGHT, 2.0 * (0.5 / FOCAL_PER_WIDTH).atan());
     let camera = Camera::look_at(
         intrinsics,
         &Point3::new(0.45, -0.3, 0.35),
@@ -206,7 +213,7 @@ fn full_frame(c: &mut Criterion) {
     );
     let mut group = c.benchmark_group("render");
     group.sample_size(10);
-    group.bench_function("shadowed frame 1024x768 82k tris", |b| {
+    group.bench_function("shadowed frame 1024x768", |b| {
         b.iter(|| black_box(render(&scene, &camera, &lights, &options)))
     });
     group.finish();
