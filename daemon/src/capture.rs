@@ -391,8 +391,10 @@ async fn take_all(
 
 /// Why one attempt at a frame did not give a usable frame.
 enum Attempt {
-    /// Worth one retake: a setting that did not take, a busy or slow camera, a damaged frame.
+    /// Worth one retake: a setting that did not take, a damaged frame.
     Retake(String),
+    /// Worth one retake too, but the device's own error is what the user sees if it persists.
+    RetakeDevice(DeviceError),
     Fail(CaptureError),
 }
 
@@ -410,10 +412,14 @@ async fn take(
         Err(Attempt::Retake(reason)) => {
             tracing::warn!(camera = %camera, "retaking a frame: {reason}");
         }
+        Err(Attempt::RetakeDevice(error)) => {
+            tracing::warn!(camera = %camera, "retaking a frame: {error}");
+        }
     }
     match take_once(plan, exposure_s, role, after).await {
         Ok(frame) => Ok(frame),
         Err(Attempt::Fail(e)) => Err(e),
+        Err(Attempt::RetakeDevice(error)) => Err(CaptureError::Device(error)),
         Err(Attempt::Retake(message)) => Err(CaptureError::Verify { camera, message }),
     }
 }
@@ -456,7 +462,7 @@ async fn take_once(
 fn device_attempt(error: DeviceError) -> Attempt {
     match error.kind {
         DeviceErrorKind::Busy | DeviceErrorKind::Timeout | DeviceErrorKind::Corrupted => {
-            Attempt::Retake(error.to_string())
+            Attempt::RetakeDevice(error)
         }
         _ => Attempt::Fail(CaptureError::Device(error)),
     }

@@ -21,11 +21,18 @@ pub trait Axis: Device {
 }
 
 /// Reject targets outside the axis's travel, naming the device and the limits.
-pub fn check_target(device: &str, limits: &AxisCapabilities, target: f64) -> Result<(), DeviceError> {
+pub fn check_target(
+    device: &str,
+    limits: &AxisCapabilities,
+    target: f64,
+) -> Result<(), DeviceError> {
     if !target.is_finite() || target < limits.min || target > limits.max {
         return Err(DeviceError::out_of_range(
             device,
-            format!("target {target} outside travel [{}, {}]", limits.min, limits.max),
+            format!(
+                "target {target} outside travel [{}, {}]",
+                limits.min, limits.max
+            ),
         ));
     }
     Ok(())

@@ -59,8 +59,17 @@ impl fmt::Display for DeviceError {
 }
 
 impl DeviceError {
-    pub fn new(kind: DeviceErrorKind, device: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { kind, device: device.into(), message: message.into(), source: None }
+    pub fn new(
+        kind: DeviceErrorKind,
+        device: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self {
+            kind,
+            device: device.into(),
+            message: message.into(),
+            source: None,
+        }
     }
 
     /// Attach the driver's own error as the cause.

@@ -21,12 +21,18 @@ pub struct OperatorRequest {
 #[derive(Debug, Clone, PartialEq)]
 pub enum OperatorAnswer {
     /// Done; the position the person reports, when they measured one.
-    Done { reported: Option<f64> },
+    Done {
+        reported: Option<f64>,
+    },
     Cancelled,
 }
 
 /// Someone who can be asked to place things and confirm.
 pub trait Operator: Send {
     /// Ask and wait up to `timeout` for the answer.
-    fn ask(&mut self, request: &OperatorRequest, timeout: Duration) -> Result<OperatorAnswer, DeviceError>;
+    fn ask(
+        &mut self,
+        request: &OperatorRequest,
+        timeout: Duration,
+    ) -> Result<OperatorAnswer, DeviceError>;
 }

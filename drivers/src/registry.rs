@@ -83,7 +83,12 @@ impl Registry {
             return Err(DeviceError::new(
                 DeviceErrorKind::Protocol,
                 &spec.id,
-                format!("driver `{}` opened a {:?}, configured as {:?}", spec.driver, device.kind(), spec.kind),
+                format!(
+                    "driver `{}` opened a {:?}, configured as {:?}",
+                    spec.driver,
+                    device.kind(),
+                    spec.kind
+                ),
             ));
         }
         Ok(device)

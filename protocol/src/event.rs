@@ -25,7 +25,11 @@ pub enum Event {
         message: String,
     },
     /// A capture began.
-    CaptureStarted { capture: String, camera: String, frames: u32 },
+    CaptureStarted {
+        capture: String,
+        camera: String,
+        frames: u32,
+    },
     /// One frame of a capture is on disk.
     FrameStored {
         capture: String,

@@ -300,10 +300,10 @@ impl SimCamera {
             };
             (world.scene(), key)
         };
-        if let Some((cached, image)) = &self.last_render {
-            if *cached == key {
-                return image.clone();
-            }
+        if let Some((cached, image)) = &self.last_render
+            && *cached == key
+        {
+            return image.clone();
         }
         let options = RenderOptions {
             shadows: true,
@@ -315,10 +315,7 @@ impl SimCamera {
     }
 
     /// Expose `radiance` (None: lens capped), number and maybe corrupt the frame.
-    fn expose(
-        &mut self,
-        radiance: Option<&LinearImage>,
-    ) -> Result<Frame, DeviceError> {
+    fn expose(&mut self, radiance: Option<&LinearImage>) -> Result<Frame, DeviceError> {
         let mut frame = self
             .sensor
             .expose(radiance, &self.applied, self.sequence)

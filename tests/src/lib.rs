@@ -14,17 +14,25 @@ use serde_json::Value;
 
 /// The built-in rig's configuration as a TOML table, for tests to adjust.
 pub fn default_rig() -> toml::Table {
-    lumitexel_daemon::DEFAULT_RIG_TOML.parse().expect("built-in rig parses")
+    lumitexel_daemon::DEFAULT_RIG_TOML
+        .parse()
+        .expect("built-in rig parses")
 }
 
 /// The built-in rig with a smaller camera, so a test renders quickly.
 pub fn small_rig(width: u32, height: u32) -> toml::Table {
     let mut rig = default_rig();
-    let camera = rig["devices"]["camera"].as_table().cloned().expect("camera table");
+    let camera = rig["devices"]["camera"]
+        .as_table()
+        .cloned()
+        .expect("camera table");
     let mut camera = camera;
     camera.insert("width".into(), i64::from(width).into());
     camera.insert("height".into(), i64::from(height).into());
-    rig["devices"].as_table_mut().expect("devices").insert("camera".into(), camera.into());
+    rig["devices"]
+        .as_table_mut()
+        .expect("devices")
+        .insert("camera".into(), camera.into());
     rig
 }
 
@@ -65,7 +73,9 @@ impl TestDaemon {
     pub fn start_with_token(rig: toml::Table, token: Option<&str>) -> Self {
         let text = toml::to_string(&rig).expect("rig serialises");
         let parsed = config::parse(&text, "test rig").expect("test rig is valid");
-        let world = World::from_config(&parsed.simulation).expect("world").shared();
+        let world = World::from_config(&parsed.simulation)
+            .expect("world")
+            .shared();
         let mut registry = Registry::with_builtin_drivers();
         registry.add(Box::new(SimFactory::new(world.clone())));
         let data = tempfile::tempdir().expect("temp dir");
@@ -79,12 +89,17 @@ impl TestDaemon {
         let address = runtime.block_on(async {
             let rig = Arc::new(Rig::open(&parsed, &registry, events).expect("rig opens"));
             let state = AppState::new(rig, storage, token.map(str::to_string));
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+                .await
+                .expect("bind");
             let address = listener.local_addr().expect("address");
             tokio::spawn(async move { axum::serve(listener, router(state)).await });
             address
         });
-        let agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+        let agent = ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .build()
+            .into();
         Self {
             base: format!("http://{address}"),
             world,
@@ -96,7 +111,11 @@ impl TestDaemon {
     }
 
     pub fn get(&self, path: &str) -> Reply {
-        let response = self.agent.get(format!("{}{path}", self.base)).call().expect("GET answered");
+        let response = self
+            .agent
+            .get(format!("{}{path}", self.base))
+            .call()
+            .expect("GET answered");
         reply(response)
     }
 
@@ -111,7 +130,11 @@ impl TestDaemon {
     }
 
     /// GET with extra headers, returning status, headers and raw bytes.
-    pub fn get_raw(&self, path: &str, headers: &[(&str, &str)]) -> (u16, Vec<(String, String)>, Vec<u8>) {
+    pub fn get_raw(
+        &self,
+        path: &str,
+        headers: &[(&str, &str)],
+    ) -> (u16, Vec<(String, String)>, Vec<u8>) {
         let mut request = self.agent.get(format!("{}{path}", self.base));
         for (name, value) in headers {
             request = request.header(*name, *value);
@@ -129,16 +152,24 @@ impl TestDaemon {
 
     /// Intrinsics of the simulated camera as configured.
     pub fn intrinsics(&self) -> Intrinsics {
-        let mut options = self.config["devices"]["camera"].as_table().cloned().expect("camera");
+        let mut options = self.config["devices"]["camera"]
+            .as_table()
+            .cloned()
+            .expect("camera");
         for key in ["kind", "driver", "timeout_s"] {
             options.remove(key);
         }
-        SimCameraConfig::from_options(&options).expect("camera options").intrinsics()
+        SimCameraConfig::from_options(&options)
+            .expect("camera options")
+            .intrinsics()
     }
 
     /// Folder of a capture record on disk.
     pub fn capture_dir(&self, record: &Value) -> PathBuf {
-        self.data.path().join("captures").join(record["id"].as_str().expect("capture id"))
+        self.data
+            .path()
+            .join("captures")
+            .join(record["id"].as_str().expect("capture id"))
     }
 
     /// Read an EXR file of a capture.
@@ -162,7 +193,11 @@ impl Drop for TestDaemon {
 fn reply(mut response: ureq::http::Response<ureq::Body>) -> Reply {
     let status = response.status().as_u16();
     let text = response.body_mut().read_to_string().unwrap_or_default();
-    let body = if text.is_empty() { Value::Null } else { serde_json::from_str(&text).unwrap_or(Value::String(text)) };
+    let body = if text.is_empty() {
+        Value::Null
+    } else {
+        serde_json::from_str(&text).unwrap_or(Value::String(text))
+    };
     Reply { status, body }
 }
 
@@ -176,6 +211,11 @@ pub fn median(mut values: Vec<f64>) -> f64 {
 impl TestDaemon {
     /// DELETE, returning the status code.
     pub fn agent_delete(&self, path: &str) -> u16 {
-        self.agent.delete(format!("{}{path}", self.base)).call().expect("DELETE answered").status().as_u16()
+        self.agent
+            .delete(format!("{}{path}", self.base))
+            .call()
+            .expect("DELETE answered")
+            .status()
+            .as_u16()
     }
 }

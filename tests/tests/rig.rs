@@ -18,7 +18,10 @@ fn daemon() -> TestDaemon {
 }
 
 fn lamp_on(daemon: &TestDaemon) {
-    let reply = daemon.post("/api/v1/devices/lamp/lamp", r#"{"on": true, "intensity": 1.0}"#);
+    let reply = daemon.post(
+        "/api/v1/devices/lamp/lamp",
+        r#"{"on": true, "intensity": 1.0}"#,
+    );
     assert_eq!(reply.status, 200, "{:?}", reply.body);
 }
 
@@ -59,7 +62,12 @@ fn health_and_devices_answer() {
         .as_array()
         .expect("device array")
         .iter()
-        .map(|d| (d["id"].as_str().unwrap().to_string(), d["kind"].as_str().unwrap().to_string()))
+        .map(|d| {
+            (
+                d["id"].as_str().unwrap().to_string(),
+                d["kind"].as_str().unwrap().to_string(),
+            )
+        })
         .collect();
     for (id, kind) in [
         ("camera", "camera"),
@@ -69,9 +77,18 @@ fn health_and_devices_answer() {
         ("lamp_elevation", "axis"),
         ("lamp", "lamp"),
     ] {
-        assert!(kinds.contains(&(id.to_string(), kind.to_string())), "{id} missing from {kinds:?}");
+        assert!(
+            kinds.contains(&(id.to_string(), kind.to_string())),
+            "{id} missing from {kinds:?}"
+        );
     }
-    let camera = devices.body.as_array().unwrap().iter().find(|d| d["id"] == "camera").unwrap();
+    let camera = devices
+        .body
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["id"] == "camera")
+        .unwrap();
     assert_eq!(camera["capabilities"]["width"], WIDTH);
     assert_eq!(camera["driver"], "sim");
 }
@@ -81,7 +98,10 @@ fn moving_the_turntable_changes_the_image_as_predicted() {
     let daemon = daemon();
     lamp_on(&daemon);
     let before = capture(&daemon, json!({"camera": "camera", "exposures_s": [0.01]}));
-    let moved = daemon.post("/api/v1/devices/turntable/move", r#"{"position": 1.5707963267948966}"#);
+    let moved = daemon.post(
+        "/api/v1/devices/turntable/move",
+        r#"{"position": 1.5707963267948966}"#,
+    );
     assert_eq!(moved.status, 200, "{:?}", moved.body);
     assert!((moved.body["position"].as_f64().unwrap() - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
     let after = capture(&daemon, json!({"camera": "camera", "exposures_s": [0.01]}));
@@ -91,26 +111,52 @@ fn moving_the_turntable_changes_the_image_as_predicted() {
     // The prediction comes from a fresh world of the same configuration with the turntable
     // placed where it was commanded: the daemon's rig must agree with it.
     let intrinsics = daemon.intrinsics();
-    let config = lumitexel_daemon::config::parse(&toml::to_string(&daemon.config).unwrap(), "test").unwrap();
+    let config =
+        lumitexel_daemon::config::parse(&toml::to_string(&daemon.config).unwrap(), "test").unwrap();
     let mut predicted_world = World::from_config(&config.simulation).unwrap();
     predicted_world.set_lamp(true, 1.0);
     predicted_world.set_lamp_intensity(lock(&daemon.world).lamp().intensity_w_sr);
-    let options = RenderOptions { shadows: true, samples_per_axis: 1 };
-    let predict = |world: &World| render(&world.scene(), &world.camera(&intrinsics), &world.lights(), &options);
+    let options = RenderOptions {
+        shadows: true,
+        samples_per_axis: 1,
+    };
+    let predict = |world: &World| {
+        render(
+            &world.scene(),
+            &world.camera(&intrinsics),
+            &world.lights(),
+            &options,
+        )
+    };
     let predicted_before = predict(&predicted_world);
     predicted_world.place(Joint::Turntable, std::f64::consts::FRAC_PI_2);
     let predicted_after = predict(&predicted_world);
 
     let floor = 1e-3;
-    assert!(object_pixels(&predicted_after, floor) > 1000, "the object should fill part of the frame");
+    assert!(
+        object_pixels(&predicted_after, floor) > 1000,
+        "the object should fill part of the frame"
+    );
     let err_before = median_relative_difference(&truth_before, &predicted_before, floor);
     let err_after = median_relative_difference(&truth_after, &predicted_after, floor);
     let err_unmoved = median_relative_difference(&truth_after, &predicted_before, floor);
-    assert!(err_before < 0.01, "before the move: median relative error {err_before}");
-    assert!(err_after < 0.01, "after the move: median relative error {err_after}");
-    assert!(err_unmoved > 0.1, "the image must change with the turntable (difference {err_unmoved})");
+    assert!(
+        err_before < 0.01,
+        "before the move: median relative error {err_before}"
+    );
+    assert!(
+        err_after < 0.01,
+        "after the move: median relative error {err_after}"
+    );
+    assert!(
+        err_unmoved > 0.1,
+        "the image must change with the turntable (difference {err_unmoved})"
+    );
     let turned = lock(&daemon.world).true_position(Joint::Turntable);
-    assert!((turned - std::f64::consts::FRAC_PI_2).abs() < 0.01, "world turntable at {turned}");
+    assert!(
+        (turned - std::f64::consts::FRAC_PI_2).abs() < 0.01,
+        "world turntable at {turned}"
+    );
 }
 
 #[test]
@@ -118,16 +164,30 @@ fn a_bracket_is_monotone_in_brightness_until_saturation() {
     let daemon = daemon();
     lamp_on(&daemon);
     let exposures = [0.0005, 0.002, 0.008, 0.032, 0.128];
-    let record = capture(&daemon, json!({"camera": "camera", "exposures_s": exposures}));
-    let frames: Vec<LinearImage> =
-        (0..exposures.len()).map(|i| daemon.read_exr(&record, &format!("frame_{i:03}.exr"))).collect();
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "exposures_s": exposures}),
+    );
+    let frames: Vec<LinearImage> = (0..exposures.len())
+        .map(|i| daemon.read_exr(&record, &format!("frame_{i:03}.exr")))
+        .collect();
     let truth = daemon.read_exr(&record, "truth_000.exr");
-    let lit: Vec<usize> = (0..truth.pixels.len()).filter(|&i| truth.pixels[i][1] > 0.05).collect();
+    let lit: Vec<usize> = (0..truth.pixels.len())
+        .filter(|&i| truth.pixels[i][1] > 0.05)
+        .collect();
     assert!(lit.len() > 500, "too few lit pixels: {}", lit.len());
-    let mean = |image: &LinearImage| lit.iter().map(|&i| f64::from(image.pixels[i][1])).sum::<f64>() / lit.len() as f64;
+    let mean = |image: &LinearImage| {
+        lit.iter()
+            .map(|&i| f64::from(image.pixels[i][1]))
+            .sum::<f64>()
+            / lit.len() as f64
+    };
     let means: Vec<f64> = frames.iter().map(mean).collect();
     for pair in means.windows(2) {
-        assert!(pair[1] > pair[0], "mean brightness must grow with exposure: {means:?}");
+        assert!(
+            pair[1] > pair[0],
+            "mean brightness must grow with exposure: {means:?}"
+        );
     }
     // Per pixel: brighter with exposure (within noise) until it saturates, then stays saturated.
     let mut saturated_somewhere = false;
@@ -136,28 +196,48 @@ fn a_bracket_is_monotone_in_brightness_until_saturation() {
             let (a, b) = (frames[k - 1].pixels[i][1], frames[k].pixels[i][1]);
             if a >= 0.999 {
                 saturated_somewhere = true;
-                assert!(b >= 0.999, "pixel {i} saturated at exposure {} but not at {}", exposures[k - 1], exposures[k]);
-            } else {
+                assert!(
+                    b >= 0.999,
+                    "pixel {i} saturated at exposure {} but not at {}",
+                    exposures[k - 1],
+                    exposures[k]
+                );
+            } else if b < 0.999 {
                 let noise = 0.01 + 0.05 * a;
-                assert!(b + noise >= a * 1.5, "pixel {i}: {a} at {} s then {b} at {} s", exposures[k - 1], exposures[k]);
+                assert!(
+                    b + noise >= a * 1.5,
+                    "pixel {i}: {a} at {} s then {b} at {} s",
+                    exposures[k - 1],
+                    exposures[k]
+                );
             }
         }
     }
-    assert!(saturated_somewhere, "the longest exposure should saturate the brightest pixels");
+    assert!(
+        saturated_somewhere,
+        "the longest exposure should saturate the brightest pixels"
+    );
 }
 
 #[test]
 fn dark_frames_show_the_hot_pixels_growing_with_exposure() {
     let daemon = daemon();
-    let record = capture(&daemon, json!({"camera": "camera", "exposures_s": [1.0, 4.0], "darks": 1}));
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "exposures_s": [1.0, 4.0], "darks": 1}),
+    );
     let frames = record["frames"].as_array().unwrap();
     let darks: Vec<&Value> = frames.iter().filter(|f| f["role"] == "dark").collect();
     assert_eq!(darks.len(), 2, "one dark per exposure");
     let dark_image = |exposure: f64| -> (LinearImage, f64) {
-        let frame = darks.iter().find(|f| (f["settings"]["exposure_s"].as_f64().unwrap() - exposure).abs() < 1e-9).unwrap();
+        let frame = darks
+            .iter()
+            .find(|f| (f["settings"]["exposure_s"].as_f64().unwrap() - exposure).abs() < 1e-9)
+            .unwrap();
         assert_eq!(frame["settings"]["lens_capped"], true);
         let name = frame["exr"]["name"].as_str().unwrap();
-        let white = frame["settings"]["white_level"].as_f64().unwrap() - frame["settings"]["black_level"].as_f64().unwrap();
+        let white = frame["settings"]["white_level"].as_f64().unwrap()
+            - frame["settings"]["black_level"].as_f64().unwrap();
         (daemon.read_exr(&record, name), white)
     };
     let (short, white) = dark_image(1.0);
@@ -171,21 +251,48 @@ fn dark_frames_show_the_hot_pixels_growing_with_exposure() {
     })
     .unwrap();
     let hot = sensor.hot_pixels();
-    assert!(hot.len() as f64 >= 0.0005 * f64::from(WIDTH * HEIGHT), "at least 0.05 % hot pixels");
+    assert!(
+        hot.len() as f64 >= 0.0005 * f64::from(WIDTH * HEIGHT),
+        "at least 0.05 % hot pixels"
+    );
     let mut grew = 0;
     for pixel in hot {
-        let c = (0..3).max_by(|&a, &b| pixel.rate_e_s[a].total_cmp(&pixel.rate_e_s[b])).unwrap();
-        let (a, b) = (f64::from(short.get(pixel.x, pixel.y)[c]) * white, f64::from(long.get(pixel.x, pixel.y)[c]) * white);
-        assert!(a > 20.0, "hot pixel ({}, {}) shows only {a} DN in 1 s", pixel.x, pixel.y);
+        let c = (0..3)
+            .max_by(|&a, &b| pixel.rate_e_s[a].total_cmp(&pixel.rate_e_s[b]))
+            .unwrap();
+        let (a, b) = (
+            f64::from(short.get(pixel.x, pixel.y)[c]) * white,
+            f64::from(long.get(pixel.x, pixel.y)[c]) * white,
+        );
+        assert!(
+            a > 20.0,
+            "hot pixel ({}, {}) shows only {a} DN in 1 s",
+            pixel.x,
+            pixel.y
+        );
         if b < white * 0.99 {
             let ratio = b / a;
-            assert!((3.0..5.0).contains(&ratio), "hot pixel ({}, {}) grew {ratio}× from 1 s to 4 s", pixel.x, pixel.y);
+            assert!(
+                (3.0..5.0).contains(&ratio),
+                "hot pixel ({}, {}) grew {ratio}× from 1 s to 4 s",
+                pixel.x,
+                pixel.y
+            );
             grew += 1;
         }
     }
-    assert!(grew > hot.len() / 2, "most hot pixels should be below saturation at 4 s");
+    assert!(
+        grew > hot.len() / 2,
+        "most hot pixels should be below saturation at 4 s"
+    );
     // Away from hot pixels the dark frame is close to black.
-    let cold = median(short.pixels.iter().map(|p| f64::from(p[1]) * white).collect());
+    let cold = median(
+        short
+            .pixels
+            .iter()
+            .map(|p| f64::from(p[1]) * white)
+            .collect(),
+    );
     assert!(cold < 5.0, "median dark level {cold} DN above black");
 }
 
@@ -208,12 +315,19 @@ fn a_noiseless_render_matches_an_independent_brdf_evaluation() {
     let to_object = object.object_to_world.inverse();
     let mut checked = 0;
     let mut shadowed = 0;
-    for y in (0..HEIGHT).step_by(7) {
-        for x in (0..WIDTH).step_by(5) {
+    for y in (0..HEIGHT).step_by(2) {
+        for x in (0..WIDTH).step_by(2) {
             let ray = camera.ray(&Point2::new(f64::from(x), f64::from(y)));
-            let local = Ray { origin: to_object * ray.origin, direction: to_object * ray.direction };
+            let local = Ray {
+                origin: to_object * ray.origin,
+                direction: to_object * ray.direction,
+            };
             let Some(hit) = object.caster.closest_hit(&local, 1e3) else {
-                assert_eq!(truth.get(x, y), [0.0; 3], "background pixel ({x}, {y}) must be black");
+                assert_eq!(
+                    truth.get(x, y),
+                    [0.0; 3],
+                    "background pixel ({x}, {y}) must be black"
+                );
                 continue;
             };
             let point = object.mesh.surface_point(hit.triangle, hit.barycentric);
@@ -223,15 +337,25 @@ fn a_noiseless_render_matches_an_independent_brdf_evaluation() {
             let distance = to_light_full.norm();
             let to_light = to_light_full / distance;
             let to_viewer = -ray.direction.normalize();
-            let shadow = Ray { origin: point.position + point.geometric_normal * 1e-5 * point.geometric_normal.dot(&(to_object * to_light)).signum(), direction: to_object * to_light };
-            let expected = if object.caster.occluded(&shadow, distance) || normal.dot(&to_light) <= 0.0 {
-                shadowed += 1;
-                [0.0; 3]
-            } else {
-                let f = object.brdf.brdf_at(&point).eval_world(&to_light, &to_viewer, &normal);
-                let cos = normal.dot(&to_light);
-                [0, 1, 2].map(|c| f[c] * light.intensity[c] * cos / (distance * distance))
+            let shadow = Ray {
+                origin: point.position
+                    + point.geometric_normal
+                        * 1e-5
+                        * point.geometric_normal.dot(&(to_object * to_light)).signum(),
+                direction: to_object * to_light,
             };
+            let expected =
+                if object.caster.occluded(&shadow, distance) || normal.dot(&to_light) <= 0.0 {
+                    shadowed += 1;
+                    [0.0; 3]
+                } else {
+                    let f = object
+                        .brdf
+                        .brdf_at(&point)
+                        .eval_world(&to_light, &to_viewer, &normal);
+                    let cos = normal.dot(&to_light);
+                    [0, 1, 2].map(|c| f[c] * light.intensity[c] * cos / (distance * distance))
+                };
             let got = truth.get(x, y);
             for c in 0..3 {
                 let tolerance = 1e-4 * expected[c].abs().max(1e-2);
@@ -246,34 +370,78 @@ fn a_noiseless_render_matches_an_independent_brdf_evaluation() {
         }
     }
     assert!(checked > 150, "only {checked} object pixels checked");
-    assert!(shadowed > 0 && shadowed < checked, "{shadowed} of {checked} pixels in shadow");
+    assert!(
+        shadowed > 0 && shadowed < checked,
+        "{shadowed} of {checked} pixels in shadow"
+    );
 }
 
 #[test]
 fn an_injected_camera_fault_is_a_typed_error_and_the_daemon_keeps_serving() {
     let daemon = daemon();
-    let injected = daemon.post("/api/v1/devices/camera/faults", r#"{"fault": "disconnect"}"#);
-    assert!(injected.status == 204 || injected.status == 200, "{:?}", injected);
-    let failed = daemon.post("/api/v1/captures", r#"{"camera": "camera", "exposures_s": [0.01]}"#);
+    let injected = daemon.post(
+        "/api/v1/devices/camera/faults",
+        r#"{"fault": "disconnect"}"#,
+    );
+    assert!(
+        injected.status == 204 || injected.status == 200,
+        "{:?}",
+        injected
+    );
+    let failed = daemon.post(
+        "/api/v1/captures",
+        r#"{"camera": "camera", "exposures_s": [0.01]}"#,
+    );
     assert_eq!(failed.status, 503, "{:?}", failed.body);
     assert_eq!(failed.error_code(), "disconnected");
-    assert!(failed.error_message().contains("camera"), "{}", failed.error_message());
+    assert!(
+        failed.error_message().contains("camera"),
+        "{}",
+        failed.error_message()
+    );
     assert_eq!(daemon.get("/api/v1/health").status, 200);
     let moved = daemon.post("/api/v1/devices/turntable/move", r#"{"position": 0.2}"#);
-    assert_eq!(moved.status, 200, "other devices keep working: {:?}", moved.body);
+    assert_eq!(
+        moved.status, 200,
+        "other devices keep working: {:?}",
+        moved.body
+    );
     let camera = daemon.get("/api/v1/devices/camera");
-    assert!(matches!(camera.body["state"].as_str(), Some("faulted" | "disconnected")), "{:?}", camera.body);
+    assert!(
+        matches!(
+            camera.body["state"].as_str(),
+            Some("faulted" | "disconnected")
+        ),
+        "{:?}",
+        camera.body
+    );
 
-    let injected = daemon.post("/api/v1/devices/camera/faults", r#"{"fault": "timeout", "count": 1}"#);
+    let injected = daemon.post(
+        "/api/v1/devices/camera/faults",
+        r#"{"fault": "timeout", "count": 1}"#,
+    );
     assert!(injected.status < 300, "{:?}", injected);
     let cleared = daemon.agent_delete("/api/v1/devices/camera/faults");
     assert!(cleared < 300);
-    let ok = daemon.post("/api/v1/captures", r#"{"camera": "camera", "exposures_s": [0.01]}"#);
-    assert_eq!(ok.status, 201, "after clearing, the camera works again: {:?}", ok.body);
+    let ok = daemon.post(
+        "/api/v1/captures",
+        r#"{"camera": "camera", "exposures_s": [0.01]}"#,
+    );
+    assert_eq!(
+        ok.status, 201,
+        "after clearing, the camera works again: {:?}",
+        ok.body
+    );
 
-    let injected = daemon.post("/api/v1/devices/camera/faults", r#"{"fault": "timeout", "count": 5}"#);
+    let injected = daemon.post(
+        "/api/v1/devices/camera/faults",
+        r#"{"fault": "timeout", "count": 5}"#,
+    );
     assert!(injected.status < 300, "{:?}", injected);
-    let timed_out = daemon.post("/api/v1/captures", r#"{"camera": "camera", "exposures_s": [0.01]}"#);
+    let timed_out = daemon.post(
+        "/api/v1/captures",
+        r#"{"camera": "camera", "exposures_s": [0.01]}"#,
+    );
     assert_eq!(timed_out.status, 504, "{:?}", timed_out.body);
     assert_eq!(timed_out.error_code(), "timeout");
     assert_eq!(daemon.get("/api/v1/health").status, 200);

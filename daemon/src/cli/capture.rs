@@ -28,7 +28,12 @@ pub struct Args {
     #[arg(long, value_name = "ID")]
     pub camera: Option<String>,
     /// Exposure time in seconds; repeat for a bracket
-    #[arg(long = "exposure", value_name = "S", required = true, allow_negative_numbers = true)]
+    #[arg(
+        long = "exposure",
+        value_name = "S",
+        required = true,
+        allow_negative_numbers = true
+    )]
     pub exposures_s: Vec<f64>,
     /// ISO (default: 100 where offered)
     #[arg(long, value_name = "N")]

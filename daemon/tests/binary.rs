@@ -1,0 +1,154 @@
+//! The real `lumitexel` binary: `serve` on an ephemeral loopback port answers, refuses to
+//! listen beyond loopback without a token, and the in-process subcommands work on the built-in rig.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
+
+fn lumitexel() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_lumitexel"))
+}
+
+/// A `lumitexel serve` child killed on drop.
+struct Served {
+    child: Child,
+    address: String,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn serve(data: &std::path::Path) -> Served {
+    let mut child = lumitexel()
+        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
+        .arg(data)
+        .env_remove("LUMITEXEL_TOKEN")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("lumitexel starts");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("first line");
+    let address = line
+        .trim()
+        .strip_prefix("listening on http://")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    Served { child, address }
+}
+
+/// A plain HTTP/1.1 GET, returning status and body.
+fn get(address: &str, path: &str) -> (u16, String) {
+    let mut stream = TcpStream::connect(address).expect("connect");
+    write!(
+        stream,
+        "GET {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut response = String::new();
+    stream.read_to_string(&mut response).expect("response");
+    let status = response
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let body = response
+        .split_once("\r\n\r\n")
+        .map(|(_, b)| b.to_string())
+        .unwrap_or_default();
+    (status, body)
+}
+
+#[test]
+fn serve_answers_health_and_devices_on_an_ephemeral_port() {
+    let data = tempfile::tempdir().unwrap();
+    let served = serve(data.path());
+    let (status, body) = get(&served.address, "/api/v1/health");
+    assert_eq!(status, 200, "{body}");
+    assert!(body.contains("\"ok\""), "{body}");
+    let (status, body) = get(&served.address, "/api/v1/devices");
+    assert_eq!(status, 200, "{body}");
+    for id in [
+        "camera",
+        "turntable",
+        "camera_arc",
+        "lamp_azimuth",
+        "lamp_elevation",
+        "lamp",
+    ] {
+        assert!(
+            body.contains(&format!("\"{id}\"")),
+            "{id} missing from {body}"
+        );
+    }
+    let (status, body) = get(&served.address, "/api/v1/openapi.json");
+    assert_eq!(status, 200);
+    assert!(body.contains("/api/v1/captures"), "{body}");
+}
+
+#[test]
+fn serve_refuses_a_public_address_without_a_token() {
+    let output = lumitexel()
+        .args(["serve", "--listen", "0.0.0.0:0"])
+        .env_remove("LUMITEXEL_TOKEN")
+        .output()
+        .expect("runs");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("token"), "{stderr}");
+}
+
+#[test]
+fn devices_lists_the_built_in_rig() {
+    let output = lumitexel()
+        .args(["devices", "--json"])
+        .output()
+        .expect("runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let devices: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    let ids: Vec<&str> = devices
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids.len(), 6, "{ids:?}");
+    assert!(ids.contains(&"camera") && ids.contains(&"turntable"));
+}
+
+#[test]
+fn objects_export_writes_the_mesh_and_its_material_maps() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tile.ply");
+    let output = lumitexel()
+        .args(["objects", "export", "tile"])
+        .arg(&path)
+        .args(["--texture-size", "64"])
+        .output()
+        .expect("runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(path.exists());
+    for suffix in ["rho_d.exr", "lobe.exr", "normal.exr", "materials.json"] {
+        assert!(
+            dir.path().join(format!("tile_{suffix}")).exists(),
+            "tile_{suffix} missing"
+        );
+    }
+    let mesh = lumitexel_core::geometry::Mesh::load(&path).expect("exported PLY reads back");
+    assert!(mesh.triangles.len() > 1000);
+}
