@@ -1,7 +1,6 @@
 //! Ray-casting throughput (primary closest-hit plus shadow rays) and a full shadowed frame.
 //!
-//! The object is a procedural displaced icosphere of 81 920 triangles, the size of the built-in
-//! figurine; `object_mesh` is the one line to change to bench the figurine itself.
+//! Both trace the built-in `figurine`, framed as in acquisition (about half the frame).
 
 use std::hint::black_box;
 use std::sync::Arc;
@@ -10,9 +9,9 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use rayon::prelude::*;
 
-use lumitexel_core::brdf::{Lafortune, LafortuneChannel, Lobe, SpatialBrdf};
 use lumitexel_core::camera::{Camera, Intrinsics};
-use lumitexel_core::geometry::{Mesh, Ray, RayCaster, SurfacePoint};
+use lumitexel_core::geometry::{Mesh, Ray, RayCaster};
+use lumitexel_core::objects::{self, BuiltinObject};
 use lumitexel_core::render::renderer::{RenderOptions, render};
 use lumitexel_core::render::scene::{Background, PointLight, Scene, SceneObject};
 
@@ -21,81 +20,9 @@ const HEIGHT: u32 = 768;
 /// Focal length in pixel widths: the object fills about half the frame, as in acquisition.
 const FOCAL_PER_WIDTH: f64 = 2.2;
 
-/// The mesh both benches trace.
-fn object_mesh() -> Mesh {
-    bench_mesh(6)
-}
-
-/// An icosphere subdivided `levels` times (20·4^levels triangles), radius 0.1 m with a ±8 %
-/// bumpy displacement, resting on z = 0.
-fn bench_mesh(levels: u32) -> Mesh {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut vertices: Vec<Vector3<f64>> = [
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ]
-    .iter()
-    .map(|&v| Vector3::from(v).normalize())
-    .collect();
-    let mut triangles: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..levels {
-        let mut midpoints = std::collections::HashMap::new();
-        let mut midpoint = |a: u32, b: u32, vertices: &mut Vec<Vector3<f64>>| {
-            *midpoints.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                vertices.push((vertices[a as usize] + vertices[b as usize]).normalize());
-                vertices.len() as u32 - 1
-            })
-        };
-        triangles = triangles
-            .iter()
-            .flat_map(|&[a, b, c]| {
-                let ab = midpoint(a, b, &mut vertices);
-                let bc = midpoint(b, c, &mut vertices);
-                let ca = midpoint(c, a, &mut vertices);
-                [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
-            })
-            .collect();
-    }
-    let positions = vertices
-        .iter()
-        .map(|v| {
-            let bump = 1.0 + 0.08 * (7.0 * v.x).sin() * (5.0 * v.y).cos() * (9.0 * v.z + 1.0).sin();
-            let p = v * 0.1 * bump;
-            Point3::new(p.x, p.y, p.z + 0.1).cast::<f32>()
-        })
-        .collect();
-    Mesh::new(positions, triangles).expect("the icosphere is a valid mesh")
+/// The built-in figurine (75k triangles, concave, self-shadowing) with its true materials.
+fn figurine() -> BuiltinObject {
+    objects::builtin("figurine").expect("the figurine is built in")
 }
 
 /// Pinhole rays of a `WIDTH`×`HEIGHT` camera 0.6 m from the object, looking at its centre.
@@ -136,7 +63,7 @@ fn cast_frame(mesh: &Mesh, caster: &RayCaster, rays: &[Ray], light: &Point3<f64>
 }
 
 fn rays_per_second(c: &mut Criterion) {
-    let mesh = object_mesh();
+    let mesh = figurine().mesh;
     let caster = RayCaster::new(&mesh);
     let rays = camera_rays();
     let light = Point3::new(-0.3, -0.5, 0.8);
@@ -144,6 +71,10 @@ fn rays_per_second(c: &mut Criterion) {
         .iter()
         .filter(|r| caster.closest_hit(r, f64::INFINITY).is_some())
         .count();
+    eprintln!(
+        "raycast: {} primary rays, {hits} hit the figurine and cast a shadow ray",
+        rays.len()
+    );
     let mut group = c.benchmark_group("raycast");
     group.throughput(Throughput::Elements((rays.len() + hits) as u64));
     group.bench_function("primary+shadow 1024x768", |b| {
@@ -152,39 +83,13 @@ fn rays_per_second(c: &mut Criterion) {
     group.finish();
 }
 
-/// Uniform grey plastic: diffuse plus one Phong-like lobe.
-struct Plastic(Lafortune);
-
-impl SpatialBrdf for Plastic {
-    fn brdf_at(&self, _point: &SurfacePoint) -> Lafortune {
-        self.0.clone()
-    }
-    fn material_at(&self, _point: &SurfacePoint) -> usize {
-        0
-    }
-    fn material_names(&self) -> Vec<String> {
-        vec!["plastic".into()]
-    }
-}
-
 fn full_frame(c: &mut Criterion) {
-    let mesh = Arc::new(object_mesh());
-    let channel = |rho_d| LafortuneChannel {
-        rho_d,
-        lobes: vec![Lobe {
-            cxy: -0.9,
-            cz: 0.9,
-            n: 40.0,
-        }],
-    };
-    let object = SceneObject {
-        caster: Arc::new(RayCaster::new(&mesh)),
-        mesh,
-        brdf: Arc::new(Plastic(Lafortune {
-            channels: [channel(0.2), channel(0.15), channel(0.1)],
-        })),
-        object_to_world: Isometry3::rotation(Vector3::z() * 0.3),
-    };
+    let figurine = figurine();
+    let object = SceneObject::new(
+        Arc::new(figurine.mesh),
+        figurine.brdf,
+        Isometry3::rotation(Vector3::z() * 0.3),
+    );
     let scene = Scene {
         object: Some(object),
         props: vec![],
@@ -199,7 +104,7 @@ fn full_frame(c: &mut Criterion) {
     );
     let lights = [PointLight {
         position: Point3::new(-0.3, -0.5, 0.8),
-        intensity: [1.0; 3],
+        intensity: [20.0; 3],
         radius: 0.01,
     }];
     let options = RenderOptions {
