@@ -129,6 +129,16 @@ impl TestDaemon {
         reply(response)
     }
 
+    /// DELETE, returning the status code.
+    pub fn delete(&self, path: &str) -> u16 {
+        self.agent
+            .delete(format!("{}{path}", self.base))
+            .call()
+            .expect("DELETE answered")
+            .status()
+            .as_u16()
+    }
+
     /// GET with extra headers, returning status, headers and raw bytes.
     pub fn get_raw(
         &self,

@@ -3,6 +3,7 @@
 
 use lumitexel_core::geometry::Ray;
 use lumitexel_core::linear_image::LinearImage;
+use lumitexel_core::objects::sphere5;
 use lumitexel_core::render::renderer::{RenderOptions, render};
 use lumitexel_simulator::world::lock;
 use lumitexel_simulator::{Joint, Sensor, SensorConfig, World};
@@ -42,6 +43,63 @@ fn median_relative_difference(image: &LinearImage, reference: &LinearImage, floo
         .map(|(a, b)| f64::from((a - b).abs() / b))
         .collect();
     median(errors)
+}
+
+/// The simulated camera's sensor, rebuilt from the rig's seed for predictions.
+fn sensor(daemon: &TestDaemon) -> Sensor {
+    Sensor::new(SensorConfig {
+        width: WIDTH,
+        height: HEIGHT,
+        bit_depth: 14,
+        seed: lock(&daemon.world).seed(),
+        temperature_c: 25.0,
+    })
+    .unwrap()
+}
+
+/// The stored frame (normalised RAW) agrees with the sensor model applied to the stored truth:
+/// no bias beyond 0.5 % and per-pixel deviations within shot and read noise.
+fn assert_frame_follows_truth(
+    frame: &LinearImage,
+    truth: &LinearImage,
+    exposure_s: f64,
+    sensor: &Sensor,
+) {
+    let span = sensor.white_level() - sensor.black_level();
+    let per_dn = sensor.electrons_per_dn(100);
+    let hot: std::collections::HashSet<(u32, u32)> =
+        sensor.hot_pixels().iter().map(|h| (h.x, h.y)).collect();
+    let (mut measured, mut predicted, mut outliers, mut samples) = (0.0, 0.0, 0, 0);
+    for y in 0..truth.height {
+        for x in 0..truth.width {
+            if hot.contains(&(x, y)) {
+                continue;
+            }
+            for c in 0..3 {
+                let mean_dn = sensor.predicted_dn(f64::from(truth.get(x, y)[c]), exposure_s, 100);
+                let expected = (mean_dn - sensor.black_level()) / span;
+                if !(0.02..0.9).contains(&expected) {
+                    continue;
+                }
+                let electrons = (mean_dn - sensor.black_level()) * per_dn;
+                let sigma = (electrons + 9.0).sqrt() / per_dn / span;
+                let got = f64::from(frame.get(x, y)[c]);
+                measured += got;
+                predicted += expected;
+                samples += 1;
+                if (got - expected).abs() > 5.0 * sigma + 1.0 / span {
+                    outliers += 1;
+                }
+            }
+        }
+    }
+    assert!(samples > 500, "only {samples} well-exposed samples");
+    let bias = measured / predicted - 1.0;
+    assert!(bias.abs() < 0.005, "frame is {bias:+} off the sensor model");
+    assert!(
+        outliers * 1000 < samples,
+        "{outliers} of {samples} samples beyond 5 sigma"
+    );
 }
 
 fn object_pixels(image: &LinearImage, floor: f32) -> usize {
@@ -152,6 +210,19 @@ fn moving_the_turntable_changes_the_image_as_predicted() {
         err_unmoved > 0.1,
         "the image must change with the turntable (difference {err_unmoved})"
     );
+    let sensor = sensor(&daemon);
+    assert_frame_follows_truth(
+        &daemon.read_exr(&before, "frame_000.exr"),
+        &truth_before,
+        0.01,
+        &sensor,
+    );
+    assert_frame_follows_truth(
+        &daemon.read_exr(&after, "frame_000.exr"),
+        &truth_after,
+        0.01,
+        &sensor,
+    );
     let turned = lock(&daemon.world).true_position(Joint::Turntable);
     assert!(
         (turned - std::f64::consts::FRAC_PI_2).abs() < 0.01,
@@ -242,14 +313,7 @@ fn dark_frames_show_the_hot_pixels_growing_with_exposure() {
     };
     let (short, white) = dark_image(1.0);
     let (long, _) = dark_image(4.0);
-    let sensor = Sensor::new(SensorConfig {
-        width: WIDTH,
-        height: HEIGHT,
-        bit_depth: 14,
-        seed: lock(&daemon.world).seed(),
-        temperature_c: 25.0,
-    })
-    .unwrap();
+    let sensor = sensor(&daemon);
     let hot = sensor.hot_pixels();
     assert!(
         hot.len() as f64 >= 0.0005 * f64::from(WIDTH * HEIGHT),
@@ -296,8 +360,140 @@ fn dark_frames_show_the_hot_pixels_growing_with_exposure() {
     assert!(cold < 5.0, "median dark level {cold} DN above black");
 }
 
+/// Eq. 6.4 evaluated in a tangent frame of the test's own: `rho_d + max(0, C_xy (l_x v_x +
+/// l_y v_y) + C_z l_z v_z)^N`, zero below the horizon.
+fn lafortune_by_hand(
+    rho_d: f64,
+    cxy: f64,
+    cz: f64,
+    n: f64,
+    normal: &Vector3<f64>,
+    l: &Vector3<f64>,
+    v: &Vector3<f64>,
+) -> f64 {
+    let helper = if normal.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let tangent = normal.cross(&helper).normalize();
+    let bitangent = normal.cross(&tangent);
+    let local = |d: &Vector3<f64>| Vector3::new(d.dot(&tangent), d.dot(&bitangent), d.dot(normal));
+    let (l, v) = (local(l), local(v));
+    if l.z <= 0.0 || v.z <= 0.0 {
+        return 0.0;
+    }
+    let base = cxy * (l.x * v.x + l.y * v.y) + cz * l.z * v.z;
+    rho_d + if base > 0.0 { base.powf(n) } else { 0.0 }
+}
+
 #[test]
-fn a_noiseless_render_matches_an_independent_brdf_evaluation() {
+fn sphere5_radiance_matches_eq_6_4_on_an_analytic_sphere() {
+    let mut rig = small_rig(WIDTH, HEIGHT);
+    rig["simulation"]
+        .as_table_mut()
+        .unwrap()
+        .insert("object".into(), "sphere5".into());
+    let daemon = TestDaemon::start(rig);
+    lamp_on(&daemon);
+    for (axis, position) in [
+        ("camera_arc", 0.3),
+        ("lamp_azimuth", 0.5),
+        ("lamp_elevation", 0.4),
+    ] {
+        let moved = daemon.post(
+            &format!("/api/v1/devices/{axis}/move"),
+            &json!({"position": position}).to_string(),
+        );
+        assert_eq!(moved.status, 200, "{:?}", moved.body);
+    }
+    let record = capture(&daemon, json!({"camera": "camera", "exposures_s": [0.01]}));
+    let truth = daemon.read_exr(&record, "truth_000.exr");
+
+    let world = lock(&daemon.world);
+    let to_object = world.object_to_world().inverse();
+    let camera = world.camera(&daemon.intrinsics());
+    let light = world.lights()[0];
+    assert_eq!(
+        light.intensity, [20.0; 3],
+        "the lamp shines at its configured 20 W/sr"
+    );
+    let centre = world.object_to_world() * nalgebra::Point3::new(0.0, 0.0, sphere5::RADIUS);
+    let (mut errors, mut highlights) = (Vec::new(), 0);
+    for y in 0..HEIGHT {
+        for x in 0..WIDTH {
+            let ray = camera.ray(&Point2::new(f64::from(x), f64::from(y)));
+            let d = ray.direction.normalize();
+            let oc = ray.origin - centre;
+            let b = oc.dot(&d);
+            let closest = (oc - d * b).norm();
+            if closest > 0.95 * sphere5::RADIUS {
+                continue; // off the sphere, or near its rim where the tessellation shows
+            }
+            let t = -b - (sphere5::RADIUS.powi(2) - closest * closest).sqrt();
+            let point = ray.origin + d * t;
+            let normal = (point - centre) / sphere5::RADIUS;
+            let material = sphere5::material_of_position(&(to_object * point));
+            let tangent = normal.cross(&Vector3::z()).normalize();
+            let near_boundary = [tangent, normal.cross(&tangent)].iter().any(|dir| {
+                [-1.0, 1.0].iter().any(|s| {
+                    let p = point + dir * (s * 2e-3);
+                    sphere5::material_of_position(&(to_object * p)) != material
+                })
+            });
+            if near_boundary {
+                continue;
+            }
+            let exponent = sphere5::EXPONENTS[material];
+            let c = ((exponent + 2.0) / (2.0 * std::f64::consts::PI)).powf(1.0 / exponent);
+            let to_light_full: Vector3<f64> = light.position - point;
+            let distance = to_light_full.norm();
+            let to_light = to_light_full / distance;
+            let cos = normal.dot(&to_light).max(0.0);
+            if cos < 0.05 {
+                continue; // at the terminator the faceted mesh shadows itself
+            }
+            for channel in 0..3 {
+                let f = lafortune_by_hand(
+                    sphere5::RHO_D[channel],
+                    -c,
+                    c,
+                    exponent,
+                    &normal,
+                    &to_light,
+                    &-d,
+                );
+                let expected = f * light.intensity[channel] * cos / (distance * distance);
+                let got = f64::from(truth.get(x, y)[channel]);
+                if expected > 1e-3 {
+                    errors.push((got - expected).abs() / expected);
+                    if f > 2.0 * sphere5::RHO_D[channel] {
+                        highlights += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        errors.len() > 3000,
+        "only {} samples on the sphere",
+        errors.len()
+    );
+    assert!(
+        highlights > 20,
+        "the specular highlight must be among the samples ({highlights})"
+    );
+    let typical = median(errors.clone());
+    let worst = errors.iter().cloned().fold(0.0, f64::max);
+    assert!(typical < 0.003, "median relative error {typical}");
+    assert!(
+        worst < 0.1,
+        "worst relative error {worst} (tessellation of the mesh only)"
+    );
+}
+
+#[test]
+fn a_noiseless_render_of_the_figurine_matches_a_per_pixel_brdf_evaluation() {
     let daemon = daemon();
     lamp_on(&daemon);
     let moved = daemon.post("/api/v1/devices/camera_arc/move", r#"{"position": 0.35}"#);
@@ -421,7 +617,7 @@ fn an_injected_camera_fault_is_a_typed_error_and_the_daemon_keeps_serving() {
         r#"{"fault": "timeout", "count": 1}"#,
     );
     assert!(injected.status < 300, "{:?}", injected);
-    let cleared = daemon.agent_delete("/api/v1/devices/camera/faults");
+    let cleared = daemon.delete("/api/v1/devices/camera/faults");
     assert!(cleared < 300);
     let ok = daemon.post(
         "/api/v1/captures",
