@@ -642,3 +642,40 @@ fn an_injected_camera_fault_is_a_typed_error_and_the_daemon_keeps_serving() {
     assert_eq!(timed_out.error_code(), "timeout");
     assert_eq!(daemon.get("/api/v1/health").status, 200);
 }
+
+#[test]
+fn stored_files_download_whole_and_by_range_with_their_checksum() {
+    let daemon = daemon();
+    let record = capture(&daemon, json!({"camera": "camera", "exposures_s": [0.01]}));
+    let image = &record["frames"][0]["image"];
+    let url = image["url"].as_str().unwrap();
+    let on_disk = std::fs::read(
+        daemon
+            .capture_dir(&record)
+            .join(image["name"].as_str().unwrap()),
+    )
+    .unwrap();
+    assert_eq!(image["bytes"].as_u64(), Some(on_disk.len() as u64));
+    let (status, _, whole) = daemon.get_raw(url, &[]);
+    assert_eq!(status, 200);
+    assert_eq!(whole, on_disk);
+    let digest = lumitexel_daemon::storage::sha256_hex(&whole);
+    assert_eq!(image["sha256"].as_str(), Some(digest.as_str()));
+    let (status, headers, part) = daemon.get_raw(url, &[("range", "bytes=100-1099")]);
+    assert_eq!(status, 206);
+    assert_eq!(part, on_disk[100..1100]);
+    assert!(
+        headers
+            .iter()
+            .any(|(k, v)| k == "content-range" && v.starts_with("bytes 100-1099/")),
+        "{headers:?}"
+    );
+    let (status, _, _) = daemon.get_raw(
+        &url.replace(image["name"].as_str().unwrap(), "..%2Fcapture.json"),
+        &[],
+    );
+    assert!(
+        (400..500).contains(&status),
+        "path traversal must be refused, got {status}"
+    );
+}
