@@ -485,11 +485,16 @@ impl World {
 
     /// Put `joint` at `position` at once (a person placing it by hand): commanded = true.
     pub fn place(&mut self, joint: Joint, position: f64) {
+        self.place_with_error(joint, position, 0.0);
+    }
+
+    /// Put `joint` at `position + error` at once, while `position` is what was asked for.
+    pub fn place_with_error(&mut self, joint: Joint, position: f64, error: f64) {
         let now = self.clock.now();
         self.joints[joint.index()] = JointState {
             profile: Profile::at_rest(position, now),
-            error_from: 0.0,
-            error_to: 0.0,
+            error_from: error,
+            error_to: error,
         };
     }
 
