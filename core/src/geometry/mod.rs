@@ -2,6 +2,8 @@
 
 pub mod mesh;
 pub mod mesh_io;
+mod obj;
+mod ply;
 pub mod raycast;
 
 pub use mesh::{Aabb, Mesh, MeshError, SurfacePoint};
