@@ -236,9 +236,8 @@ mod tests {
                     dilated += usize::from(!covered[k]);
                     let point = tile.mesh.surface_point(*t, *b);
                     let truth = tile.brdf.brdf_at(&point);
-                    for c in 0..3 {
-                        let expected = truth.channels[c].lobes[0].cz as f32;
-                        assert!((planes[cz][k][c] - expected).abs() < 1e-6);
+                    for (stored, channel) in planes[cz][k].iter().zip(&truth.channels) {
+                        assert!((stored - channel.lobes[0].cz as f32).abs() < 1e-6);
                     }
                     assert_eq!(planes[material][k][0], tile.brdf.material_at(&point) as f32);
                 }
