@@ -95,11 +95,18 @@ mod tests {
 
     use nalgebra::{Isometry3, Point3, Vector3};
 
+    use std::sync::Arc;
+
+    use nalgebra::Point2;
+
+    use crate::camera::{Camera, Intrinsics};
     use crate::geometry::{Mesh, Ray};
+    use crate::objects::builtin;
+    use crate::objects::figurine::STONE;
     use crate::render::fixtures::{ALBEDO, SHADOWS, close, light, object, square, uv_sphere};
     use crate::render::props::{Prop, sphere_hit};
-    use crate::render::renderer::{RenderOptions, trace};
-    use crate::render::scene::{Background, Scene};
+    use crate::render::renderer::{RenderOptions, render, trace};
+    use crate::render::scene::{Background, PointLight, Scene, SceneObject};
 
     #[test]
     fn lambertian_sphere_matches_the_analytic_point_light_radiance() {
@@ -194,5 +201,101 @@ mod tests {
         ));
         // Where the plate would be without the turn: lit.
         assert!(trace(&scene, &down(0.1, 0.0), &[lamp], &SHADOWS)[0] > 0.0);
+    }
+
+    /// Issue: the figurine must show "concavities and self-shadowing". Under a lamp low to one
+    /// side, over 2 % of the visible points facing the lamp (geometric and true normal) lie in
+    /// shadows the figurine casts on itself, also off its base, and the render is black exactly
+    /// there (measured: 14–36 % for these lamps).
+    #[test]
+    fn figurine_casts_shadows_on_itself_under_a_low_side_lamp() {
+        let figurine = builtin("figurine").expect("figurine");
+        let object = SceneObject::new(
+            Arc::new(figurine.mesh.clone()),
+            figurine.brdf.clone(),
+            Isometry3::identity(),
+        );
+        let caster = object.caster.clone();
+        let scene = Scene {
+            object: Some(object),
+            props: vec![],
+            background: Background::BlackFelt,
+        };
+        let centre = figurine.mesh.bounds().centre();
+        let elevation = 20f64.to_radians();
+        let eye = centre + 0.8 * Vector3::new(elevation.cos(), 0.0, elevation.sin());
+        let size = 160;
+        let camera = Camera::look_at(
+            Intrinsics::from_fov(size, size, 18f64.to_radians()),
+            &eye,
+            &centre,
+            &Vector3::z(),
+        );
+        let unshadowed = RenderOptions {
+            shadows: false,
+            ..SHADOWS
+        };
+        for (azimuth_deg, elevation_deg) in [
+            (90.0, 15.0),
+            (-90.0, 15.0),
+            (60.0, 8.0),
+            (-130.0, 10.0),
+            (150.0, 20.0),
+        ] {
+            let (azimuth, elevation) =
+                (f64::to_radians(azimuth_deg), f64::to_radians(elevation_deg));
+            let lamp = PointLight {
+                position: centre
+                    + 1.2
+                        * Vector3::new(
+                            elevation.cos() * azimuth.cos(),
+                            elevation.cos() * azimuth.sin(),
+                            elevation.sin(),
+                        ),
+                intensity: [1.0; 3],
+                radius: 0.01,
+            };
+            let image = render(&scene, &camera, &[lamp], &SHADOWS);
+            let unshadowed_image = render(&scene, &camera, &[lamp], &unshadowed);
+            // Points facing the lamp; of those, in cast shadow; of those, off the base.
+            let (mut facing, mut shadowed, mut above_base) = (0, 0, 0);
+            for y in 0..size {
+                for x in 0..size {
+                    let ray = camera.ray(&Point2::new(f64::from(x), f64::from(y)));
+                    let Some(hit) = caster.closest_hit(&ray, f64::INFINITY) else {
+                        continue;
+                    };
+                    let point = figurine.mesh.surface_point(hit.triangle, hit.barycentric);
+                    let (geometric, normal) =
+                        (point.geometric_normal, figurine.brdf.normal_at(&point));
+                    let to_viewer = -ray.direction.normalize();
+                    let offset = lamp.position - point.position;
+                    let to_light = offset.normalize();
+                    let faces = |v: &Vector3<f64>| geometric.dot(v) > 0.0 && normal.dot(v) > 0.0;
+                    if !faces(&to_viewer) || !faces(&to_light) {
+                        continue;
+                    }
+                    facing += 1;
+                    let epsilon = caster.epsilon();
+                    let towards_light = Ray::new(point.position + geometric * epsilon, to_light);
+                    let occluded = caster.occluded(&towards_light, offset.norm() - 2.0 * epsilon);
+                    let lit = image.get(x, y).iter().any(|&l| l > 0.0);
+                    let lit_without_shadows = unshadowed_image.get(x, y).iter().all(|&l| l > 0.0);
+                    assert!(lit_without_shadows, "pixel ({x}, {y}) faces the lamp");
+                    assert_eq!(lit, !occluded, "pixel ({x}, {y}), lamp at {azimuth_deg}°");
+                    shadowed += usize::from(occluded);
+                    above_base +=
+                        usize::from(occluded && figurine.brdf.material_at(&point) != STONE);
+                }
+            }
+            let fraction = shadowed as f64 / facing as f64;
+            let above = above_base as f64 / facing as f64;
+            assert!(facing > 2000, "{facing} visible points face the lamp");
+            assert!(
+                fraction > 0.02 && above > 0.015,
+                "lamp at azimuth {azimuth_deg}°, elevation {elevation_deg}°: of {facing} visible \
+                 points facing it, {shadowed} are in cast shadow, {above_base} of them off the base"
+            );
+        }
     }
 }
