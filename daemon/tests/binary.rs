@@ -143,7 +143,14 @@ fn objects_export_writes_the_mesh_and_its_material_maps() {
         String::from_utf8_lossy(&output.stderr)
     );
     assert!(path.exists());
-    for suffix in ["rho_d.exr", "lobe.exr", "normal.exr", "materials.json"] {
+    for suffix in [
+        "rho_d.exr",
+        "lobe0_cxy.exr",
+        "lobe0_cz.exr",
+        "lobe0_n.exr",
+        "normal.exr",
+        "materials.json",
+    ] {
         assert!(
             dir.path().join(format!("tile_{suffix}")).exists(),
             "tile_{suffix} missing"
