@@ -75,6 +75,16 @@ pub struct Knobs {
     /// Frames taken by the camera (lights and darks).
     pub frames_taken: u32,
     pub injected: Vec<(String, FaultRequest)>,
+    /// Axis id → polls of a move after which it halts where it is (stopped by hand).
+    pub halt_after: HashMap<String, u32>,
+    /// With each camera frame, push this axis by this much (someone else moving the rig).
+    pub nudge_on_frame: Option<(String, f64)>,
+    /// Pushes not yet applied, by axis id.
+    nudges: HashMap<String, f64>,
+    /// Each light frame sees 10 % more radiance than the one before (a light drifting).
+    pub drifting_light: bool,
+    /// Commands now blocked by `stall`, by device id.
+    blocked: HashMap<String, u32>,
 }
 
 /// Shared state of the fake devices.
@@ -90,7 +100,12 @@ impl FakeWorld {
     }
 
     pub fn knobs(&self) -> MutexGuard<'_, Knobs> {
-        self.knobs.lock().unwrap_or_else(|p| p.into_inner())
+        crate::actor::lock(&self.knobs)
+    }
+
+    /// How many commands to `id` are blocked by `stall` now.
+    pub fn blocked(&self, id: &str) -> u32 {
+        self.knobs().blocked.get(id).copied().unwrap_or(0)
     }
 
     /// Every later command to `id` blocks until `release`.
@@ -111,15 +126,19 @@ impl FakeWorld {
     /// Called at the top of every fake command: block while stalled, panic when asked.
     fn enter(&self, id: &str) {
         let mut knobs = self.knobs();
-        while knobs.stalled.contains(id) {
-            let (guard, timeout) = self
-                .wake
-                .wait_timeout(knobs, Duration::from_secs(30))
-                .unwrap_or_else(|p| p.into_inner());
-            knobs = guard;
-            if timeout.timed_out() {
-                break;
+        if knobs.stalled.contains(id) {
+            *knobs.blocked.entry(id.into()).or_default() += 1;
+            while knobs.stalled.contains(id) {
+                let (guard, timeout) = self
+                    .wake
+                    .wait_timeout(knobs, Duration::from_secs(30))
+                    .unwrap_or_else(|p| p.into_inner());
+                knobs = guard;
+                if timeout.timed_out() {
+                    break;
+                }
             }
+            *knobs.blocked.entry(id.into()).or_default() -= 1;
         }
         if knobs.panic_next.remove(id) {
             drop(knobs);
@@ -234,6 +253,23 @@ impl Axis for FakeAxis {
     }
     fn status(&mut self) -> Result<AxisStatus, DeviceError> {
         self.world.enter(&self.info.id);
+        {
+            let mut knobs = self.world.knobs();
+            if let Some(push) = knobs.nudges.remove(&self.info.id) {
+                self.position += push;
+                self.target += push;
+            }
+            if let Some(polls) = knobs.halt_after.get_mut(&self.info.id)
+                && self.target != self.position
+            {
+                if *polls == 0 {
+                    self.target = self.position;
+                    knobs.halt_after.remove(&self.info.id);
+                } else {
+                    *polls -= 1;
+                }
+            }
+        }
         let d = self.target - self.position;
         self.position = if d.abs() <= STEP {
             self.target
@@ -342,21 +378,33 @@ impl FakeCamera {
                 "configure the camera first",
             )
         })?;
-        {
+        let brightness = {
             let mut knobs = self.world.knobs();
             knobs.frames_taken += 1;
             if knobs.stale_frames > 0 {
                 knobs.stale_frames -= 1;
                 settings = self.previous.unwrap_or(settings);
             }
-        }
+            if let Some((axis, push)) = knobs.nudge_on_frame.clone() {
+                *knobs.nudges.entry(axis).or_default() += push;
+            }
+            if knobs.drifting_light {
+                1.1f64.powi(knobs.frames_taken as i32)
+            } else {
+                1.0
+            }
+        };
         let scale = settings.exposure_s * f64::from(settings.iso) / 100.0;
         let mut raw = Vec::with_capacity((WIDTH * HEIGHT * 3) as usize);
         let mut truth = Vec::with_capacity(raw.capacity());
         for y in 0..HEIGHT {
             for x in 0..WIDTH {
                 for c in 0..3 {
-                    let l = if dark { 0.0 } else { radiance(x, y, c) };
+                    let l = if dark {
+                        0.0
+                    } else {
+                        radiance(x, y, c) * brightness
+                    };
                     truth.push(l as f32);
                     raw.push((BLACK + GAIN * l * scale).round().min(WHITE));
                 }
@@ -481,8 +529,13 @@ impl Camera for FakeCamera {
 
 /// An API state over the fake rig with its data in a fresh temporary folder.
 pub fn state(token: Option<&str>) -> (AppState, Arc<FakeWorld>, tempfile::TempDir) {
+    state_of(FAKE_RIG_TOML, token)
+}
+
+/// An API state over a rig of fake devices described by `toml`.
+pub fn state_of(toml: &str, token: Option<&str>) -> (AppState, Arc<FakeWorld>, tempfile::TempDir) {
     let world = FakeWorld::new();
-    let config = crate::config::parse(FAKE_RIG_TOML, "fake rig").unwrap();
+    let config = crate::config::parse(toml, "fake rig").unwrap();
     let mut registry = lumitexel_drivers::Registry::default();
     registry.add(Box::new(FakeFactory(world.clone())));
     let (events, _) = broadcast::channel(256);
@@ -494,4 +547,40 @@ pub fn state(token: Option<&str>) -> (AppState, Arc<FakeWorld>, tempfile::TempDi
         world,
         dir,
     )
+}
+
+/// A small simulated rig (empty turntable, black felt): camera `camera` (32×24, 14-bit, ISO 100
+/// and 1600), axis `turntable`, lamp `lamp`; 0.5 s timeouts.
+pub const SIM_RIG_TOML: &str = r#"
+[rig]
+name = "small simulated rig"
+[simulation]
+object = "none"
+seed = 7
+[devices.camera]
+kind = "camera"
+driver = "sim"
+width = 32
+height = 24
+iso_values = [100, 1600]
+timeout_s = 0.5
+[devices.turntable]
+kind = "axis"
+driver = "sim"
+joint = "turntable"
+timeout_s = 0.5
+[devices.lamp]
+kind = "lamp"
+driver = "sim"
+timeout_s = 0.5
+"#;
+
+/// An API state over `SIM_RIG_TOML` opened as `lumitexel serve` opens it, data in a temporary folder.
+pub fn sim_state() -> (AppState, tempfile::TempDir) {
+    let config = crate::config::parse(SIM_RIG_TOML, "small simulated rig").unwrap();
+    let (events, _) = broadcast::channel(256);
+    let rig = Rig::open_configured(&config, events).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let storage = Storage::open(dir.path()).unwrap();
+    (AppState::new(Arc::new(rig), Arc::new(storage), None), dir)
 }

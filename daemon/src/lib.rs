@@ -7,6 +7,7 @@ pub mod api;
 pub mod capture;
 pub mod config;
 pub mod hdr;
+pub mod latch;
 pub mod motion;
 pub mod rig;
 pub mod storage;

@@ -1,18 +1,26 @@
 //! Moving, homing and stopping an axis through its actor: check the target against the
-//! limits before anything moves, start, then poll until the axis stands still.
+//! limits before anything moves, start, then settle in a task of its own that polls until the
+//! axis stands still, so a move goes on being watched when nobody waits for it.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use lumitexel_drivers::DeviceError;
-use lumitexel_protocol::{AxisCapabilities, AxisMotion, AxisStatus, Capabilities};
+use lumitexel_protocol::{AxisCapabilities, AxisMotion, AxisStatus, Capabilities, Event};
+use tokio::task::JoinHandle;
 use tokio::time::{Instant, MissedTickBehavior};
 
-use crate::actor::DeviceHandle;
+use crate::actor::{Claim, CommandError, DeviceHandle};
+use crate::latch::LATCHED_MESSAGE;
 
 /// How often a move in progress is polled.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(20);
 /// Added to the computed travel time before a move counts as stuck.
 const MARGIN: Duration = Duration::from_secs(5);
+/// Standard deviations of repeatability an axis may stand off its target and still count as arrived.
+const REPEATABILITY_SIGMAS: f64 = 3.0;
+/// Fraction of the travel an axis may stand off its target beyond its repeatability.
+const TRAVEL_MARGIN: f64 = 1e-4;
 
 /// Why a motion command was refused or did not finish.
 #[derive(Debug, thiserror::Error)]
@@ -24,9 +32,14 @@ pub enum MotionError {
         limits: AxisCapabilities,
     },
     #[error("device `{device}` is a {kind}, not an axis")]
-    NotAnAxis { device: String, kind: &'static str },
+    NotAnAxis {
+        device: String,
+        kind: lumitexel_protocol::DeviceKind,
+    },
     #[error("axis `{device}` is busy with another move or a capture; stop it or wait for it")]
     Busy { device: String },
+    #[error("axis `{device}`: {LATCHED_MESSAGE}")]
+    Estopped { device: String },
     #[error("axis `{device}` was still moving after {waited_s:.1} s, at {}; it was told to stop", show(*position, *motion))]
     Stuck {
         device: String,
@@ -34,111 +47,245 @@ pub enum MotionError {
         position: f64,
         motion: AxisMotion,
     },
+    #[error("axis `{device}` stopped at {} short of its target {}; it was stopped or blocked", show(*position, *motion), show(*target, *motion))]
+    Interrupted {
+        device: String,
+        target: f64,
+        position: f64,
+        motion: AxisMotion,
+    },
+    #[error("axis `{device}` stopped at {} before it was homed; it was stopped or blocked", show(*position, *motion))]
+    HomingInterrupted {
+        device: String,
+        position: f64,
+        motion: AxisMotion,
+    },
+    #[error("internal error: {0}")]
+    Internal(String),
     #[error(transparent)]
     Device(#[from] DeviceError),
+}
+
+impl MotionError {
+    /// Stable code of the error, as in API error bodies and events.
+    pub fn code(&self) -> &'static str {
+        match self {
+            MotionError::OutOfRange { .. } => "out_of_range",
+            MotionError::NotAnAxis { .. } => "wrong_kind",
+            MotionError::Busy { .. } => "busy",
+            MotionError::Estopped { .. } => "estopped",
+            MotionError::Stuck { .. } => "timeout",
+            MotionError::Interrupted { .. } | MotionError::HomingInterrupted { .. } => {
+                "interrupted"
+            }
+            MotionError::Internal(_) => "internal",
+            MotionError::Device(e) => e.kind.code(),
+        }
+    }
+}
+
+impl From<CommandError> for MotionError {
+    fn from(e: CommandError) -> Self {
+        match e {
+            CommandError::Estopped { device } => MotionError::Estopped { device },
+            CommandError::Device(e) => MotionError::Device(e),
+        }
+    }
 }
 
 /// The limits of `device`, or `NotAnAxis`.
 pub fn axis_limits(device: &DeviceHandle) -> Result<&AxisCapabilities, MotionError> {
     match device.capabilities() {
         Capabilities::Axis(limits) => Ok(limits),
-        other => Err(MotionError::NotAnAxis {
+        _ => Err(MotionError::NotAnAxis {
             device: device.id().to_string(),
-            kind: kind_name(other),
+            kind: device.kind(),
         }),
     }
 }
 
-/// Reject `position` unless it is a finite value within the axis travel.
+/// Reject `position` unless the axis accepts it (the drivers' own check), naming the field.
 pub fn check_position(device: &DeviceHandle, position: f64) -> Result<(), MotionError> {
     let limits = axis_limits(device)?;
-    if position.is_finite() && position >= limits.min && position <= limits.max {
-        Ok(())
-    } else {
-        Err(MotionError::OutOfRange {
+    lumitexel_drivers::axis::check_target(device.id(), limits, position).map_err(|_| {
+        MotionError::OutOfRange {
             device: device.id().to_string(),
             position,
             limits: limits.clone(),
-        })
-    }
+        }
+    })
+}
+
+/// How far from its target an axis may stand and still count as arrived.
+pub fn arrival_tolerance(limits: &AxisCapabilities) -> f64 {
+    let travel = limits.max - limits.min;
+    let travel = if travel.is_finite() {
+        travel.abs()
+    } else {
+        1.0
+    };
+    REPEATABILITY_SIGMAS * limits.repeatability.max(0.0) + TRAVEL_MARGIN * travel
+}
+
+/// What settling waits for.
+#[derive(Debug, Clone, Copy)]
+enum Goal {
+    /// Standing at this position, within the arrival tolerance.
+    At(f64),
+    /// Standing and homed.
+    Homed,
+    /// Standing anywhere.
+    Still,
 }
 
 /// Move to `position`; with `wait`, answer once the axis stands still. Nothing moves when the
-/// target is out of range or another operation holds the axis.
+/// target is out of range, the e-stop is latched or another operation holds the axis; once
+/// started, a task holding the axis settles it whether or not anyone waits.
 pub async fn move_to(
-    device: &DeviceHandle,
+    device: &Arc<DeviceHandle>,
     position: f64,
     wait: bool,
 ) -> Result<AxisStatus, MotionError> {
     check_position(device, position)?;
     let limits = axis_limits(device)?.clone();
-    let _claim = device.try_claim().ok_or_else(|| MotionError::Busy {
-        device: device.id().to_string(),
-    })?;
+    let claim = claim(device)?;
     let start = device.axis_status().await?;
     device
-        .with_axis("start_move", move |axis| axis.start_move(position))
+        .start_axis("start_move", move |axis| axis.start_move(position))
         .await?;
     let budget = travel_time(&limits, (position - start.position).abs()) * 2 + MARGIN;
-    if wait {
-        settle(device, budget, |_| true).await
-    } else {
-        Ok(device.axis_status().await?)
-    }
+    let settling = spawn_settle(device, Some(claim), budget, Goal::At(position));
+    answer(device, settling, wait).await
 }
 
 /// Home the axis; with `wait`, answer once it is homed and stands still.
-pub async fn home(device: &DeviceHandle, wait: bool) -> Result<AxisStatus, MotionError> {
+pub async fn home(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, MotionError> {
     let limits = axis_limits(device)?.clone();
-    let _claim = device.try_claim().ok_or_else(|| MotionError::Busy {
-        device: device.id().to_string(),
-    })?;
-    device.with_axis("home", |axis| axis.home()).await?;
+    let claim = claim(device)?;
+    device.start_axis("home", |axis| axis.home()).await?;
     let budget = travel_time(&limits, limits.max - limits.min) * 2 + MARGIN;
-    if wait {
-        settle(device, budget, |s| s.homed).await
-    } else {
-        Ok(device.axis_status().await?)
-    }
+    let settling = spawn_settle(device, Some(claim), budget, Goal::Homed);
+    answer(device, settling, wait).await
 }
 
 /// Stop the axis where it is, whoever moves it; with `wait`, answer once it stands still.
-pub async fn stop(device: &DeviceHandle, wait: bool) -> Result<AxisStatus, MotionError> {
+pub async fn stop(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, MotionError> {
     let limits = axis_limits(device)?.clone();
     device.with_axis("stop", |axis| axis.stop()).await?;
     let braking = travel_time(&limits, 0.0) * 2 + MARGIN;
+    // A move being stopped holds the axis, and its task watches it already.
+    let claim = device.try_claim();
+    let held = claim.is_none();
+    let settling = spawn_settle(device, claim, braking, Goal::Still);
+    let status = answer(device, settling, wait).await?;
+    if wait && held {
+        // Give the stopped move's task the poll it needs to see the stop and let the axis go,
+        // so that a command right after this answer does not find the axis busy.
+        drop(
+            device
+                .claim_within(POLL_INTERVAL * 4 + device.timeout())
+                .await,
+        );
+    }
+    Ok(status)
+}
+
+fn claim(device: &DeviceHandle) -> Result<Claim, MotionError> {
+    device.try_claim().ok_or_else(|| MotionError::Busy {
+        device: device.id().to_string(),
+    })
+}
+
+/// With `wait`, the settled status; without, the status right after the start.
+async fn answer(
+    device: &DeviceHandle,
+    settling: JoinHandle<Result<AxisStatus, MotionError>>,
+    wait: bool,
+) -> Result<AxisStatus, MotionError> {
     if wait {
-        settle(device, braking, |_| true).await
+        settling
+            .await
+            .map_err(|e| MotionError::Internal(format!("settling task: {e}")))?
     } else {
         Ok(device.axis_status().await?)
     }
 }
 
-/// Poll until the axis stands still and `done` holds; past `budget`, stop it and fail.
+/// Settle the axis in a task of its own, holding `claim` until it stands; a move that ends
+/// stuck or short of its goal is announced as a `device_error` event.
+fn spawn_settle(
+    device: &Arc<DeviceHandle>,
+    claim: Option<Claim>,
+    budget: Duration,
+    goal: Goal,
+) -> JoinHandle<Result<AxisStatus, MotionError>> {
+    let device = device.clone();
+    tokio::spawn(async move {
+        let _claim = claim;
+        let result = settle(&device, budget, goal).await;
+        if let Err(e) = &result
+            && !matches!(e, MotionError::Device(_))
+        {
+            let _ = device.events().send(Event::DeviceError {
+                device: device.id().to_string(),
+                code: e.code().to_string(),
+                message: e.to_string(),
+            });
+        }
+        result
+    })
+}
+
+/// Poll until the axis stands still, then check it reached `goal`; past `budget`, stop it and fail.
 async fn settle(
     device: &DeviceHandle,
     budget: Duration,
-    done: impl Fn(&AxisStatus) -> bool,
+    goal: Goal,
 ) -> Result<AxisStatus, MotionError> {
+    let limits = axis_limits(device)?;
     let started = Instant::now();
     let mut ticks = tokio::time::interval(POLL_INTERVAL);
     ticks.set_missed_tick_behavior(MissedTickBehavior::Delay);
     loop {
         ticks.tick().await;
         let status = device.axis_status().await?;
-        if !status.moving && done(&status) {
-            return Ok(status);
+        if !status.moving {
+            return reached(device.id(), limits, goal, status);
         }
         if started.elapsed() > budget {
-            let motion = axis_limits(device)?.motion;
             device.with_axis("stop", |axis| axis.stop()).await?;
             return Err(MotionError::Stuck {
                 device: device.id().to_string(),
                 waited_s: started.elapsed().as_secs_f64(),
                 position: status.position,
-                motion,
+                motion: limits.motion,
             });
         }
+    }
+}
+
+/// The standing axis's status if it is where `goal` wanted it, else why not.
+fn reached(
+    device: &str,
+    limits: &AxisCapabilities,
+    goal: Goal,
+    status: AxisStatus,
+) -> Result<AxisStatus, MotionError> {
+    match goal {
+        Goal::At(target) if (status.position - target).abs() > arrival_tolerance(limits) => {
+            Err(MotionError::Interrupted {
+                device: device.to_string(),
+                target,
+                position: status.position,
+                motion: limits.motion,
+            })
+        }
+        Goal::Homed if !status.homed => Err(MotionError::HomingInterrupted {
+            device: device.to_string(),
+            position: status.position,
+            motion: limits.motion,
+        }),
+        _ => Ok(status),
     }
 }
 
@@ -155,14 +302,6 @@ fn travel_time(limits: &AxisCapabilities, distance: f64) -> Duration {
         2.0 * (distance / a).sqrt()
     };
     Duration::from_secs_f64((cruise + v / a).min(3600.0))
-}
-
-fn kind_name(capabilities: &Capabilities) -> &'static str {
-    match capabilities {
-        Capabilities::Camera(_) => "camera",
-        Capabilities::Axis(_) => "axis",
-        Capabilities::Lamp(_) => "lamp",
-    }
 }
 
 fn show(value: f64, motion: AxisMotion) -> String {
@@ -232,6 +371,98 @@ mod tests {
         assert!(!stop(arm, true).await.unwrap().moving);
         drop(claim);
         assert!(home(arm, true).await.unwrap().homed);
+    }
+
+    #[tokio::test]
+    async fn an_axis_halted_short_of_its_target_is_interrupted() {
+        let (state, world, _dir) = fake::state(None);
+        let mut events = state.events.subscribe();
+        let arm = state.rig.device("arm").unwrap();
+        world.knobs().halt_after.insert("arm".into(), 2);
+        let err = move_to(arm, 1.0, true).await.unwrap_err();
+        assert!(
+            matches!(
+                err,
+                MotionError::Interrupted {
+                    target: 1.0,
+                    position: 0.5,
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert_eq!(
+            err.to_string(),
+            "axis `arm` stopped at 0.5 rad (28.65°) short of its target 1 rad (57.30°); it was stopped or blocked"
+        );
+        let announced = std::iter::from_fn(|| events.try_recv().ok()).any(|e| {
+            matches!(e, Event::DeviceError { ref device, ref code, .. } if device == "arm" && code == "interrupted")
+        });
+        assert!(announced, "the interruption goes out as an event");
+        assert!(arm.try_claim().is_some(), "the axis is free again");
+    }
+
+    #[tokio::test]
+    async fn an_arrival_within_the_repeatability_counts() {
+        let limits = AxisCapabilities {
+            motion: AxisMotion::Linear,
+            min: 0.0,
+            max: 1.0,
+            max_speed: 1.0,
+            acceleration: 1.0,
+            homing: false,
+            repeatability: 1e-3,
+        };
+        let at = |position| AxisStatus {
+            position,
+            target: None,
+            moving: false,
+            homed: false,
+        };
+        let tolerance = arrival_tolerance(&limits);
+        assert!((tolerance - (3e-3 + 1e-4)).abs() < 1e-12);
+        assert!(reached("x", &limits, Goal::At(0.5), at(0.5 + 0.9 * tolerance)).is_ok());
+        assert!(reached("x", &limits, Goal::At(0.5), at(0.5 - 1.1 * tolerance)).is_err());
+        assert!(reached("x", &limits, Goal::Still, at(0.9)).is_ok());
+    }
+
+    #[tokio::test]
+    async fn a_move_nobody_waits_for_is_settled_by_its_own_task() {
+        let (state, _world, _dir) = fake::state(None);
+        let mut events = state.events.subscribe();
+        let arm = state.rig.device("arm").unwrap();
+        let started = move_to(arm, 1.0, false).await.unwrap();
+        assert!(started.moving);
+        assert!(
+            arm.try_claim().is_none(),
+            "the settling task holds the axis"
+        );
+        // Nobody polls from here on but the task: it must bring the state back to idle.
+        let idle = tokio::time::timeout(Duration::from_secs(30), async {
+            let mut moved = false;
+            loop {
+                if let Ok(Event::DeviceState {
+                    ref device,
+                    state,
+                    status: Some(lumitexel_protocol::DeviceStatus::Axis(ref s)),
+                    ..
+                }) = events.recv().await
+                    && device == "arm"
+                {
+                    match state {
+                        lumitexel_protocol::DeviceState::Moving => moved = true,
+                        lumitexel_protocol::DeviceState::Idle if moved => return s.position,
+                        _ => {}
+                    }
+                }
+            }
+        })
+        .await
+        .expect("the move was watched to its end");
+        assert_eq!(idle, 1.0);
+        assert_eq!(arm.state(), lumitexel_protocol::DeviceState::Idle);
+        let free = arm.claim_within(Duration::from_secs(5)).await;
+        assert!(free.is_some(), "the task let the axis go");
     }
 
     #[test]

@@ -1,17 +1,26 @@
 //! The opened rig: every configured device on its own actor, looked up by id, plus the
-//! rig-wide commands (status refresh, snapshot for capture records, emergency stop).
+//! rig-wide commands (status refresh, snapshot for capture records, emergency stop and its
+//! latch, clearing simulated faults without waiting on a stalled device thread).
 
+use std::collections::HashMap;
 use std::sync::Arc;
+use std::time::Duration;
 
-use lumitexel_drivers::{DeviceError, Registry};
+use lumitexel_drivers::{AnyDevice, DeviceError, DeviceSpec, DriverFactory, Registry};
 use lumitexel_protocol::{
     DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
 };
+use lumitexel_simulator::{FaultHandle, SharedWorld, SimFactory};
 use tokio::sync::broadcast;
 use tokio::task::JoinSet;
 
 use crate::actor::DeviceHandle;
 use crate::config::{Kinematics, RigConfig};
+use crate::latch::EstopLatch;
+
+/// Longest the e-stop waits for each device; one that does not answer by then is reported,
+/// and its stop still runs when it answers again.
+pub const ESTOP_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Why the rig could not be opened or a device not found.
 #[derive(Debug, thiserror::Error)]
@@ -34,17 +43,21 @@ pub enum RigError {
     UnknownDevice { id: String, known: String },
 }
 
-/// The real drivers, plus the simulator's when any device uses `driver = "sim"`.
-pub fn registry(config: &RigConfig) -> Result<Registry, RigError> {
-    let mut registry = Registry::with_builtin_drivers();
-    if config.uses_simulator() {
-        let world = lumitexel_simulator::World::from_config(&config.simulation)
-            .map_err(|e| RigError::Simulation(e.to_string()))?;
-        registry.add(Box::new(lumitexel_simulator::SimFactory::new(
-            world.shared(),
-        )));
+/// The simulator's factory, shared with the rig so it keeps each device's fault handle.
+struct SharedSim(Arc<SimFactory>);
+
+impl DriverFactory for SharedSim {
+    fn name(&self) -> &str {
+        self.0.name()
     }
-    Ok(registry)
+
+    fn kinds(&self) -> &[DeviceKind] {
+        self.0.kinds()
+    }
+
+    fn open(&self, spec: &DeviceSpec) -> Result<AnyDevice, DeviceError> {
+        self.0.open(spec)
+    }
 }
 
 /// All devices of a rig, each behind its actor.
@@ -53,6 +66,9 @@ pub struct Rig {
     devices: Vec<Arc<DeviceHandle>>,
     kinematics: Kinematics,
     events: broadcast::Sender<Event>,
+    latch: Arc<EstopLatch>,
+    /// Fault handles of simulated devices, reachable without their device thread.
+    fault_handles: HashMap<String, FaultHandle>,
 }
 
 impl Rig {
@@ -62,6 +78,7 @@ impl Rig {
         registry: &Registry,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
+        let latch = Arc::new(EstopLatch::new());
         let mut devices = Vec::with_capacity(config.devices.len());
         for device in &config.devices {
             let id = device.spec.id.clone();
@@ -71,7 +88,7 @@ impl Rig {
                     id: id.clone(),
                     source,
                 })?;
-            let handle = DeviceHandle::spawn(opened, device.timeout, events.clone())
+            let handle = DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
                 .map_err(|source| RigError::Thread { id, source })?;
             devices.push(Arc::new(handle));
         }
@@ -80,15 +97,44 @@ impl Rig {
             devices,
             kinematics: config.kinematics.clone(),
             events,
+            latch,
+            fault_handles: HashMap::new(),
         })
     }
 
-    /// Open the rig with the drivers its configuration names (`registry`).
+    /// Open the rig with the drivers its configuration names; `driver = "sim"` devices act on
+    /// a world made from its `[simulation]` table.
     pub fn open_configured(
         config: &RigConfig,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
-        Self::open(config, &registry(config)?, events)
+        if config.uses_simulator() {
+            let world = lumitexel_simulator::World::from_config(&config.simulation)
+                .map_err(|e| RigError::Simulation(e.to_string()))?;
+            Self::open_simulated(config, world.shared(), events)
+        } else {
+            Self::open(config, &Registry::with_builtin_drivers(), events)
+        }
+    }
+
+    /// Open the rig with the real drivers plus the simulator's on `world`, keeping the fault
+    /// handles of simulated devices so that clearing their faults ends a stall at once.
+    pub fn open_simulated(
+        config: &RigConfig,
+        world: SharedWorld,
+        events: broadcast::Sender<Event>,
+    ) -> Result<Self, RigError> {
+        let sim = Arc::new(SimFactory::new(world));
+        let mut registry = Registry::with_builtin_drivers();
+        registry.add(Box::new(SharedSim(sim.clone())));
+        let mut rig = Self::open(config, &registry, events)?;
+        rig.fault_handles = config
+            .devices
+            .iter()
+            .filter(|d| d.spec.driver == lumitexel_simulator::DRIVER_NAME)
+            .filter_map(|d| Some((d.spec.id.clone(), sim.fault_handle(&d.spec.id)?)))
+            .collect();
+        Ok(rig)
     }
 
     pub fn name(&self) -> &str {
@@ -107,6 +153,10 @@ impl Rig {
         &self.events
     }
 
+    pub fn latch(&self) -> &Arc<EstopLatch> {
+        &self.latch
+    }
+
     /// The device with that id, or an error listing the ids there are.
     pub fn device(&self, id: &str) -> Result<&Arc<DeviceHandle>, RigError> {
         self.devices
@@ -121,6 +171,18 @@ impl Rig {
                     .collect::<Vec<_>>()
                     .join(", "),
             })
+    }
+
+    /// Clear the injected faults of device `id` without its device thread, where the rig
+    /// holds its fault handle (simulated devices); ends a stall in progress. True when it did.
+    pub fn clear_faults_directly(&self, id: &str) -> bool {
+        match self.fault_handles.get(id) {
+            Some(handle) => {
+                handle.clear();
+                true
+            }
+            None => false,
+        }
     }
 
     /// Poll every axis and lamp once so their status is known; failures are reported as events.
@@ -163,9 +225,11 @@ impl Rig {
         states.into_iter().map(|(_, s)| s).collect()
     }
 
-    /// Stop every axis and switch every lamp off at once, each on its own actor, so a device
-    /// busy with something long (or hung) delays nobody else.
+    /// Latch the e-stop, then stop every axis and switch every lamp off (at its intensity) at
+    /// once, each on its own actor and within `ESTOP_TIMEOUT`, so a device busy with something
+    /// long (or hung) delays nobody else; those that do not answer are listed.
     pub async fn emergency_stop(&self, reason: &str) -> EstopResponse {
+        self.latch.trip();
         tracing::warn!(reason, "emergency stop");
         let _ = self.events.send(Event::EmergencyStop {
             reason: reason.to_string(),
@@ -178,12 +242,10 @@ impl Rig {
         {
             let device = device.clone();
             tasks.spawn(async move {
+                let timeout = ESTOP_TIMEOUT.min(device.timeout());
                 let result = match device.kind() {
-                    DeviceKind::Axis => match device.with_axis("stop", |axis| axis.stop()).await {
-                        Ok(()) => device.axis_status().await.map(|_| ()),
-                        Err(e) => Err(e),
-                    },
-                    _ => device.lamp_set(false, 0.0).await.map(|_| ()),
+                    DeviceKind::Axis => device.stop_axis_now(timeout).await.map(|_| ()),
+                    _ => device.lamp_off_now(timeout).await.map(|_| ()),
                 };
                 (device.id().to_string(), result)
             });
@@ -206,11 +268,21 @@ impl Rig {
         response.errors.sort_by(|a, b| a.device.cmp(&b.device));
         response
     }
+
+    /// Release the e-stop latch; true when it was latched (and the release was announced).
+    pub fn reset_estop(&self) -> bool {
+        let released = self.latch.reset();
+        if released {
+            tracing::info!("emergency stop released");
+            let _ = self.events.send(Event::EmergencyStopReset);
+        }
+        released
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    use lumitexel_protocol::{DeviceState, LampStatus};
+    use lumitexel_protocol::{DeviceState, Event, LampStatus};
 
     use crate::fake;
 
@@ -240,8 +312,9 @@ mod tests {
             lamp,
             LampStatus {
                 on: false,
-                intensity: 0.0
-            }
+                intensity: 0.8
+            },
+            "off at the intensity it had, so switching on again restores it"
         );
         let status = turntable.axis_status().await.unwrap();
         assert!(!status.moving);
@@ -251,6 +324,65 @@ mod tests {
             status.position
         );
         assert_eq!(turntable.state(), DeviceState::Idle);
+    }
+
+    #[tokio::test]
+    async fn emergency_stop_waits_at_most_two_seconds_for_a_hung_device() {
+        let (state, world, _dir) = fake::state(None);
+        let lamp = state.rig.device("lamp").unwrap();
+        assert_eq!(lamp.timeout(), crate::config::rig::DEFAULT_AXIS_TIMEOUT);
+        world.stall("lamp");
+        let response = state.rig.emergency_stop("test").await;
+        world.release("lamp");
+        assert_eq!(response.stopped, ["arm", "turntable"]);
+        assert_eq!(response.errors.len(), 1);
+        let failure = &response.errors[0];
+        assert_eq!(
+            (failure.device.as_str(), failure.code.as_str()),
+            ("lamp", "timeout")
+        );
+        assert!(
+            failure.message.contains("within 2.0 s"),
+            "{}",
+            failure.message
+        );
+    }
+
+    #[tokio::test]
+    async fn the_emergency_stop_latches_until_reset_and_both_are_announced() {
+        let (state, world, _dir) = fake::state(None);
+        let mut events = state.events.subscribe();
+        let arm = state.rig.device("arm").unwrap();
+        state.rig.emergency_stop("test").await;
+        let refused = crate::motion::move_to(arm, 0.5, true).await.unwrap_err();
+        assert!(
+            matches!(refused, crate::motion::MotionError::Estopped { .. }),
+            "{refused:?}"
+        );
+        assert!(matches!(
+            crate::motion::home(arm, true).await,
+            Err(crate::motion::MotionError::Estopped { .. })
+        ));
+        assert!(world.knobs().moves_started.is_empty());
+        assert!(state.rig.reset_estop());
+        assert!(!state.rig.reset_estop(), "nothing left to release");
+        assert_eq!(
+            crate::motion::move_to(arm, 0.5, true)
+                .await
+                .unwrap()
+                .position,
+            0.5
+        );
+        let seen: Vec<Event> = std::iter::from_fn(|| events.try_recv().ok()).collect();
+        let stops = seen
+            .iter()
+            .filter(|e| matches!(e, Event::EmergencyStop { .. }))
+            .count();
+        let resets = seen
+            .iter()
+            .filter(|e| matches!(e, Event::EmergencyStopReset))
+            .count();
+        assert_eq!((stops, resets), (1, 1));
     }
 
     #[tokio::test]

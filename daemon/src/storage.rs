@@ -149,7 +149,7 @@ pub fn stored_files(record: &CaptureRecord) -> impl Iterator<Item = &StoredFile>
     record
         .frames
         .iter()
-        .flat_map(|f| [Some(&f.image), Some(&f.exr), f.truth.as_ref()])
+        .flat_map(|f| [Some(&f.image), f.exr.as_ref(), f.truth.as_ref()])
         .chain([record.hdr.as_ref(), record.truth.as_ref()])
         .flatten()
 }
@@ -235,6 +235,7 @@ pub fn frame_png(frame: &Frame) -> Result<Vec<u8>, String> {
 }
 
 /// The frame's values as f32 normalised to its levels: (value − black) / (white − black).
+/// Linear in radiance only for RAW frames; 8-bit values keep their response curve.
 pub fn frame_linear(frame: &Frame) -> LinearImage {
     let black = frame.settings.black_level;
     let span = (frame.settings.white_level - black).max(f64::MIN_POSITIVE);

@@ -72,8 +72,10 @@ pub struct FrameRecord {
     pub settings: FrameSettings,
     /// The frame as a 16-bit PNG (RAW-like) or 8-bit PNG, exactly as the camera delivered it.
     pub image: StoredFile,
-    /// The same values as linear f32 normalised to the white level.
-    pub exr: StoredFile,
+    /// The same values as linear f32, (value − black) / (white − black); RAW frames only,
+    /// absent for `rgb8` frames, whose values pass through a non-linear response curve.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exr: Option<StoredFile>,
     /// Noise-free radiance the simulated sensor received (simulated cameras only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<StoredFile>,
@@ -92,7 +94,8 @@ pub struct CaptureRecord {
     /// Merged linear radiance, when `hdr` was asked for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hdr: Option<StoredFile>,
-    /// Noise-free radiance matching `hdr` (simulated cameras only).
+    /// Noise-free radiance matching `hdr` (simulated cameras only), kept only when every light
+    /// frame of the capture saw the same radiance; each frame's own truth is in its record.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<StoredFile>,
     /// Rig state at capture time: axis positions and lamp settings by device id.

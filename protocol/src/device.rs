@@ -1,5 +1,8 @@
 //! Devices as the API shows them: identity, kind, state and what they can do.
 
+use std::fmt;
+use std::str::FromStr;
+
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -10,6 +13,49 @@ pub enum DeviceKind {
     Camera,
     Axis,
     Lamp,
+}
+
+impl DeviceKind {
+    /// Every kind, in the order errors list them.
+    pub const ALL: [DeviceKind; 3] = [DeviceKind::Camera, DeviceKind::Axis, DeviceKind::Lamp];
+
+    /// The name in configuration files and on the wire: `camera`, `axis` or `lamp`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DeviceKind::Camera => "camera",
+            DeviceKind::Axis => "axis",
+            DeviceKind::Lamp => "lamp",
+        }
+    }
+}
+
+impl fmt::Display for DeviceKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A device kind name that is not `camera`, `axis` or `lamp`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownDeviceKind(pub String);
+
+impl fmt::Display for UnknownDeviceKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "unknown kind `{}`; use camera, axis or lamp", self.0)
+    }
+}
+
+impl std::error::Error for UnknownDeviceKind {}
+
+impl FromStr for DeviceKind {
+    type Err = UnknownDeviceKind;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        DeviceKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| UnknownDeviceKind(s.to_string()))
+    }
 }
 
 /// Where a device is in its life cycle, as its actor last saw it.
@@ -159,6 +205,15 @@ pub struct MoveRequest {
     pub wait: Option<bool>,
 }
 
+/// Body of `POST /api/v1/devices/{id}/home` and `.../stop`; optional, an empty body means the defaults.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WaitRequest {
+    /// Wait until the axis stands still before answering (default true).
+    #[serde(default)]
+    pub wait: Option<bool>,
+}
+
 /// Body of `POST /api/v1/devices/{id}/lamp`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -198,4 +253,24 @@ pub struct FaultRequest {
     /// How long a `stall` blocks, seconds.
     #[serde(default)]
     pub duration_s: Option<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kind_names_round_trip_and_match_serde() {
+        for kind in DeviceKind::ALL {
+            assert_eq!(kind.as_str().parse::<DeviceKind>(), Ok(kind));
+            assert_eq!(
+                serde_json::to_value(kind).unwrap(),
+                serde_json::Value::String(kind.to_string())
+            );
+        }
+        assert_eq!(
+            "laser".parse::<DeviceKind>().unwrap_err().to_string(),
+            "unknown kind `laser`; use camera, axis or lamp"
+        );
+    }
 }

@@ -20,3 +20,10 @@ pub struct DeviceFailure {
     pub code: String,
     pub message: String,
 }
+
+/// Answer of `POST /api/v1/estop/reset`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct EstopResetResponse {
+    /// Whether a latched stop was released (false when none was latched).
+    pub released: bool,
+}

@@ -40,6 +40,9 @@ pub enum Event {
     CaptureDone { capture: String },
     /// A capture failed; frames stored so far stay on disk.
     CaptureFailed { capture: String, message: String },
-    /// Every axis was stopped and every lamp switched off.
+    /// Every axis was stopped and every lamp switched off; moves and lamp-on are refused
+    /// until the stop is reset.
     EmergencyStop { reason: String },
+    /// The latched emergency stop was released (`POST /api/v1/estop/reset`).
+    EmergencyStopReset,
 }

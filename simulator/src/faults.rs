@@ -5,7 +5,8 @@
 //! - `timeout`: the next `count` commands fail at once with `Timeout` (no time passes).
 //! - `busy`: the next `count` commands fail with `Busy` (a wedged camera).
 //! - `stall`: the next `count` commands block for `duration_s` in the calling thread (a hung
-//!   device), then go on as usual; the caller's timeout has to handle it.
+//!   device), then go on as usual; the caller's timeout has to handle it. Clearing the faults
+//!   (from any thread holding the handle) ends a stall at once.
 //! - `disconnect`: every command fails with `Disconnected` until the faults are cleared.
 //! - `corrupt_frame` (cameras): the next `count` frames arrive damaged: see [`corrupt_frame`].
 //! - `stale_exposure` (cameras): the next `count` `configure` calls keep the previous exposure
@@ -17,8 +18,8 @@
 //! corrupt_frames = 2, stale_exposure = 1, disconnect = false }` sets faults pending at open;
 //! `stall` defaults to 1 when `stall_s` is given.
 
-use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::Duration;
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
 
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, Frame, FrameData};
 use lumitexel_protocol::{DeviceKind, FaultKind, FaultRequest};
@@ -89,23 +90,40 @@ impl FaultConfig {
 struct Pending {
     kind: DeviceKind,
     faults: FaultConfig,
+    /// How many times the faults were cleared; a stall ends when this changes.
+    clears: u64,
+}
+
+#[derive(Debug)]
+struct Shared {
+    pending: Mutex<Pending>,
+    /// Woken by `clear`, so a stalled command ends early.
+    cleared: Condvar,
 }
 
 /// The pending faults of one device, shared by the device and by tests or the API.
 #[derive(Debug, Clone)]
 pub struct FaultHandle {
-    pending: Arc<Mutex<Pending>>,
+    shared: Arc<Shared>,
 }
 
 impl FaultHandle {
     pub fn new(kind: DeviceKind, faults: FaultConfig) -> Self {
         Self {
-            pending: Arc::new(Mutex::new(Pending { kind, faults })),
+            shared: Arc::new(Shared {
+                pending: Mutex::new(Pending {
+                    kind,
+                    faults,
+                    clears: 0,
+                }),
+                cleared: Condvar::new(),
+            }),
         }
     }
 
     fn lock(&self) -> MutexGuard<'_, Pending> {
-        self.pending
+        self.shared
+            .pending
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner())
     }
@@ -164,28 +182,40 @@ impl FaultHandle {
         Ok(())
     }
 
-    /// Remove every pending fault and reconnect.
+    /// Remove every pending fault, reconnect, and end a stall in progress.
     pub fn clear(&self) {
         let mut pending = self.lock();
         pending.faults = FaultConfig::none();
+        pending.clears = pending.clears.wrapping_add(1);
+        self.shared.cleared.notify_all();
     }
 
-    /// Gate every command: stall, then fail if disconnected, timing out or busy.
+    /// Gate every command: stall (until the duration passes or the faults are cleared), then
+    /// fail if disconnected, timing out or busy.
     pub fn before_command(&self, device: &str) -> Result<(), DeviceError> {
-        let stall = {
-            let mut pending = self.lock();
-            let f = &mut pending.faults;
-            if !f.disconnect && f.stall > 0 {
-                f.stall -= 1;
-                Some(Duration::from_secs_f64(f.stall_s))
-            } else {
-                None
-            }
-        };
-        if let Some(duration) = stall {
-            std::thread::sleep(duration);
-        }
         let mut pending = self.lock();
+        let f = &mut pending.faults;
+        if !f.disconnect && f.stall > 0 {
+            f.stall -= 1;
+            let duration = Duration::try_from_secs_f64(f.stall_s).unwrap_or(Duration::MAX);
+            let clears = pending.clears;
+            let until = Instant::now().checked_add(duration);
+            while pending.clears == clears {
+                let left = match until {
+                    Some(until) => until.saturating_duration_since(Instant::now()),
+                    None => Duration::MAX,
+                };
+                if left.is_zero() {
+                    break;
+                }
+                pending = self
+                    .shared
+                    .cleared
+                    .wait_timeout(pending, left)
+                    .unwrap_or_else(|poisoned| poisoned.into_inner())
+                    .0;
+            }
+        }
         let f = &mut pending.faults;
         if f.disconnect {
             return Err(DeviceError::new(
@@ -331,6 +361,36 @@ mod tests {
             h.inject("cam", &request(FaultKind::Stall, None, None))
                 .is_err()
         );
+    }
+
+    #[test]
+    fn clearing_ends_a_stall_in_progress() {
+        let h = handle(DeviceKind::Axis);
+        h.inject("ax", &request(FaultKind::Stall, Some(2), Some(3600.0)))
+            .unwrap();
+        let (done, finished) = std::sync::mpsc::channel();
+        let stalled = {
+            let h = h.clone();
+            std::thread::spawn(move || {
+                let _ = done.send(h.before_command("ax").map_err(|e| e.kind));
+            })
+        };
+        // The stall has begun once its count went down.
+        while h.pending().stall == 2 {
+            std::thread::yield_now();
+        }
+        h.clear();
+        let answer = finished
+            .recv_timeout(Duration::from_secs(60))
+            .expect("clearing must end an hour-long stall");
+        assert_eq!(answer, Ok(()));
+        stalled.join().unwrap();
+        assert_eq!(
+            h.pending(),
+            FaultConfig::none(),
+            "the second stall is gone too"
+        );
+        assert!(h.before_command("ax").is_ok());
     }
 
     #[test]

@@ -1,5 +1,6 @@
-//! Bearer-token check: with a token set, every request carries `Authorization: Bearer <token>`
-//! (or `?token=<token>` on GET, for the WebSocket and links a browser opens).
+//! Bearer-token check: with a token set, every request carries `Authorization: Bearer <token>`;
+//! `?token=<token>` is accepted only where a browser cannot set the header: GET of the
+//! dashboard page `/` and of the events WebSocket.
 
 use axum::extract::{Request, State};
 use axum::http::{Method, header};
@@ -7,6 +8,9 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
 use super::{ApiError, AppState};
+
+/// The only paths that take the token as a query parameter.
+pub const QUERY_TOKEN_PATHS: [&str; 2] = ["/", "/api/v1/events"];
 
 /// Pass the request on when no token is set or the request carries it; 401 otherwise.
 pub async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Response {
@@ -24,6 +28,7 @@ fn carries(req: &Request, token: &str) -> bool {
         .and_then(|v| v.strip_prefix("Bearer "))
         .is_some_and(|given| same(given.trim(), token));
     let query = req.method() == Method::GET
+        && QUERY_TOKEN_PATHS.contains(&req.uri().path())
         && req.uri().query().is_some_and(|q| {
             q.split('&')
                 .filter_map(|kv| kv.strip_prefix("token="))
@@ -81,7 +86,23 @@ mod tests {
             .header("authorization", "Bearer s3cret")
             .body(Body::empty());
         assert_eq!(status_of(header.unwrap()).await.0, StatusCode::OK);
-        let query = Request::get("/api/v1/devices?token=s3cret").body(Body::empty());
-        assert_eq!(status_of(query.unwrap()).await.0, StatusCode::OK);
+        let page = Request::get("/?token=s3cret").body(Body::empty());
+        assert_eq!(status_of(page.unwrap()).await.0, StatusCode::OK);
+    }
+
+    #[tokio::test]
+    async fn the_query_token_is_refused_beyond_the_dashboard_and_the_websocket() {
+        for path in [
+            "/api/v1/devices?token=s3cret",
+            "/api/v1/health?token=s3cret",
+            "/api/v1/captures?token=s3cret",
+        ] {
+            let request = Request::get(path).body(Body::empty()).unwrap();
+            assert_eq!(
+                status_of(request).await.0,
+                StatusCode::UNAUTHORIZED,
+                "{path}"
+            );
+        }
     }
 }

@@ -354,7 +354,12 @@ mod tests {
         )
         .await;
         world.release("camera");
-        assert_eq!(status, StatusCode::BAD_GATEWAY, "{body}");
+        assert_eq!(status, StatusCode::GATEWAY_TIMEOUT, "{body}");
+        assert_eq!(
+            error_of(&body).0,
+            "timeout",
+            "the device's kind survives the retake"
+        );
         assert!(
             body["error"]["message"]
                 .as_str()

@@ -1,26 +1,19 @@
 //! `/api/v1/devices`: list and describe devices, move, home and stop axes, switch lamps,
-//! inject and clear faults. Input is checked before any device is told anything.
+//! inject and clear faults. Input is checked before any device is told anything. Move, home
+//! and stop take `wait` in their JSON body (default true; `false` answers once started).
 
 use axum::Json;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use lumitexel_drivers::{AnyDevice, DeviceError, FaultInjection};
 use lumitexel_protocol::{
     AxisStatus, DeviceDescription, DeviceKind, DeviceStatus, ErrorBody, FaultRequest, LampRequest,
-    LampStatus, MoveRequest,
+    LampStatus, MoveRequest, WaitRequest,
 };
-use serde::Deserialize;
-use utoipa::IntoParams;
 
+use super::error::OptionalJson;
 use super::{ApiError, AppJson, AppState};
 use crate::motion;
-
-/// `?wait=false` answers as soon as the command is sent.
-#[derive(Debug, Deserialize, IntoParams)]
-pub struct WaitQuery {
-    /// Wait until the axis stands still (default true).
-    pub wait: Option<bool>,
-}
 
 /// Every device with its last known state.
 #[utoipa::path(get, path = "/api/v1/devices", tag = "devices",
@@ -59,7 +52,7 @@ pub async fn get_one(
     responses((status = 200, description = "Where the axis is now", body = AxisStatus),
         (status = 400, description = "Malformed body", body = ErrorBody),
         (status = 404, description = "No such device", body = ErrorBody),
-        (status = 409, description = "Not an axis, or busy", body = ErrorBody),
+        (status = 409, description = "Not an axis, busy, e-stop latched (`estopped`), or stopped short of the target (`interrupted`)", body = ErrorBody),
         (status = 422, description = "Position outside the travel", body = ErrorBody),
         (status = 504, description = "The axis did not answer or arrive", body = ErrorBody)))]
 pub async fn move_axis(
@@ -67,42 +60,45 @@ pub async fn move_axis(
     Path(id): Path<String>,
     AppJson(request): AppJson<MoveRequest>,
 ) -> Result<Json<AxisStatus>, ApiError> {
-    let device = state.rig.device(&id)?;
-    Ok(Json(
-        motion::move_to(device, request.position, request.wait.unwrap_or(true)).await?,
-    ))
+    let device = state.rig.device(&id)?.clone();
+    let wait = request.wait.unwrap_or(true);
+    detached(async move { motion::move_to(&device, request.position, wait).await }).await
 }
 
-/// Home an axis.
+/// Home an axis; the body (`{"wait": false}`) may be left out.
 #[utoipa::path(post, path = "/api/v1/devices/{id}/home", tag = "devices",
-    params(("id" = String, Path, description = "Axis id"), WaitQuery),
-    responses((status = 200, body = AxisStatus),
-        (status = 404, body = ErrorBody), (status = 409, body = ErrorBody), (status = 504, body = ErrorBody)))]
+    params(("id" = String, Path, description = "Axis id")),
+    request_body(content = Option<WaitRequest>, description = "Optional; empty means wait until homed"),
+    responses((status = 200, description = "Where the axis is now", body = AxisStatus),
+        (status = 400, description = "Malformed body", body = ErrorBody),
+        (status = 404, body = ErrorBody),
+        (status = 409, description = "Not an axis, busy, e-stop latched (`estopped`), or stopped before homed (`interrupted`)", body = ErrorBody),
+        (status = 504, body = ErrorBody)))]
 pub async fn home(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(query): Query<WaitQuery>,
+    OptionalJson(request): OptionalJson<WaitRequest>,
 ) -> Result<Json<AxisStatus>, ApiError> {
-    let device = state.rig.device(&id)?;
-    Ok(Json(
-        motion::home(device, query.wait.unwrap_or(true)).await?,
-    ))
+    let device = state.rig.device(&id)?.clone();
+    let wait = request.wait.unwrap_or(true);
+    detached(async move { motion::home(&device, wait).await }).await
 }
 
-/// Stop an axis where it is, whoever moves it.
+/// Stop an axis where it is, whoever moves it; the body (`{"wait": false}`) may be left out.
 #[utoipa::path(post, path = "/api/v1/devices/{id}/stop", tag = "devices",
-    params(("id" = String, Path, description = "Axis id"), WaitQuery),
-    responses((status = 200, body = AxisStatus),
+    params(("id" = String, Path, description = "Axis id")),
+    request_body(content = Option<WaitRequest>, description = "Optional; empty means wait until the axis stands"),
+    responses((status = 200, description = "Where the axis is now", body = AxisStatus),
+        (status = 400, description = "Malformed body", body = ErrorBody),
         (status = 404, body = ErrorBody), (status = 409, body = ErrorBody), (status = 504, body = ErrorBody)))]
 pub async fn stop(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(query): Query<WaitQuery>,
+    OptionalJson(request): OptionalJson<WaitRequest>,
 ) -> Result<Json<AxisStatus>, ApiError> {
-    let device = state.rig.device(&id)?;
-    Ok(Json(
-        motion::stop(device, query.wait.unwrap_or(true)).await?,
-    ))
+    let device = state.rig.device(&id)?.clone();
+    let wait = request.wait.unwrap_or(true);
+    detached(async move { motion::stop(&device, wait).await }).await
 }
 
 /// Switch a lamp on or off; `intensity` (0..1) stays as it was when absent.
@@ -111,7 +107,7 @@ pub async fn stop(
     request_body = LampRequest,
     responses((status = 200, description = "What the lamp reports", body = LampStatus),
         (status = 400, body = ErrorBody), (status = 404, body = ErrorBody),
-        (status = 409, description = "Not a lamp", body = ErrorBody),
+        (status = 409, description = "Not a lamp, or switching on while the e-stop is latched (`estopped`)", body = ErrorBody),
         (status = 422, description = "Intensity outside 0..1", body = ErrorBody)))]
 pub async fn lamp(
     State(state): State<AppState>,
@@ -190,19 +186,23 @@ pub async fn inject_fault(
     Ok(StatusCode::NO_CONTENT)
 }
 
-/// Clear every injected fault (and reconnect a device disconnected by one).
+/// Clear every injected fault (and reconnect a device disconnected by one); a stall in
+/// progress on a simulated device ends at once.
 #[utoipa::path(delete, path = "/api/v1/devices/{id}/faults", tag = "devices",
     params(("id" = String, Path, description = "Device id")),
     responses((status = 204, description = "Faults cleared"),
-        (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
+        (status = 404, body = ErrorBody), (status = 409, body = ErrorBody),
+        (status = 504, description = "The device did not answer", body = ErrorBody)))]
 pub async fn clear_faults(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     let device = state.rig.device(&id)?;
+    // First without the device thread, which a stall may hold; then on it, even if late.
+    state.rig.clear_faults_directly(&id);
     let id = device.id().to_string();
     device
-        .call(
+        .call_even_late(
             "clear_faults",
             device.timeout(),
             move |d| match fault_injection(d) {
@@ -215,6 +215,17 @@ pub async fn clear_faults(
         )
         .await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// Run a motion command in a task of its own, so a client that goes away cannot cut it off
+/// between starting the axis and handing it to the task that settles it.
+async fn detached(
+    command: impl Future<Output = Result<AxisStatus, motion::MotionError>> + Send + 'static,
+) -> Result<Json<AxisStatus>, ApiError> {
+    let status = tokio::spawn(command)
+        .await
+        .map_err(|e| ApiError::internal(format!("motion task: {e}")))??;
+    Ok(Json(status))
 }
 
 fn fault_injection(device: &mut AnyDevice) -> Option<&mut dyn FaultInjection> {
@@ -233,11 +244,6 @@ fn no_fault_injection(id: &str) -> DeviceError {
 }
 
 fn wrong_kind(id: &str, kind: DeviceKind, wanted: &str) -> ApiError {
-    let kind = match kind {
-        DeviceKind::Camera => "camera",
-        DeviceKind::Axis => "axis",
-        DeviceKind::Lamp => "lamp",
-    };
     ApiError::new(
         StatusCode::CONFLICT,
         "wrong_kind",
@@ -361,7 +367,7 @@ mod tests {
         let (status, body) = post(&state, "/api/v1/devices/turntable/stop", "").await;
         assert_eq!(status, StatusCode::OK);
         assert_eq!(body["moving"], false);
-        let (status, body) = post(&state, "/api/v1/devices/turntable/home?wait=true", "").await;
+        let (status, body) = post(&state, "/api/v1/devices/turntable/home", "").await;
         assert_eq!(status, StatusCode::OK);
         assert_eq!(
             (body["position"].as_f64(), body["homed"].as_bool()),
@@ -473,5 +479,67 @@ mod tests {
         let (status, _, _) = send(&state, request.unwrap()).await;
         assert_eq!(status, StatusCode::NO_CONTENT);
         assert!(world.knobs().injected.is_empty());
+    }
+
+    #[tokio::test]
+    async fn home_and_stop_take_wait_in_an_optional_body_like_move() {
+        let (state, _world, _dir) = fake::state(None);
+        post(&state, "/api/v1/devices/arm/move", "{\"position\": 1.0}").await;
+        let (status, body) = post(&state, "/api/v1/devices/arm/home", "{\"wait\": false}").await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+        assert_eq!(body["moving"], true, "answered once homing started");
+        let (status, body) = post(&state, "/api/v1/devices/arm/stop", "{\"wait\": true}").await;
+        assert_eq!(
+            (status, &body["moving"]),
+            (StatusCode::OK, &serde_json::json!(false))
+        );
+        let (status, body) = post(&state, "/api/v1/devices/arm/home", "").await;
+        assert_eq!(
+            (status, &body["homed"]),
+            (StatusCode::OK, &serde_json::json!(true))
+        );
+        assert_eq!(body["position"], 0.0);
+        let (status, body) = post(&state, "/api/v1/devices/arm/stop", "{\"wiat\": true}").await;
+        assert_eq!(status, StatusCode::BAD_REQUEST);
+        assert_eq!(error_of(&body).1.as_deref(), Some("wiat"));
+    }
+
+    #[tokio::test]
+    async fn a_stalled_simulated_device_is_cleared_at_once() {
+        let (state, _dir) = fake::sim_state();
+        let (status, _) = post(
+            &state,
+            "/api/v1/devices/turntable/faults",
+            "{\"fault\": \"stall\", \"count\": 2, \"duration_s\": 3600}",
+        )
+        .await;
+        assert_eq!(status, StatusCode::NO_CONTENT);
+        let (status, body) = post(
+            &state,
+            "/api/v1/devices/turntable/move",
+            "{\"position\": 0.2}",
+        )
+        .await;
+        assert_eq!(
+            (status, error_of(&body).0.as_str()),
+            (StatusCode::GATEWAY_TIMEOUT, "timeout")
+        );
+        let request = axum::http::Request::delete("/api/v1/devices/turntable/faults")
+            .body(axum::body::Body::empty());
+        let (status, _, body) = send(&state, request.unwrap()).await;
+        assert_eq!(
+            status,
+            StatusCode::NO_CONTENT,
+            "{}",
+            String::from_utf8_lossy(&body)
+        );
+        let (status, body) = post(
+            &state,
+            "/api/v1/devices/turntable/move",
+            "{\"position\": 0.2}",
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+        assert!((body["position"].as_f64().unwrap() - 0.2).abs() < 1e-9);
     }
 }

@@ -1,5 +1,5 @@
 //! The one API error: a status plus `{ "error": { "code", "message", "field"?, "device"? } }`;
-//! the JSON body extractor that answers in that shape; and the middleware that logs errors
+//! the JSON body extractors that answer in that shape; and the middleware that logs errors
 //! once and puts every other error response (no route, body too large) in the same shape.
 
 use axum::body::Bytes;
@@ -11,6 +11,7 @@ use lumitexel_drivers::{DeviceError, DeviceErrorKind};
 use lumitexel_protocol::{ErrorBody, ErrorDetail};
 use serde::de::DeserializeOwned;
 
+use crate::actor::{self, CommandError};
 use crate::capture::CaptureError;
 use crate::motion::MotionError;
 use crate::rig::RigError;
@@ -21,7 +22,13 @@ use crate::storage::StorageError;
 pub struct ApiError {
     pub status: StatusCode,
     pub detail: ErrorDetail,
+    /// Already logged where it happened (a failing device, by its actor); not logged again.
+    pub logged: bool,
 }
+
+/// Marks a response whose error was logged before it became a response.
+#[derive(Debug, Clone, Copy)]
+struct AlreadyLogged;
 
 impl ApiError {
     pub fn new(status: StatusCode, code: &str, message: impl Into<String>) -> Self {
@@ -33,6 +40,7 @@ impl ApiError {
                 field: None,
                 device: None,
             },
+            logged: false,
         }
     }
 
@@ -52,7 +60,7 @@ impl ApiError {
         Self::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
-            "missing or wrong token; send `Authorization: Bearer <token>` (or `?token=<token>` on GET)",
+            "missing or wrong token; send `Authorization: Bearer <token>` (`?token=<token>` works only for the dashboard and the events WebSocket)",
         )
     }
 
@@ -66,7 +74,12 @@ impl IntoResponse for ApiError {
         let body = ErrorBody {
             error: self.detail.clone(),
         };
-        (self.status, axum::Extension(self.detail), axum::Json(body)).into_response()
+        let mut response =
+            (self.status, axum::Extension(self.detail), axum::Json(body)).into_response();
+        if self.logged {
+            response.extensions_mut().insert(AlreadyLogged);
+        }
+        response
     }
 }
 
@@ -83,8 +96,24 @@ impl From<DeviceError> for ApiError {
             DeviceErrorKind::OutOfRange => StatusCode::UNPROCESSABLE_ENTITY,
             _ => StatusCode::BAD_GATEWAY,
         };
-        Self::new(status, e.kind.code(), e.to_string()).device(e.device)
+        let mut error = Self::new(status, e.kind.code(), e.to_string()).device(e.device);
+        error.logged = actor::is_failure(e.kind);
+        error
     }
+}
+
+impl From<CommandError> for ApiError {
+    fn from(e: CommandError) -> Self {
+        let message = e.to_string();
+        match e {
+            CommandError::Estopped { device } => estopped(message, device),
+            CommandError::Device(e) => e.into(),
+        }
+    }
+}
+
+fn estopped(message: String, device: String) -> ApiError {
+    ApiError::new(StatusCode::CONFLICT, "estopped", message).device(device)
 }
 
 impl From<RigError> for ApiError {
@@ -113,9 +142,15 @@ impl From<MotionError> for ApiError {
             MotionError::Busy { device } => {
                 Self::new(StatusCode::CONFLICT, "busy", message).device(device)
             }
+            MotionError::Estopped { device } => estopped(message, device),
             MotionError::Stuck { device, .. } => {
                 Self::new(StatusCode::GATEWAY_TIMEOUT, "timeout", message).device(device)
             }
+            MotionError::Interrupted { device, .. }
+            | MotionError::HomingInterrupted { device, .. } => {
+                Self::new(StatusCode::CONFLICT, "interrupted", message).device(device)
+            }
+            MotionError::Internal(_) => Self::internal(message),
             MotionError::Device(e) => e.into(),
         }
     }
@@ -163,6 +198,9 @@ impl From<CaptureError> for ApiError {
             CaptureError::Verify { camera, .. } => {
                 Self::new(StatusCode::BAD_GATEWAY, "verify_failed", message).device(camera)
             }
+            CaptureError::RigChanged { .. } => {
+                Self::new(StatusCode::CONFLICT, "rig_changed", message)
+            }
             CaptureError::Storage(e) => e.into(),
             CaptureError::Hdr(_) => {
                 Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid", message).field("hdr")
@@ -195,6 +233,28 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for AppJson<T> {
             .await
             .map_err(|e| ApiError::new(e.status(), code_for(e.status()), e.body_text()))?;
         parse_json(&bytes).map(AppJson)
+    }
+}
+
+/// A JSON request body that may be left out: an empty body gives `T::default()`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OptionalJson<T>(pub T);
+
+impl<T: DeserializeOwned + Default, S: Send + Sync> FromRequest<S> for OptionalJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+        let (parts, body) = req.into_parts();
+        let bytes = Bytes::from_request(Request::from_parts(parts.clone(), body), state)
+            .await
+            .map_err(|e| ApiError::new(e.status(), code_for(e.status()), e.body_text()))?;
+        if bytes.iter().all(u8::is_ascii_whitespace) {
+            return Ok(Self(T::default()));
+        }
+        let request = Request::from_parts(parts, axum::body::Body::from(bytes));
+        AppJson::<T>::from_request(request, state)
+            .await
+            .map(|AppJson(value)| Self(value))
     }
 }
 
@@ -249,6 +309,7 @@ pub async fn shape_errors(req: Request, next: Next) -> Response {
     if !(status.is_client_error() || status.is_server_error()) {
         return response;
     }
+    let logged = response.extensions().get::<AlreadyLogged>().is_some();
     let (response, detail) = match response.extensions().get::<ErrorDetail>().cloned() {
         Some(detail) => (response, detail),
         None => {
@@ -276,6 +337,9 @@ pub async fn shape_errors(req: Request, next: Next) -> Response {
             (reshaped, error.detail)
         }
     };
+    if logged {
+        return response;
+    }
     if status.is_server_error() {
         tracing::error!(status = status.as_u16(), code = %detail.code, "{}", detail.message);
     } else {

@@ -42,7 +42,7 @@ async fn stream(mut socket: WebSocket, mut events: Receiver<Event>) {
 
 #[cfg(test)]
 mod tests {
-    use lumitexel_protocol::{DeviceState, Event};
+    use lumitexel_protocol::{DeviceState, DeviceStatus, Event, LampStatus};
     use tokio_tungstenite::tungstenite::Message;
 
     use crate::fake;
@@ -75,13 +75,30 @@ mod tests {
             .device("lamp")
             .unwrap()
             .observe(DeviceState::Busy, None);
-        let message = socket.next().await.unwrap().unwrap();
-        let Message::Text(text) = message else {
-            panic!("expected text, got {message:?}")
+        let mut next = async || {
+            let message = socket.next().await.unwrap().unwrap();
+            let Message::Text(text) = message else {
+                panic!("expected text, got {message:?}")
+            };
+            serde_json::from_str::<Event>(&text).unwrap()
         };
-        let event: Event = serde_json::from_str(&text).unwrap();
+        let switched = next().await;
+        assert_eq!(
+            switched,
+            Event::DeviceState {
+                device: "lamp".into(),
+                state: DeviceState::Idle,
+                status: Some(DeviceStatus::Lamp(LampStatus {
+                    on: true,
+                    intensity: 0.5
+                })),
+                message: None,
+            },
+            "the switch is announced though the lamp stays idle"
+        );
+        let busy = next().await;
         assert!(
-            matches!(event, Event::DeviceState { ref device, state: DeviceState::Busy, .. } if device == "lamp")
+            matches!(busy, Event::DeviceState { ref device, state: DeviceState::Busy, .. } if device == "lamp")
         );
         socket.close(None).await.unwrap();
         server.abort();

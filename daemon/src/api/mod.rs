@@ -14,12 +14,12 @@ pub mod openapi;
 use std::sync::Arc;
 
 use axum::Router;
-use axum::http::header;
+use axum::http::{Request, header};
 use axum::routing::get;
 use lumitexel_protocol::Event;
 use tokio::sync::broadcast;
 use tower_http::limit::RequestBodyLimitLayer;
-use tower_http::trace::{DefaultMakeSpan, DefaultOnResponse, TraceLayer};
+use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
@@ -68,6 +68,7 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(captures::get_one))
         .routes(routes!(captures::file))
         .routes(routes!(estop::estop))
+        .routes(routes!(estop::reset))
         .routes(routes!(events::events))
         .split_for_parts();
     let document = Arc::new(document.to_pretty_json().unwrap_or_default());
@@ -99,11 +100,20 @@ pub fn router(state: AppState) -> Router {
     .layer(axum::middleware::from_fn(error::shape_errors))
     .layer(
         TraceLayer::new_for_http()
-            .make_span_with(DefaultMakeSpan::new().level(tracing::Level::INFO))
+            .make_span_with(request_span)
             .on_response(DefaultOnResponse::new().level(tracing::Level::DEBUG))
             .on_failure(()),
     )
     .with_state(state)
+}
+
+/// The span of a request: method and path only, so a `?token=` never reaches the logs.
+fn request_span<B>(request: &Request<B>) -> tracing::Span {
+    tracing::info_span!(
+        "request",
+        method = %request.method(),
+        path = %request.uri().path()
+    )
 }
 
 #[cfg(test)]
@@ -143,6 +153,81 @@ pub(crate) mod test_support {
             status,
             serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null),
         )
+    }
+
+    thread_local! {
+        static RECORDED: std::cell::RefCell<Option<Vec<String>>> =
+            const { std::cell::RefCell::new(None) };
+    }
+
+    /// Records every span opened and event logged on this thread while it lives, as
+    /// `LEVEL field=value ...` lines (spans as `SPAN name ...`). One global subscriber serves
+    /// all tests, so that per-thread subscribers cannot race on tracing's callsite cache.
+    pub struct LogRecording;
+
+    impl LogRecording {
+        pub fn start() -> Self {
+            static INSTALLED: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+            INSTALLED.get_or_init(|| {
+                use tracing_subscriber::layer::SubscriberExt;
+                let subscriber = tracing_subscriber::registry().with(Recorder);
+                let _ = tracing::subscriber::set_global_default(subscriber);
+            });
+            RECORDED.with(|r| *r.borrow_mut() = Some(Vec::new()));
+            Self
+        }
+
+        pub fn lines(&self) -> Vec<String> {
+            RECORDED.with(|r| r.borrow().clone().unwrap_or_default())
+        }
+    }
+
+    impl Drop for LogRecording {
+        fn drop(&mut self) {
+            RECORDED.with(|r| *r.borrow_mut() = None);
+        }
+    }
+
+    fn record(line: String) {
+        RECORDED.with(|r| {
+            if let Some(lines) = r.borrow_mut().as_mut() {
+                lines.push(line);
+            }
+        });
+    }
+
+    struct Recorder;
+
+    #[derive(Default)]
+    struct Fields(String);
+
+    impl tracing::field::Visit for Fields {
+        fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+            self.0.push_str(&format!(" {}={value:?}", field.name()));
+        }
+    }
+
+    impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for Recorder {
+        fn on_new_span(
+            &self,
+            attrs: &tracing::span::Attributes<'_>,
+            _id: &tracing::span::Id,
+            _ctx: tracing_subscriber::layer::Context<'_, S>,
+        ) {
+            let mut fields = Fields::default();
+            attrs.record(&mut fields);
+            record(format!("SPAN {}{}", attrs.metadata().name(), fields.0));
+        }
+
+        fn on_event(
+            &self,
+            event: &tracing::Event<'_>,
+            _ctx: tracing_subscriber::layer::Context<'_, S>,
+        ) {
+            let mut fields = Fields::default();
+            event.record(&mut fields);
+            record(format!("{}{}", event.metadata().level(), fields.0));
+        }
     }
 
     /// Assert the error shape and return (code, field).
@@ -205,5 +290,52 @@ mod tests {
         );
         let html = String::from_utf8(body).unwrap();
         assert!(html.contains("/api/v1/devices") && html.contains("/api/v1/events"));
+    }
+
+    #[tokio::test]
+    async fn request_spans_record_the_path_without_the_query() {
+        let (state, _world, _dir) = fake::state(Some("s3cret"));
+        let recording = LogRecording::start();
+        let request = axum::http::Request::get("/?token=s3cret")
+            .body(axum::body::Body::empty())
+            .unwrap();
+        assert_eq!(send(&state, request).await.0, StatusCode::OK);
+        let lines = recording.lines();
+        let span = lines
+            .iter()
+            .find(|l| l.starts_with("SPAN request"))
+            .expect("a request span");
+        assert_eq!(span, "SPAN request method=GET path=/");
+        assert!(
+            lines.iter().all(|l| !l.contains("s3cret")),
+            "the token leaked: {lines:?}"
+        );
+    }
+
+    #[tokio::test]
+    async fn a_device_error_is_logged_once_where_it_happens() {
+        let (state, world, _dir) = fake::state(None);
+        let recording = LogRecording::start();
+        world.stall("arm");
+        let (status, _) = post(&state, "/api/v1/devices/arm/move", "{\"position\": 0.5}").await;
+        world.release("arm");
+        assert_eq!(status, StatusCode::GATEWAY_TIMEOUT);
+        let (status, _) = post(
+            &state,
+            "/api/v1/devices/lamp/faults",
+            "{\"fault\": \"busy\"}",
+        )
+        .await;
+        assert_eq!(status, StatusCode::CONFLICT);
+        let lines = recording.lines();
+        let about = |words: &str| -> Vec<&str> {
+            lines
+                .iter()
+                .filter(|l| l.contains(words) && !l.starts_with("SPAN"))
+                .map(|l| l.split(' ').next().unwrap_or(""))
+                .collect()
+        };
+        assert_eq!(about("no answer to `status`"), ["WARN"], "{lines:?}");
+        assert_eq!(about("has no fault injection"), ["DEBUG"], "{lines:?}");
     }
 }

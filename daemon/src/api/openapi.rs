@@ -70,6 +70,7 @@ mod tests {
             ("/api/v1/captures/{id}", "get"),
             ("/api/v1/captures/{id}/files/{name}", "get"),
             ("/api/v1/estop", "post"),
+            ("/api/v1/estop/reset", "post"),
             ("/api/v1/events", "get"),
         ];
         for (path, method) in paths {
@@ -83,6 +84,16 @@ mod tests {
             move_body["content"]["application/json"]["schema"]["$ref"],
             "#/components/schemas/MoveRequest"
         );
+        for action in ["home", "stop"] {
+            let body =
+                &doc["paths"][format!("/api/v1/devices/{{id}}/{action}")]["post"]["requestBody"];
+            assert_eq!(
+                body["content"]["application/json"]["schema"]["oneOf"][0]["$ref"],
+                "#/components/schemas/WaitRequest",
+                "{action} takes `wait` in its body, as move does"
+            );
+            assert_ne!(body["required"], true, "{action}: the body may be left out");
+        }
         for schema in [
             "CaptureRecord",
             "CaptureRequest",
@@ -90,6 +101,8 @@ mod tests {
             "ErrorBody",
             "Event",
             "EstopResponse",
+            "EstopResetResponse",
+            "WaitRequest",
         ] {
             assert!(
                 doc["components"]["schemas"][schema].is_object(),

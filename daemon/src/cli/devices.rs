@@ -43,7 +43,7 @@ fn table(devices: &[DeviceDescription]) -> String {
         .map(|d| {
             [
                 d.id.clone(),
-                format!("{:?}", d.kind).to_lowercase(),
+                d.kind.as_str().to_string(),
                 d.driver.clone(),
                 state_name(d.state).to_string(),
                 summary(&d.capabilities),

@@ -21,7 +21,7 @@ pub enum Command {
         name: String,
         /// Mesh file to write; the extension chooses the format
         file: PathBuf,
-        /// Width and height of the material maps in texels
+        /// Width and height of the material maps in texels (at most core's export limit)
         #[arg(long, value_name = "N", default_value_t = 1024)]
         texture_size: u32,
     },
@@ -39,10 +39,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             file,
             texture_size,
         } => {
-            anyhow::ensure!(
-                (1..=16384).contains(&texture_size),
-                "--texture-size {texture_size} outside 1..16384"
-            );
             let object = builtin(&name).with_context(|| {
                 format!(
                     "unknown object `{name}`; built-in objects: {}",

@@ -76,12 +76,9 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
         }
         let kind =
             match take_string(&mut table, "kind").map_err(|m| invalid(format!("{key}.kind"), m))? {
-                Some(k) => parse_kind(&k).ok_or_else(|| {
-                    invalid(
-                        format!("{key}.kind"),
-                        format!("unknown kind `{k}`; use camera, axis or lamp"),
-                    )
-                })?,
+                Some(k) => k
+                    .parse::<DeviceKind>()
+                    .map_err(|e| invalid(format!("{key}.kind"), e.to_string()))?,
                 None => {
                     return Err(invalid(
                         format!("{key}.kind"),
@@ -145,15 +142,6 @@ fn show(value: &toml::Value) -> String {
         toml::Value::Boolean(b) => b.to_string(),
         toml::Value::String(s) => format!("\"{s}\""),
         other => format!("a {}", other.type_str()),
-    }
-}
-
-fn parse_kind(kind: &str) -> Option<DeviceKind> {
-    match kind {
-        "camera" => Some(DeviceKind::Camera),
-        "axis" => Some(DeviceKind::Axis),
-        "lamp" => Some(DeviceKind::Lamp),
-        _ => None,
     }
 }
 

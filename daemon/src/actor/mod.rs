@@ -1,18 +1,34 @@
 //! One thread per device, fed by a channel: every command is a closure run on the device, awaited
 //! with a timeout; a timeout or a panic marks the device faulted and never blocks anyone else.
+//! Commands that start motion or light check the rig's e-stop latch on the device thread.
 
 use std::panic::{self, AssertUnwindSafe};
-use std::sync::{Mutex, MutexGuard, mpsc};
+use std::sync::{Arc, Mutex, MutexGuard, mpsc};
 use std::time::Duration;
 
 use lumitexel_drivers::{AnyDevice, Axis, Camera, DeviceError, DeviceErrorKind, DeviceInfo, Lamp};
 use lumitexel_protocol::{
     AxisStatus, Capabilities, DeviceDescription, DeviceKind, DeviceState, DeviceStatus, Event,
-    LampStatus,
 };
-use tokio::sync::{broadcast, oneshot};
+use tokio::sync::{OwnedMutexGuard, broadcast, oneshot};
+
+mod commands;
+
+pub use commands::CommandError;
+
+use crate::latch::EstopLatch;
 
 type Job = Box<dyn FnOnce(&mut AnyDevice) + Send>;
+
+/// Exclusive use of a device for a long operation (a capture, a move until it settles).
+pub type Claim = OwnedMutexGuard<()>;
+
+/// Whether a command that reaches the device after its caller gave up still runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum IfLate {
+    Skip,
+    Run,
+}
 
 /// What the actor last saw of its device.
 #[derive(Debug, Clone)]
@@ -30,17 +46,20 @@ pub struct DeviceHandle {
     jobs: mpsc::Sender<Job>,
     seen: Mutex<Seen>,
     events: broadcast::Sender<Event>,
-    /// Held by long operations (a capture, a move awaited to its end) so that two clients
+    /// Held by long operations (a capture, a move until it settles) so that two clients
     /// cannot drive one device at once; stop and e-stop never take it.
-    operation: tokio::sync::Mutex<()>,
+    operation: Arc<tokio::sync::Mutex<()>>,
+    latch: Arc<EstopLatch>,
 }
 
 impl DeviceHandle {
-    /// Move `device` onto its own thread; `timeout` bounds every command (cameras: beyond the exposure).
+    /// Move `device` onto its own thread; `timeout` bounds every command (cameras: beyond the
+    /// exposure); `latch` is the rig's e-stop.
     pub fn spawn(
         device: AnyDevice,
         timeout: Duration,
         events: broadcast::Sender<Event>,
+        latch: Arc<EstopLatch>,
     ) -> std::io::Result<Self> {
         let (info, capabilities) = match &device {
             AnyDevice::Camera(d) => (d.info().clone(), d.capabilities()),
@@ -67,7 +86,8 @@ impl DeviceHandle {
                 fault: None,
             }),
             events,
-            operation: tokio::sync::Mutex::new(()),
+            operation: Arc::new(tokio::sync::Mutex::new(())),
+            latch,
         })
     }
 
@@ -90,6 +110,14 @@ impl DeviceHandle {
     /// The per-command timeout (for cameras, the margin beyond the exposure).
     pub fn timeout(&self) -> Duration {
         self.timeout
+    }
+
+    pub fn latch(&self) -> &Arc<EstopLatch> {
+        &self.latch
+    }
+
+    pub fn events(&self) -> &broadcast::Sender<Event> {
+        &self.events
     }
 
     pub fn state(&self) -> DeviceState {
@@ -119,21 +147,50 @@ impl DeviceHandle {
     }
 
     /// Claim the device for a long operation, or None when another one holds it.
-    pub fn try_claim(&self) -> Option<tokio::sync::MutexGuard<'_, ()>> {
-        self.operation.try_lock().ok()
+    pub fn try_claim(&self) -> Option<Claim> {
+        self.operation.clone().try_lock_owned().ok()
     }
 
-    /// Run `f` on the device thread and wait at most `timeout` for its answer.
+    /// Claim the device once the operation holding it ends, or None after `timeout`.
+    pub async fn claim_within(&self, timeout: Duration) -> Option<Claim> {
+        tokio::time::timeout(timeout, self.operation.clone().lock_owned())
+            .await
+            .ok()
+    }
+
+    /// Run `f` on the device thread and wait at most `timeout` for its answer; a command that
+    /// reaches the device after the caller gave up is dropped.
     pub async fn call<T: Send + 'static>(
         &self,
         command: &'static str,
         timeout: Duration,
         f: impl FnOnce(&mut AnyDevice) -> Result<T, DeviceError> + Send + 'static,
     ) -> Result<T, DeviceError> {
+        self.send(command, timeout, IfLate::Skip, f).await
+    }
+
+    /// Like `call`, but the command runs even when it reaches the device late: stopping and
+    /// clearing faults must still happen once a hung device answers again.
+    pub async fn call_even_late<T: Send + 'static>(
+        &self,
+        command: &'static str,
+        timeout: Duration,
+        f: impl FnOnce(&mut AnyDevice) -> Result<T, DeviceError> + Send + 'static,
+    ) -> Result<T, DeviceError> {
+        self.send(command, timeout, IfLate::Run, f).await
+    }
+
+    async fn send<T: Send + 'static>(
+        &self,
+        command: &'static str,
+        timeout: Duration,
+        if_late: IfLate,
+        f: impl FnOnce(&mut AnyDevice) -> Result<T, DeviceError> + Send + 'static,
+    ) -> Result<T, DeviceError> {
         let (reply, answer) = oneshot::channel();
         let job: Job = Box::new(move |device| {
             // A caller that gave up (timed out) must not have its command run late.
-            if reply.is_closed() {
+            if if_late == IfLate::Skip && reply.is_closed() {
                 return;
             }
             let result = panic::catch_unwind(AssertUnwindSafe(|| f(device))).map_err(panic_text);
@@ -179,15 +236,8 @@ impl DeviceHandle {
         command: &'static str,
         f: impl FnOnce(&mut dyn Axis) -> Result<T, DeviceError> + Send + 'static,
     ) -> Result<T, DeviceError> {
-        let id = self.info.id.clone();
-        self.call(command, self.timeout, move |device| match device {
-            AnyDevice::Axis(axis) => f(axis.as_mut()),
-            _ => Err(DeviceError::unsupported(
-                id,
-                format!("`{command}` needs an axis"),
-            )),
-        })
-        .await
+        self.call(command, self.timeout, on_axis(&self.info.id, command, f))
+            .await
     }
 
     /// Run `f` on the lamp; `Unsupported` when this device is not a lamp.
@@ -196,15 +246,8 @@ impl DeviceHandle {
         command: &'static str,
         f: impl FnOnce(&mut dyn Lamp) -> Result<T, DeviceError> + Send + 'static,
     ) -> Result<T, DeviceError> {
-        let id = self.info.id.clone();
-        self.call(command, self.timeout, move |device| match device {
-            AnyDevice::Lamp(lamp) => f(lamp.as_mut()),
-            _ => Err(DeviceError::unsupported(
-                id,
-                format!("`{command}` needs a lamp"),
-            )),
-        })
-        .await
+        self.call(command, self.timeout, on_lamp(&self.info.id, command, f))
+            .await
     }
 
     /// Run `f` on the camera within `timeout`; `Unsupported` when this device is not a camera.
@@ -225,29 +268,6 @@ impl DeviceHandle {
         .await
     }
 
-    /// Poll the axis and record what it reports (moving or idle).
-    pub async fn axis_status(&self) -> Result<AxisStatus, DeviceError> {
-        let status = self.with_axis("status", |axis| axis.status()).await?;
-        self.observe_axis(&status);
-        Ok(status)
-    }
-
-    /// Poll the lamp and record what it reports.
-    pub async fn lamp_status(&self) -> Result<LampStatus, DeviceError> {
-        let status = self.with_lamp("status", |lamp| lamp.status()).await?;
-        self.observe(DeviceState::Idle, Some(DeviceStatus::Lamp(status.clone())));
-        Ok(status)
-    }
-
-    /// Switch the lamp and record what it reports back.
-    pub async fn lamp_set(&self, on: bool, intensity: f64) -> Result<LampStatus, DeviceError> {
-        let status = self
-            .with_lamp("set", move |lamp| lamp.set(on, intensity))
-            .await?;
-        self.observe(DeviceState::Idle, Some(DeviceStatus::Lamp(status.clone())));
-        Ok(status)
-    }
-
     /// Record an axis status: `moving` while it travels, `idle` once it stands.
     pub fn observe_axis(&self, status: &AxisStatus) {
         let state = if status.moving {
@@ -258,21 +278,24 @@ impl DeviceHandle {
         self.observe(state, Some(DeviceStatus::Axis(status.clone())));
     }
 
-    /// Record a new state (and status), announcing a change of state.
+    /// Record a new state (and status). A change of state is announced; so is a change of
+    /// status at rest, but not while moving or busy, where it would be every poll or frame.
     pub fn observe(&self, state: DeviceState, status: Option<DeviceStatus>) {
-        let changed = {
+        let announce = {
             let mut seen = self.seen();
+            let state_changed = seen.state != state;
+            let status_changed = status.is_some() && status != seen.status;
             if status.is_some() {
                 seen.status = status;
             }
-            let changed = seen.state != state;
             seen.state = state;
             if state != DeviceState::Faulted {
                 seen.fault = None;
             }
-            changed.then(|| seen.status.clone())
+            let at_rest = !matches!(state, DeviceState::Moving | DeviceState::Busy);
+            (state_changed || (status_changed && at_rest)).then(|| seen.status.clone())
         };
-        if let Some(status) = changed {
+        if let Some(status) = announce {
             let _ = self.events.send(Event::DeviceState {
                 device: self.info.id.clone(),
                 state,
@@ -290,19 +313,17 @@ impl DeviceHandle {
         }
     }
 
-    /// Announce the error; faults and disconnects change the device state, refusals do not.
+    /// Announce the error; failures change the device state and are logged here, once;
+    /// refusals change nothing and are logged where they are handled.
     fn failed(&self, error: DeviceError) -> DeviceError {
         let state = match error.kind {
             DeviceErrorKind::Disconnected => Some(DeviceState::Disconnected),
-            DeviceErrorKind::OutOfRange
-            | DeviceErrorKind::Unsupported
-            | DeviceErrorKind::NotHomed
-            | DeviceErrorKind::Busy
-            | DeviceErrorKind::PermissionDenied
-            | DeviceErrorKind::Corrupted => None,
-            _ => Some(DeviceState::Faulted),
+            kind if is_failure(kind) => Some(DeviceState::Faulted),
+            _ => None,
         };
-        tracing::warn!(device = %self.info.id, code = error.kind.code(), "{}", error.message);
+        if state.is_some() {
+            tracing::warn!(device = %self.info.id, code = error.kind.code(), "{}", error.message);
+        }
         let _ = self.events.send(Event::DeviceError {
             device: self.info.id.clone(),
             code: error.kind.code().to_string(),
@@ -329,9 +350,59 @@ impl DeviceHandle {
     }
 
     fn seen(&self) -> MutexGuard<'_, Seen> {
-        self.seen
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner())
+        lock(&self.seen)
+    }
+}
+
+/// Whether an error of this kind is the device failing (faulted or disconnected, logged at
+/// warn by the actor) rather than a refusal of the command (out of range, busy, ...).
+pub fn is_failure(kind: DeviceErrorKind) -> bool {
+    !matches!(
+        kind,
+        DeviceErrorKind::OutOfRange
+            | DeviceErrorKind::Unsupported
+            | DeviceErrorKind::NotHomed
+            | DeviceErrorKind::Busy
+            | DeviceErrorKind::PermissionDenied
+            | DeviceErrorKind::Corrupted
+    )
+}
+
+/// Lock a mutex even if a thread panicked while holding it: the data are plain state that a
+/// panic leaves consistent enough to report.
+pub(crate) fn lock<T>(mutex: &Mutex<T>) -> MutexGuard<'_, T> {
+    mutex
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+fn on_axis<T>(
+    id: &str,
+    command: &'static str,
+    f: impl FnOnce(&mut dyn Axis) -> Result<T, DeviceError> + Send + 'static,
+) -> impl FnOnce(&mut AnyDevice) -> Result<T, DeviceError> + Send + 'static {
+    let id = id.to_string();
+    move |device| match device {
+        AnyDevice::Axis(axis) => f(axis.as_mut()),
+        _ => Err(DeviceError::unsupported(
+            id,
+            format!("`{command}` needs an axis"),
+        )),
+    }
+}
+
+fn on_lamp<T>(
+    id: &str,
+    command: &'static str,
+    f: impl FnOnce(&mut dyn Lamp) -> Result<T, DeviceError> + Send + 'static,
+) -> impl FnOnce(&mut AnyDevice) -> Result<T, DeviceError> + Send + 'static {
+    let id = id.to_string();
+    move |device| match device {
+        AnyDevice::Lamp(lamp) => f(lamp.as_mut()),
+        _ => Err(DeviceError::unsupported(
+            id,
+            format!("`{command}` needs a lamp"),
+        )),
     }
 }
 
@@ -349,16 +420,56 @@ fn panic_text(payload: Box<dyn std::any::Any + Send>) -> String {
 mod tests {
     use std::sync::Arc;
 
-    use super::*;
-    use crate::fake::{FakeWorld, fake_axis};
+    use lumitexel_drivers::{DeviceSpec, DriverFactory};
 
-    fn handle(
+    use lumitexel_protocol::LampStatus;
+
+    use super::*;
+    use crate::fake::{FakeFactory, FakeWorld, fake_axis};
+
+    pub(super) fn handle(
         world: &Arc<FakeWorld>,
         timeout: Duration,
     ) -> (DeviceHandle, broadcast::Receiver<Event>) {
         let (events, rx) = broadcast::channel(64);
         let device = AnyDevice::Axis(Box::new(fake_axis("arm", world.clone(), -1.0, 1.0)));
-        (DeviceHandle::spawn(device, timeout, events).unwrap(), rx)
+        let latch = Arc::new(EstopLatch::new());
+        (
+            DeviceHandle::spawn(device, timeout, events, latch).unwrap(),
+            rx,
+        )
+    }
+
+    /// A fake lamp and an axis sharing one e-stop latch.
+    pub(super) fn lamp_and_axis(
+        world: &Arc<FakeWorld>,
+    ) -> (DeviceHandle, Arc<DeviceHandle>, broadcast::Receiver<Event>) {
+        let (events, rx) = broadcast::channel(64);
+        let latch = Arc::new(EstopLatch::new());
+        let spec = DeviceSpec {
+            id: "lamp".into(),
+            kind: DeviceKind::Lamp,
+            driver: "fake".into(),
+            options: toml::Table::new(),
+        };
+        let lamp = FakeFactory(world.clone()).open(&spec).unwrap();
+        let axis = AnyDevice::Axis(Box::new(fake_axis("arm", world.clone(), -1.0, 1.0)));
+        let timeout = Duration::from_secs(5);
+        (
+            DeviceHandle::spawn(lamp, timeout, events.clone(), latch.clone()).unwrap(),
+            Arc::new(DeviceHandle::spawn(axis, timeout, events, latch).unwrap()),
+            rx,
+        )
+    }
+
+    fn states(events: Vec<Event>) -> Vec<(DeviceState, Option<DeviceStatus>)> {
+        events
+            .into_iter()
+            .filter_map(|e| match e {
+                Event::DeviceState { state, status, .. } => Some((state, status)),
+                _ => None,
+            })
+            .collect()
     }
 
     fn drain(rx: &mut broadcast::Receiver<Event>) -> Vec<Event> {
@@ -453,5 +564,23 @@ mod tests {
             })
             .collect();
         assert_eq!(states, [DeviceState::Moving, DeviceState::Idle]);
+    }
+
+    #[tokio::test]
+    async fn lamp_switches_are_announced_though_the_state_stays_idle() {
+        let world = FakeWorld::new();
+        let (lamp, _axis, mut rx) = lamp_and_axis(&world);
+        lamp.lamp_set(true, 0.5).await.unwrap();
+        lamp.lamp_status().await.unwrap();
+        lamp.lamp_set(false, 0.5).await.unwrap();
+        let lamp_status = |on| Some(DeviceStatus::Lamp(LampStatus { on, intensity: 0.5 }));
+        assert_eq!(
+            states(drain(&mut rx)),
+            [
+                (DeviceState::Idle, lamp_status(true)),
+                (DeviceState::Idle, lamp_status(false))
+            ],
+            "one event per switch, none for a poll that saw nothing new"
+        );
     }
 }

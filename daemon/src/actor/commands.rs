@@ -1,0 +1,219 @@
+//! The commands that act on the rig rather than ask it: starting moves and homing, switching
+//! lamps, and the e-stop's urgent stop and switch-off. Starting motion or light checks the
+//! rig's e-stop latch on the device thread, so an e-stop sent before the command reached the
+//! device always wins.
+
+use std::time::Duration;
+
+use lumitexel_drivers::{Axis, DeviceError};
+use lumitexel_protocol::{AxisStatus, DeviceState, DeviceStatus, LampStatus};
+
+use super::{DeviceHandle, on_axis, on_lamp};
+use crate::latch::LATCHED_MESSAGE;
+
+/// Why a command that starts motion or light did not run.
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    #[error("device `{device}`: {LATCHED_MESSAGE}")]
+    Estopped { device: String },
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+}
+
+impl DeviceHandle {
+    /// Start a move or homing (`f`) unless the e-stop is latched, checked on the device thread;
+    /// an e-stop that trips while the driver call runs stops the axis again before answering.
+    pub async fn start_axis(
+        &self,
+        command: &'static str,
+        f: impl FnOnce(&mut dyn Axis) -> Result<(), DeviceError> + Send + 'static,
+    ) -> Result<(), CommandError> {
+        let latch = self.latch.clone();
+        let started = self
+            .with_axis(command, move |axis| {
+                if latch.is_latched() {
+                    return Ok(false);
+                }
+                let trips = latch.trips();
+                f(axis)?;
+                if latch.trips() != trips {
+                    axis.stop()?;
+                    return Ok(false);
+                }
+                Ok(true)
+            })
+            .await?;
+        if started {
+            Ok(())
+        } else {
+            Err(CommandError::Estopped {
+                device: self.info.id.clone(),
+            })
+        }
+    }
+
+    /// Poll the axis and record what it reports (moving or idle).
+    pub async fn axis_status(&self) -> Result<AxisStatus, DeviceError> {
+        let status = self.with_axis("status", |axis| axis.status()).await?;
+        self.observe_axis(&status);
+        Ok(status)
+    }
+
+    /// Stop the axis within `timeout`, even if the command reaches a hung device late, and
+    /// read where it is; for the e-stop.
+    pub async fn stop_axis_now(&self, timeout: Duration) -> Result<AxisStatus, DeviceError> {
+        let command = "stop";
+        let status = self
+            .call_even_late(
+                command,
+                timeout,
+                on_axis(&self.info.id, command, |axis| {
+                    axis.stop()?;
+                    axis.status()
+                }),
+            )
+            .await?;
+        self.observe_axis(&status);
+        Ok(status)
+    }
+
+    /// Poll the lamp and record what it reports.
+    pub async fn lamp_status(&self) -> Result<LampStatus, DeviceError> {
+        let status = self.with_lamp("status", |lamp| lamp.status()).await?;
+        self.observe(DeviceState::Idle, Some(DeviceStatus::Lamp(status.clone())));
+        Ok(status)
+    }
+
+    /// Switch the lamp and record what it reports back; switching on is refused while the
+    /// e-stop is latched (checked on the device thread).
+    pub async fn lamp_set(&self, on: bool, intensity: f64) -> Result<LampStatus, CommandError> {
+        let latch = self.latch.clone();
+        let status = self
+            .with_lamp("set", move |lamp| {
+                if on && latch.is_latched() {
+                    return Ok(None);
+                }
+                let trips = latch.trips();
+                let status = lamp.set(on, intensity)?;
+                if on && latch.trips() != trips {
+                    lamp.set(false, intensity)?;
+                    return Ok(None);
+                }
+                Ok(Some(status))
+            })
+            .await?;
+        let status = status.ok_or_else(|| CommandError::Estopped {
+            device: self.info.id.clone(),
+        })?;
+        self.observe(DeviceState::Idle, Some(DeviceStatus::Lamp(status.clone())));
+        Ok(status)
+    }
+
+    /// Switch the lamp off at its last intensity within `timeout`, even if the command reaches
+    /// a hung device late; for the e-stop.
+    pub async fn lamp_off_now(&self, timeout: Duration) -> Result<LampStatus, DeviceError> {
+        let command = "set";
+        let status = self
+            .call_even_late(
+                command,
+                timeout,
+                on_lamp(&self.info.id, command, |lamp| {
+                    let intensity = lamp.status().map_or(1.0, |s| s.intensity);
+                    lamp.set(false, intensity)
+                }),
+            )
+            .await?;
+        self.observe(DeviceState::Idle, Some(DeviceStatus::Lamp(status.clone())));
+        Ok(status)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::actor::tests::{handle, lamp_and_axis};
+    use crate::fake::FakeWorld;
+    use lumitexel_drivers::DeviceErrorKind;
+
+    #[tokio::test]
+    async fn a_latched_estop_refuses_moves_and_lamp_on_until_reset() {
+        let world = FakeWorld::new();
+        let (lamp, axis, _rx) = lamp_and_axis(&world);
+        axis.latch().trip();
+        let refused = axis
+            .start_axis("start_move", |a| a.start_move(0.5))
+            .await
+            .unwrap_err();
+        assert!(
+            matches!(&refused, CommandError::Estopped { device } if device == "arm"),
+            "{refused:?}"
+        );
+        assert_eq!(
+            refused.to_string(),
+            "device `arm`: emergency stop is latched; POST /api/v1/estop/reset to release"
+        );
+        assert!(matches!(
+            lamp.lamp_set(true, 1.0).await,
+            Err(CommandError::Estopped { .. })
+        ));
+        assert!(
+            !lamp.lamp_set(false, 1.0).await.unwrap().on,
+            "off is always allowed"
+        );
+        assert!(world.knobs().moves_started.is_empty());
+        assert_eq!(axis.state(), DeviceState::Idle, "a refusal is no fault");
+        axis.latch().reset();
+        axis.start_axis("start_move", |a| a.start_move(0.5))
+            .await
+            .unwrap();
+        assert!(lamp.lamp_set(true, 1.0).await.unwrap().on);
+    }
+
+    #[tokio::test]
+    async fn an_estop_while_a_move_is_being_started_stops_the_axis_again() {
+        let world = FakeWorld::new();
+        let (_lamp, axis, _rx) = lamp_and_axis(&world);
+        world.stall("arm");
+        let starting = tokio::spawn({
+            let axis = axis.clone();
+            async move { axis.start_axis("start_move", |a| a.start_move(0.75)).await }
+        });
+        // The job passed the latch check and is inside the driver's start_move.
+        while world.blocked("arm") == 0 {
+            tokio::task::yield_now().await;
+        }
+        axis.latch().trip();
+        world.release("arm");
+        assert!(matches!(
+            starting.await.unwrap(),
+            Err(CommandError::Estopped { .. })
+        ));
+        let status = axis.axis_status().await.unwrap();
+        assert_eq!(status.target, Some(status.position), "stopped again");
+        assert!(!status.moving);
+    }
+
+    #[tokio::test]
+    async fn an_urgent_stop_still_runs_when_a_hung_device_answers_late() {
+        let world = FakeWorld::new();
+        let (axis, _rx) = handle(&world, Duration::from_millis(100));
+        axis.with_axis("start_move", |a| a.start_move(1.0))
+            .await
+            .unwrap();
+        axis.axis_status().await.unwrap();
+        world.stall("arm");
+        // A poll hangs on the device thread; the stop queues behind it and its caller gives up.
+        assert!(axis.axis_status().await.is_err());
+        let err = axis
+            .stop_axis_now(Duration::from_millis(100))
+            .await
+            .unwrap_err();
+        assert_eq!(err.kind, DeviceErrorKind::Timeout);
+        world.release("arm");
+        let status = axis.axis_status().await.unwrap();
+        assert!(
+            !status.moving && status.position < 1.0,
+            "the stop ran once the device answered: {status:?}"
+        );
+    }
+}

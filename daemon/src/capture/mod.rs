@@ -1,0 +1,590 @@
+//! A capture outside a session: check the request against the camera, then per exposure set,
+//! read back, expose, verify and store each frame before the next; darks; check the rig stood
+//! still; optional HDR merge; the record last. The API and `lumitexel capture` both run this.
+
+pub mod plan;
+pub mod verify;
+
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame};
+use lumitexel_protocol::{
+    CameraStatus, CaptureRecord, CaptureRequest, DeviceKind, DeviceState, DeviceStatus, Event,
+    FrameRecord, FrameRole, FrameSettings, PixelFormat, StoredFile,
+};
+use tokio::sync::broadcast;
+
+use crate::actor::{self, DeviceHandle};
+use crate::hdr::{self, HdrError};
+use crate::rig::{Rig, RigError};
+use crate::storage::{self, CaptureDir, Storage, StorageError};
+
+pub use plan::{EXPOSURE_TOLERANCE, MAX_DARKS, MAX_EXPOSURES, Plan, plan};
+
+/// Why a capture was refused or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    /// The request is wrong; nothing was done. `code` is `out_of_range` or `invalid`.
+    #[error("{field}: {message}")]
+    Invalid {
+        field: String,
+        code: &'static str,
+        message: String,
+    },
+    #[error(transparent)]
+    UnknownDevice(RigError),
+    #[error("device `{device}` is a {kind}, not a camera")]
+    NotACamera { device: String, kind: DeviceKind },
+    #[error("camera `{camera}` is busy with another capture; wait for it to finish")]
+    Busy { camera: String },
+    #[error(transparent)]
+    Device(DeviceError),
+    /// A frame still came out wrong after one retake.
+    #[error("camera `{camera}`: {message} (after one retake)")]
+    Verify { camera: String, message: String },
+    /// Axes or lamps changed while the frames were taken; the frames stay on disk, unlisted.
+    #[error(
+        "capture `{capture}`: the rig changed while it was taken ({changes}); its frames stay in its folder but it is not listed; take it again"
+    )]
+    RigChanged { capture: String, changes: String },
+    #[error(transparent)]
+    Storage(#[from] StorageError),
+    #[error(transparent)]
+    Hdr(HdrError),
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+/// Check the request, then take, verify and store every frame; the record is written last.
+pub async fn run(
+    rig: Arc<Rig>,
+    storage: Arc<Storage>,
+    request: CaptureRequest,
+) -> Result<CaptureRecord, CaptureError> {
+    let plan = plan(&rig, &request)?;
+    let camera = plan.camera.clone();
+    let _claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
+        camera: camera.id().to_string(),
+    })?;
+    let started = SystemTime::now();
+    let estops = rig.latch().trips();
+    let rig_state = rig.snapshot().await;
+    let dir = blocking({
+        let storage = storage.clone();
+        move || storage.new_capture(started).map_err(CaptureError::from)
+    })
+    .await?;
+    let events = rig.events();
+    let _ = events.send(Event::CaptureStarted {
+        capture: dir.id.clone(),
+        camera: camera.id().to_string(),
+        frames: plan.frame_count(),
+    });
+    tracing::info!(capture = %dir.id, camera = camera.id(), frames = plan.frame_count(), "capture started");
+    camera.observe(DeviceState::Busy, None);
+    let result = take_all(&rig, &plan, &dir, &rig_state, estops).await;
+    if camera.state() == DeviceState::Busy {
+        camera.observe(DeviceState::Idle, None);
+    }
+    let fail = |e: CaptureError| {
+        let _ = events.send(Event::CaptureFailed {
+            capture: dir.id.clone(),
+            message: e.to_string(),
+        });
+        e
+    };
+    let (frames, hdr, truth) = result.map_err(fail)?;
+    let resolved = CaptureRequest {
+        iso: Some(plan.iso),
+        format: Some(plan.format),
+        ..request
+    };
+    let record = CaptureRecord {
+        id: dir.id.clone(),
+        camera: camera.id().to_string(),
+        started_unix_s: started
+            .duration_since(UNIX_EPOCH)
+            .unwrap_or_default()
+            .as_secs_f64(),
+        request: resolved,
+        frames,
+        hdr,
+        truth,
+        rig: rig_state,
+    };
+    blocking({
+        let (dir, record) = (dir.clone(), record.clone());
+        move || dir.write_record(&record).map_err(CaptureError::from)
+    })
+    .await
+    .map_err(fail)?;
+    let _ = events.send(Event::CaptureDone {
+        capture: dir.id.clone(),
+    });
+    tracing::info!(capture = %dir.id, "capture done");
+    Ok(record)
+}
+
+type Taken = (Vec<FrameRecord>, Option<StoredFile>, Option<StoredFile>);
+
+/// Every frame, then the check that the rig stood as in `before`, then the HDR merge.
+async fn take_all(
+    rig: &Rig,
+    plan: &Plan,
+    dir: &CaptureDir,
+    before: &[lumitexel_protocol::RigDeviceState],
+    estops: u64,
+) -> Result<Taken, CaptureError> {
+    let (records, lights) = take_frames(plan, dir, rig.events()).await?;
+    let after = rig.snapshot().await;
+    let changes = verify::rig_changes(rig, before, &after, rig.latch().trips() != estops);
+    if !changes.is_empty() {
+        return Err(CaptureError::RigChanged {
+            capture: dir.id.clone(),
+            changes: changes.join("; "),
+        });
+    }
+    if !plan.hdr {
+        return Ok((records, None, None));
+    }
+    let dir = dir.clone();
+    blocking(move || {
+        let (hdr, truth) = merge(&dir, &lights)?;
+        Ok((records, Some(hdr), truth))
+    })
+    .await
+}
+
+/// Take and store the frames in order: lights, then darks; hands back the light frames when
+/// they are to be merged.
+async fn take_frames(
+    plan: &Plan,
+    dir: &CaptureDir,
+    events: &broadcast::Sender<Event>,
+) -> Result<(Vec<FrameRecord>, Vec<Frame>), CaptureError> {
+    let of = plan.frame_count();
+    let mut records = Vec::with_capacity(of as usize);
+    let mut lights = Vec::new();
+    let mut sequence = None;
+    let shots = plan
+        .exposures_s
+        .iter()
+        .map(|&e| (e, FrameRole::Light))
+        .chain(
+            plan.exposures_s
+                .iter()
+                .flat_map(|&e| (0..plan.darks).map(move |_| (e, FrameRole::Dark))),
+        );
+    for (index, (exposure_s, role)) in shots.enumerate() {
+        let index = index as u32;
+        let frame = take(plan, exposure_s, role, sequence).await?;
+        sequence = Some(frame.sequence);
+        let (record, frame) = blocking({
+            let dir = dir.clone();
+            move || store_frame(&dir, index, role, frame)
+        })
+        .await?;
+        note_frame(&plan.camera, &record.settings);
+        let _ = events.send(Event::FrameStored {
+            capture: dir.id.clone(),
+            index,
+            of,
+        });
+        records.push(record);
+        if plan.hdr && role == FrameRole::Light {
+            lights.push(frame);
+        }
+    }
+    Ok((records, lights))
+}
+
+/// Write `hdr.exr`, and `truth.exr` when every light frame saw the same known radiance.
+fn merge(
+    dir: &CaptureDir,
+    lights: &[Frame],
+) -> Result<(StoredFile, Option<StoredFile>), CaptureError> {
+    let merged = hdr::merge(&lights.iter().collect::<Vec<_>>()).map_err(CaptureError::Hdr)?;
+    if merged.saturated > 0 || merged.unexposed > 0 {
+        tracing::warn!(
+            capture = %dir.id,
+            saturated = merged.saturated,
+            unexposed = merged.unexposed,
+            "some channels were saturated or too dark in every frame of the bracket"
+        );
+    }
+    let hdr = dir.write_exr("hdr.exr", &merged.image)?;
+    let Some(first) = lights.first() else {
+        return Ok((hdr, None));
+    };
+    let steady = lights.iter().all(|f| verify::same_radiance(first, f));
+    let truth = match &first.reference_radiance {
+        Some(r) if steady => Some(dir.write_exr(
+            "truth.exr",
+            &storage::rgb_image(first.width, first.height, r),
+        )?),
+        Some(_) => {
+            tracing::warn!(
+                capture = %dir.id,
+                "the light frames saw different radiance; truth.exr left out, each frame keeps its own"
+            );
+            None
+        }
+        None => None,
+    };
+    Ok((hdr, truth))
+}
+
+/// Why one attempt at a frame did not give a usable frame.
+enum Attempt {
+    /// Worth one retake: a setting that did not take, a damaged frame.
+    Retake(String),
+    /// Worth one retake too, but the device's own error is what the user sees if it persists.
+    RetakeDevice(DeviceError),
+    Fail(CaptureError),
+}
+
+/// One frame, retaken once when it comes out wrong.
+async fn take(
+    plan: &Plan,
+    exposure_s: f64,
+    role: FrameRole,
+    after: Option<u64>,
+) -> Result<Frame, CaptureError> {
+    let camera = plan.camera.id().to_string();
+    match take_once(plan, exposure_s, role, after).await {
+        Ok(frame) => return Ok(frame),
+        Err(Attempt::Fail(e)) => return Err(e),
+        Err(Attempt::Retake(reason)) => {
+            tracing::warn!(camera = %camera, "retaking a frame: {reason}");
+        }
+        // The actor has logged a failing device already.
+        Err(Attempt::RetakeDevice(error)) if actor::is_failure(error.kind) => {
+            tracing::info!(camera = %camera, code = error.kind.code(), "retaking a frame");
+        }
+        Err(Attempt::RetakeDevice(error)) => {
+            tracing::warn!(camera = %camera, "retaking a frame: {error}");
+        }
+    }
+    match take_once(plan, exposure_s, role, after).await {
+        Ok(frame) => Ok(frame),
+        Err(Attempt::Fail(e)) => Err(e),
+        Err(Attempt::RetakeDevice(error)) => Err(CaptureError::Device(error)),
+        Err(Attempt::Retake(message)) => Err(CaptureError::Verify { camera, message }),
+    }
+}
+
+async fn take_once(
+    plan: &Plan,
+    exposure_s: f64,
+    role: FrameRole,
+    after: Option<u64>,
+) -> Result<Frame, Attempt> {
+    let camera = &plan.camera;
+    let asked = ExposureSettings {
+        exposure_s,
+        iso: plan.iso,
+        format: plan.format,
+    };
+    let read_back = camera
+        .with_camera("configure", camera.timeout(), move |c| c.configure(&asked))
+        .await
+        .map_err(device_attempt)?;
+    verify::check_settings("read back", &asked, &read_back).map_err(Attempt::Retake)?;
+    let timeout = Duration::from_secs_f64(exposure_s) + camera.timeout();
+    let frame = match role {
+        FrameRole::Light => {
+            camera
+                .with_camera("capture", timeout, |c| c.capture())
+                .await
+        }
+        FrameRole::Dark => {
+            camera
+                .with_camera("capture_dark", timeout, |c| c.capture_dark())
+                .await
+        }
+    }
+    .map_err(device_attempt)?;
+    verify::check_frame(&plan.capabilities, &asked, role, after, &frame)
+        .map_err(Attempt::Retake)?;
+    Ok(frame)
+}
+
+fn device_attempt(error: DeviceError) -> Attempt {
+    match error.kind {
+        DeviceErrorKind::Busy | DeviceErrorKind::Timeout | DeviceErrorKind::Corrupted => {
+            Attempt::RetakeDevice(error)
+        }
+        _ => Attempt::Fail(CaptureError::Device(error)),
+    }
+}
+
+/// Write the PNG, the linear EXR (RAW frames only) and the truth (when known) of one frame;
+/// hands the frame back.
+fn store_frame(
+    dir: &CaptureDir,
+    index: u32,
+    role: FrameRole,
+    frame: Frame,
+) -> Result<(FrameRecord, Frame), CaptureError> {
+    let stem = match role {
+        FrameRole::Light => format!("frame_{index:03}"),
+        FrameRole::Dark => format!("dark_{index:03}"),
+    };
+    let png = storage::frame_png(&frame).map_err(|message| StorageError::Encode {
+        path: dir.path.join(format!("{stem}.png")).display().to_string(),
+        message,
+    })?;
+    let image = dir.write(&format!("{stem}.png"), &png)?;
+    let exr = match frame.settings.format {
+        PixelFormat::RawLinear => {
+            Some(dir.write_exr(&format!("{stem}.exr"), &storage::frame_linear(&frame))?)
+        }
+        PixelFormat::Rgb8 => None,
+    };
+    let truth = match (&frame.reference_radiance, role) {
+        (Some(r), FrameRole::Light) => Some(dir.write_exr(
+            &format!("truth_{index:03}.exr"),
+            &storage::rgb_image(frame.width, frame.height, r),
+        )?),
+        _ => None,
+    };
+    let record = FrameRecord {
+        index,
+        role,
+        settings: frame.settings.clone(),
+        image,
+        exr,
+        truth,
+        sequence: frame.sequence,
+    };
+    Ok((record, frame))
+}
+
+/// Count the frame in the camera's status and note its temperature.
+fn note_frame(camera: &DeviceHandle, settings: &FrameSettings) {
+    let captures = match camera.last_status() {
+        Some(DeviceStatus::Camera(s)) => s.captures + 1,
+        _ => 1,
+    };
+    let status = CameraStatus {
+        captures,
+        temperature_c: settings.temperature_c,
+    };
+    camera.observe(DeviceState::Busy, Some(DeviceStatus::Camera(status)));
+}
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, CaptureError> + Send + 'static,
+) -> Result<T, CaptureError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| CaptureError::Internal(format!("storage task: {e}")))?
+}
+
+#[cfg(test)]
+mod tests {
+    use axum::http::StatusCode;
+    use lumitexel_protocol::{CaptureRecord, Event};
+
+    use crate::api::AppState;
+    use crate::api::test_support::*;
+    use crate::fake;
+
+    async fn capture(state: &AppState, body: &str) -> CaptureRecord {
+        let (status, record) = post(state, "/api/v1/captures", body).await;
+        assert_eq!(status, StatusCode::CREATED, "{record}");
+        serde_json::from_value(record).unwrap()
+    }
+
+    async fn inject(state: &AppState, body: &str) {
+        let (status, answer) = post(state, "/api/v1/devices/camera/faults", body).await;
+        assert_eq!(status, StatusCode::NO_CONTENT, "{answer}");
+    }
+
+    #[tokio::test]
+    async fn a_corrupted_simulated_frame_is_retaken_once_then_fails_verification() {
+        let (state, _dir) = fake::sim_state();
+        // A dark scene at the highest gain: read noise ~18 DN around black 256, all accepted.
+        let record = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.01], "iso": 1600, "darks": 1}"#,
+        )
+        .await;
+        assert_eq!(record.frames.len(), 2);
+        inject(&state, r#"{"fault": "corrupt_frame", "count": 1}"#).await;
+        let retaken = capture(&state, r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
+        assert_eq!(
+            retaken.frames[0].sequence,
+            record.frames[1].sequence + 2,
+            "the corrupted frame was dropped and retaken"
+        );
+        inject(&state, r#"{"fault": "corrupt_frame", "count": 2}"#).await;
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures",
+            r#"{"camera": "camera", "exposures_s": [0.01]}"#,
+        )
+        .await;
+        assert_eq!(status, StatusCode::BAD_GATEWAY, "{body}");
+        assert_eq!(error_of(&body).0, "verify_failed");
+        let message = body["error"]["message"].as_str().unwrap();
+        assert!(
+            message.contains("below the black level 256") && message.contains("after one retake"),
+            "{message}"
+        );
+        let (_, listed) = get(&state, "/api/v1/captures").await;
+        assert_eq!(
+            listed.as_array().unwrap().len(),
+            2,
+            "the failed capture is not listed"
+        );
+    }
+
+    #[tokio::test]
+    async fn a_corrupted_eight_bit_frame_is_caught_too() {
+        let (state, _dir) = fake::sim_state();
+        capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.01], "format": "rgb8"}"#,
+        )
+        .await;
+        inject(&state, r#"{"fault": "corrupt_frame", "count": 2}"#).await;
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures",
+            r#"{"camera": "camera", "exposures_s": [0.01], "format": "rgb8"}"#,
+        )
+        .await;
+        assert_eq!(
+            (status, error_of(&body).0.as_str()),
+            (StatusCode::BAD_GATEWAY, "verify_failed")
+        );
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("alternates between dark and bright"),
+            "{body}"
+        );
+    }
+
+    #[tokio::test]
+    async fn a_rig_that_changes_during_a_capture_fails_it_and_it_is_not_listed() {
+        let (state, world, dir) = fake::state(None);
+        let mut events = state.events.subscribe();
+        world.knobs().nudge_on_frame = Some(("turntable".into(), 0.1));
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures",
+            r#"{"camera": "camera", "exposures_s": [0.01, 0.1]}"#,
+        )
+        .await;
+        assert_eq!(
+            (status, error_of(&body).0.as_str()),
+            (StatusCode::CONFLICT, "rig_changed")
+        );
+        let message = body["error"]["message"].as_str().unwrap();
+        assert!(
+            message.contains("`turntable` moved from 0 to 0.2"),
+            "{message}"
+        );
+        let (_, listed) = get(&state, "/api/v1/captures").await;
+        assert_eq!(listed, serde_json::json!([]));
+        let folders: Vec<_> = std::fs::read_dir(dir.path().join("captures"))
+            .unwrap()
+            .collect();
+        assert_eq!(folders.len(), 1);
+        let folder = folders[0].as_ref().unwrap().path();
+        assert!(
+            folder.join("frame_001.png").is_file(),
+            "the frames stay on disk"
+        );
+        assert!(!folder.join("capture.json").exists());
+        let failed = std::iter::from_fn(|| events.try_recv().ok())
+            .any(|e| matches!(e, Event::CaptureFailed { ref message, .. } if message.contains("rig changed")));
+        assert!(failed);
+    }
+
+    #[tokio::test]
+    async fn an_estop_during_a_capture_fails_it() {
+        // A camera patient enough to outlast the stall below.
+        let rig = fake::FAKE_RIG_TOML.replacen("timeout_s = 0.5", "timeout_s = 60", 1);
+        let (state, world, _dir) = fake::state_of(&rig, None);
+        world.stall("camera");
+        let capturing = tokio::spawn({
+            let state = state.clone();
+            async move {
+                post(
+                    &state,
+                    "/api/v1/captures",
+                    r#"{"camera": "camera", "exposures_s": [0.01]}"#,
+                )
+                .await
+            }
+        });
+        while world.blocked("camera") == 0 {
+            tokio::task::yield_now().await;
+        }
+        state.rig.emergency_stop("test").await;
+        world.release("camera");
+        let (status, body) = capturing.await.unwrap();
+        assert_eq!(
+            (status, error_of(&body).0.as_str()),
+            (StatusCode::CONFLICT, "rig_changed")
+        );
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("an emergency stop happened"),
+            "{body}"
+        );
+        let (_, listed) = get(&state, "/api/v1/captures").await;
+        assert_eq!(listed, serde_json::json!([]));
+    }
+
+    #[tokio::test]
+    async fn truth_exr_is_kept_only_when_every_light_frame_saw_the_same_radiance() {
+        let (state, world, _dir) = fake::state(None);
+        world.knobs().drifting_light = true;
+        let record = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "hdr": true}"#,
+        )
+        .await;
+        assert!(record.hdr.is_some());
+        assert!(record.truth.is_none(), "the light drifted between frames");
+        assert!(
+            record.frames.iter().all(|f| f.truth.is_some()),
+            "each frame keeps its own"
+        );
+        world.knobs().drifting_light = false;
+        let steady = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "hdr": true}"#,
+        )
+        .await;
+        assert_eq!(steady.truth.unwrap().name, "truth.exr");
+    }
+
+    #[tokio::test]
+    async fn eight_bit_frames_get_no_linear_exr() {
+        let (state, _world, dir) = fake::state(None);
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures",
+            r#"{"camera": "camera", "exposures_s": [0.1], "format": "rgb8"}"#,
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        assert!(body["frames"][0].get("exr").is_none(), "{body}");
+        let record: CaptureRecord = serde_json::from_value(body).unwrap();
+        let names: Vec<&str> = crate::storage::stored_files(&record)
+            .map(|f| f.name.as_str())
+            .collect();
+        assert_eq!(names, ["frame_000.png", "truth_000.exr"]);
+        let folder = dir.path().join("captures").join(&record.id);
+        assert!(!folder.join("frame_000.exr").exists());
+    }
+}

@@ -1,0 +1,204 @@
+//! Checking a capture request against the rig and the camera's capabilities, before any
+//! device is told anything; defaults filled in.
+
+use std::sync::Arc;
+
+use lumitexel_protocol::{CameraCapabilities, Capabilities, CaptureRequest, PixelFormat};
+
+use super::CaptureError;
+use crate::actor::DeviceHandle;
+use crate::hdr::HdrError;
+use crate::rig::Rig;
+
+/// Most exposures one capture may ask for.
+pub const MAX_EXPOSURES: usize = 64;
+/// Most dark frames per exposure.
+pub const MAX_DARKS: u32 = 16;
+/// Relative difference between asked and read-back exposure that counts as not applied.
+pub const EXPOSURE_TOLERANCE: f64 = 0.01;
+
+fn invalid(
+    field: impl Into<String>,
+    code: &'static str,
+    message: impl Into<String>,
+) -> CaptureError {
+    CaptureError::Invalid {
+        field: field.into(),
+        code,
+        message: message.into(),
+    }
+}
+
+/// A checked request: everything the run needs, with defaults filled in.
+pub struct Plan {
+    pub camera: Arc<DeviceHandle>,
+    pub capabilities: CameraCapabilities,
+    pub exposures_s: Vec<f64>,
+    pub iso: u32,
+    pub format: PixelFormat,
+    pub darks: u32,
+    pub hdr: bool,
+}
+
+impl Plan {
+    pub fn frame_count(&self) -> u32 {
+        (self.exposures_s.len() as u32) * (1 + self.darks)
+    }
+}
+
+/// Check `request` against the rig and the camera's capabilities; touches no device.
+pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
+    let camera = rig
+        .device(&request.camera)
+        .map_err(CaptureError::UnknownDevice)?
+        .clone();
+    let capabilities = match camera.capabilities() {
+        Capabilities::Camera(c) => c.clone(),
+        _ => {
+            return Err(CaptureError::NotACamera {
+                device: request.camera.clone(),
+                kind: camera.kind(),
+            });
+        }
+    };
+    let id = &request.camera;
+    if request.auto_bracket {
+        return Err(invalid(
+            "auto_bracket",
+            "invalid",
+            "automatic bracketing is not supported yet; list exposures_s",
+        ));
+    }
+    if request.exposures_s.is_empty() {
+        return Err(invalid(
+            "exposures_s",
+            "invalid",
+            "give at least one exposure time in seconds",
+        ));
+    }
+    if request.exposures_s.len() > MAX_EXPOSURES {
+        return Err(invalid(
+            "exposures_s",
+            "out_of_range",
+            format!(
+                "{} exposures asked, at most {MAX_EXPOSURES} per capture",
+                request.exposures_s.len()
+            ),
+        ));
+    }
+    for (i, &e) in request.exposures_s.iter().enumerate() {
+        check_exposure(id, &capabilities, e)
+            .map_err(|m| invalid(format!("exposures_s[{i}]"), "out_of_range", m))?;
+    }
+    if request.iso == Some(0) {
+        return Err(invalid(
+            "iso",
+            "out_of_range",
+            "iso 0: the gain must be positive",
+        ));
+    }
+    let iso = match request.iso {
+        Some(iso)
+            if !capabilities.iso_values.is_empty() && !capabilities.iso_values.contains(&iso) =>
+        {
+            let offered: Vec<String> = capabilities.iso_values.iter().map(u32::to_string).collect();
+            return Err(invalid(
+                "iso",
+                "out_of_range",
+                format!(
+                    "iso {iso} is not offered by camera `{id}` ({})",
+                    offered.join(", ")
+                ),
+            ));
+        }
+        Some(iso) => iso,
+        None if capabilities.iso_values.is_empty() || capabilities.iso_values.contains(&100) => 100,
+        None => capabilities.iso_values[0],
+    };
+    let format = match request.format {
+        Some(f) if !capabilities.formats.is_empty() && !capabilities.formats.contains(&f) => {
+            return Err(invalid(
+                "format",
+                "invalid",
+                format!("camera `{id}` does not deliver {f:?} frames"),
+            ));
+        }
+        Some(f) => f,
+        None if capabilities.formats.is_empty()
+            || capabilities.formats.contains(&PixelFormat::RawLinear) =>
+        {
+            PixelFormat::RawLinear
+        }
+        None => capabilities.formats[0],
+    };
+    if request.darks > MAX_DARKS {
+        return Err(invalid(
+            "darks",
+            "out_of_range",
+            format!(
+                "{} dark frames asked, at most {MAX_DARKS} per exposure",
+                request.darks
+            ),
+        ));
+    }
+    if request.darks > 0 && !capabilities.lens_cap {
+        return Err(invalid(
+            "darks",
+            "invalid",
+            format!(
+                "camera `{id}` cannot cover its lens; cap it by hand and take the darks as light frames"
+            ),
+        ));
+    }
+    if request.hdr && format != PixelFormat::RawLinear {
+        return Err(invalid("hdr", "invalid", HdrError::NonLinear.to_string()));
+    }
+    Ok(Plan {
+        camera,
+        capabilities,
+        exposures_s: request.exposures_s.clone(),
+        iso,
+        format,
+        darks: request.darks,
+        hdr: request.hdr,
+    })
+}
+
+fn check_exposure(id: &str, caps: &CameraCapabilities, e: f64) -> Result<(), String> {
+    if !(e.is_finite() && e > 0.0) {
+        return Err(format!(
+            "exposure {e} s must be a positive number of seconds"
+        ));
+    }
+    if e < caps.exposure_min_s {
+        return Err(format!(
+            "exposure {e} s is below camera `{id}` minimum {} s",
+            caps.exposure_min_s
+        ));
+    }
+    if e > caps.exposure_max_s {
+        return Err(format!(
+            "exposure {e} s exceeds camera `{id}` maximum {} s",
+            caps.exposure_max_s
+        ));
+    }
+    let longest_step = caps.exposure_steps_s.iter().copied().fold(0.0, f64::max);
+    if !caps.exposure_steps_s.is_empty() && (e <= longest_step || !caps.bulb) {
+        let nearest = caps
+            .exposure_steps_s
+            .iter()
+            .copied()
+            .min_by(|a, b| (a - e).abs().total_cmp(&(b - e).abs()));
+        if let Some(nearest) = nearest.filter(|n| !close(*n, e)) {
+            return Err(format!(
+                "exposure {e} s is not a setting of camera `{id}`; the nearest is {nearest} s"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Whether `a` is `b` within `EXPOSURE_TOLERANCE`.
+pub fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= EXPOSURE_TOLERANCE * b.abs()
+}
