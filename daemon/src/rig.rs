@@ -1,16 +1,15 @@
 //! The opened rig: every configured device on its own actor, looked up by id, plus the
 //! rig-wide commands (status refresh, snapshot for capture records, emergency stop and its
-//! latch, clearing simulated faults without waiting on a stalled device thread).
+//! latch).
 
-use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Duration;
 
-use lumitexel_drivers::{AnyDevice, DeviceError, DeviceSpec, DriverFactory, Registry};
+use lumitexel_drivers::{DeviceError, Registry};
 use lumitexel_protocol::{
     DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
 };
-use lumitexel_simulator::{FaultHandle, SharedWorld, SimFactory};
+use lumitexel_simulator::SimFactory;
 use tokio::sync::broadcast;
 use tokio::task::JoinSet;
 
@@ -43,23 +42,6 @@ pub enum RigError {
     UnknownDevice { id: String, known: String },
 }
 
-/// The simulator's factory, shared with the rig so it keeps each device's fault handle.
-struct SharedSim(Arc<SimFactory>);
-
-impl DriverFactory for SharedSim {
-    fn name(&self) -> &str {
-        self.0.name()
-    }
-
-    fn kinds(&self) -> &[DeviceKind] {
-        self.0.kinds()
-    }
-
-    fn open(&self, spec: &DeviceSpec) -> Result<AnyDevice, DeviceError> {
-        self.0.open(spec)
-    }
-}
-
 /// All devices of a rig, each behind its actor.
 pub struct Rig {
     name: String,
@@ -67,8 +49,6 @@ pub struct Rig {
     kinematics: Kinematics,
     events: broadcast::Sender<Event>,
     latch: Arc<EstopLatch>,
-    /// Fault handles of simulated devices, reachable without their device thread.
-    fault_handles: HashMap<String, FaultHandle>,
 }
 
 impl Rig {
@@ -98,7 +78,6 @@ impl Rig {
             kinematics: config.kinematics.clone(),
             events,
             latch,
-            fault_handles: HashMap::new(),
         })
     }
 
@@ -108,33 +87,13 @@ impl Rig {
         config: &RigConfig,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
+        let mut registry = Registry::with_builtin_drivers();
         if config.uses_simulator() {
             let world = lumitexel_simulator::World::from_config(&config.simulation)
                 .map_err(|e| RigError::Simulation(e.to_string()))?;
-            Self::open_simulated(config, world.shared(), events)
-        } else {
-            Self::open(config, &Registry::with_builtin_drivers(), events)
+            registry.add(Box::new(SimFactory::new(world.shared())));
         }
-    }
-
-    /// Open the rig with the real drivers plus the simulator's on `world`, keeping the fault
-    /// handles of simulated devices so that clearing their faults ends a stall at once.
-    pub fn open_simulated(
-        config: &RigConfig,
-        world: SharedWorld,
-        events: broadcast::Sender<Event>,
-    ) -> Result<Self, RigError> {
-        let sim = Arc::new(SimFactory::new(world));
-        let mut registry = Registry::with_builtin_drivers();
-        registry.add(Box::new(SharedSim(sim.clone())));
-        let mut rig = Self::open(config, &registry, events)?;
-        rig.fault_handles = config
-            .devices
-            .iter()
-            .filter(|d| d.spec.driver == lumitexel_simulator::DRIVER_NAME)
-            .filter_map(|d| Some((d.spec.id.clone(), sim.fault_handle(&d.spec.id)?)))
-            .collect();
-        Ok(rig)
+        Self::open(config, &registry, events)
     }
 
     pub fn name(&self) -> &str {
@@ -171,18 +130,6 @@ impl Rig {
                     .collect::<Vec<_>>()
                     .join(", "),
             })
-    }
-
-    /// Clear the injected faults of device `id` without its device thread, where the rig
-    /// holds its fault handle (simulated devices); ends a stall in progress. True when it did.
-    pub fn clear_faults_directly(&self, id: &str) -> bool {
-        match self.fault_handles.get(id) {
-            Some(handle) => {
-                handle.clear();
-                true
-            }
-            None => false,
-        }
     }
 
     /// Poll every axis and lamp once so their status is known; failures are reported as events.

@@ -15,7 +15,7 @@ pub use axis::Axis;
 pub use camera::{Camera, ExposureSettings, Frame, FrameData};
 pub use device::{Device, DeviceInfo};
 pub use error::{DeviceError, DeviceErrorKind};
-pub use faults::FaultInjection;
+pub use faults::{FaultClearer, FaultInjection};
 pub use lamp::Lamp;
 pub use operator::{Operator, OperatorAnswer, OperatorRequest};
 pub use registry::{AnyDevice, DeviceSpec, DriverFactory, Registry};

@@ -11,8 +11,12 @@
 //! `homed` once the move ends (seen by `status`). Axes without homing always report homed.
 //! `status` reports the commanded profile (the encoder); the world also holds the true position.
 
+use std::sync::Arc;
+
 use lumitexel_drivers::axis::check_target;
-use lumitexel_drivers::{Axis, Device, DeviceError, DeviceErrorKind, DeviceInfo, FaultInjection};
+use lumitexel_drivers::{
+    Axis, Device, DeviceError, DeviceErrorKind, DeviceInfo, FaultClearer, FaultInjection,
+};
 use lumitexel_protocol::{
     AxisCapabilities, AxisMotion, AxisStatus, Capabilities, DeviceKind, FaultRequest,
 };
@@ -177,6 +181,10 @@ impl FaultInjection for SimAxis {
 
     fn clear_faults(&mut self) {
         self.faults.clear();
+    }
+
+    fn fault_clearer(&self) -> Option<Arc<dyn FaultClearer>> {
+        Some(Arc::new(self.faults.clone()))
     }
 }
 

@@ -15,7 +15,7 @@ use lumitexel_core::camera::Intrinsics;
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::render::renderer::{RenderOptions, render};
 use lumitexel_drivers::{
-    Camera, Device, DeviceError, DeviceInfo, ExposureSettings, FaultInjection, Frame,
+    Camera, Device, DeviceError, DeviceInfo, ExposureSettings, FaultClearer, FaultInjection, Frame,
 };
 use lumitexel_protocol::{
     CameraCapabilities, Capabilities, DeviceKind, FaultRequest, FrameSettings, PixelFormat,
@@ -359,6 +359,10 @@ impl FaultInjection for SimCamera {
 
     fn clear_faults(&mut self) {
         self.faults.clear();
+    }
+
+    fn fault_clearer(&self) -> Option<Arc<dyn FaultClearer>> {
+        Some(Arc::new(self.faults.clone()))
     }
 }
 

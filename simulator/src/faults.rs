@@ -184,6 +184,10 @@ impl FaultHandle {
 
     /// Remove every pending fault, reconnect, and end a stall in progress.
     pub fn clear(&self) {
+        self.clear_pending();
+    }
+
+    fn clear_pending(&self) {
         let mut pending = self.lock();
         pending.faults = FaultConfig::none();
         pending.clears = pending.clears.wrapping_add(1);
@@ -288,6 +292,12 @@ pub fn corrupt_frame(frame: &mut Frame) {
                 *v = if i % 2 == 0 { 0 } else { 255 };
             }
         }
+    }
+}
+
+impl lumitexel_drivers::FaultClearer for FaultHandle {
+    fn clear_faults(&self) {
+        self.clear_pending();
     }
 }
 

@@ -3,7 +3,9 @@
 //! Options: `intensity_w_sr` (radiant intensity at full power, W/sr, a number for grey or three
 //! for RGB; default 20), `faults` (see `faults`). The world has one lamp, off at start.
 
-use lumitexel_drivers::{Device, DeviceError, DeviceInfo, FaultInjection, Lamp};
+use std::sync::Arc;
+
+use lumitexel_drivers::{Device, DeviceError, DeviceInfo, FaultClearer, FaultInjection, Lamp};
 use lumitexel_protocol::{Capabilities, DeviceKind, FaultRequest, LampCapabilities, LampStatus};
 use toml::Table;
 
@@ -96,6 +98,10 @@ impl FaultInjection for SimLamp {
 
     fn clear_faults(&mut self) {
         self.faults.clear();
+    }
+
+    fn fault_clearer(&self) -> Option<Arc<dyn FaultClearer>> {
+        Some(Arc::new(self.faults.clone()))
     }
 }
 

@@ -6,7 +6,9 @@ use std::panic::{self, AssertUnwindSafe};
 use std::sync::{Arc, Mutex, MutexGuard, mpsc};
 use std::time::Duration;
 
-use lumitexel_drivers::{AnyDevice, Axis, Camera, DeviceError, DeviceErrorKind, DeviceInfo, Lamp};
+use lumitexel_drivers::{
+    AnyDevice, Axis, Camera, DeviceError, DeviceErrorKind, DeviceInfo, FaultClearer, Lamp,
+};
 use lumitexel_protocol::{
     AxisStatus, Capabilities, DeviceDescription, DeviceKind, DeviceState, DeviceStatus, Event,
 };
@@ -50,6 +52,8 @@ pub struct DeviceHandle {
     /// cannot drive one device at once; stop and e-stop never take it.
     operation: Arc<tokio::sync::Mutex<()>>,
     latch: Arc<EstopLatch>,
+    /// Clears injected faults without the device thread (which a stall may hold).
+    fault_clearer: Option<Arc<dyn FaultClearer>>,
 }
 
 impl DeviceHandle {
@@ -66,8 +70,13 @@ impl DeviceHandle {
             AnyDevice::Axis(d) => (d.info().clone(), d.capabilities()),
             AnyDevice::Lamp(d) => (d.info().clone(), d.capabilities()),
         };
-        let (jobs, queue) = mpsc::channel::<Job>();
         let mut device = device;
+        let fault_clearer = match &mut device {
+            AnyDevice::Camera(d) => d.as_fault_injection().and_then(|f| f.fault_clearer()),
+            AnyDevice::Axis(d) => d.as_fault_injection().and_then(|f| f.fault_clearer()),
+            AnyDevice::Lamp(d) => d.as_fault_injection().and_then(|f| f.fault_clearer()),
+        };
+        let (jobs, queue) = mpsc::channel::<Job>();
         std::thread::Builder::new()
             .name(format!("device-{}", info.id))
             .spawn(move || {
@@ -88,7 +97,17 @@ impl DeviceHandle {
             events,
             operation: Arc::new(tokio::sync::Mutex::new(())),
             latch,
+            fault_clearer,
         })
+    }
+
+    /// Clear injected faults at once, without the device thread, where the device allows it;
+    /// ends a stall in progress. True when it did.
+    pub fn clear_faults_now(&self) -> bool {
+        self.fault_clearer
+            .as_ref()
+            .map(|c| c.clear_faults())
+            .is_some()
     }
 
     pub fn id(&self) -> &str {

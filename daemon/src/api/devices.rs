@@ -199,7 +199,7 @@ pub async fn clear_faults(
 ) -> Result<StatusCode, ApiError> {
     let device = state.rig.device(&id)?;
     // First without the device thread, which a stall may hold; then on it, even if late.
-    state.rig.clear_faults_directly(&id);
+    device.clear_faults_now();
     let id = device.id().to_string();
     device
         .call_even_late(
