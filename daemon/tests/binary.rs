@@ -159,3 +159,86 @@ fn objects_export_writes_the_mesh_and_its_material_maps() {
     let mesh = lumitexel_core::geometry::Mesh::load(&path).expect("exported PLY reads back");
     assert!(mesh.triangles.len() > 1000);
 }
+
+#[test]
+fn capture_moves_switches_the_lamp_and_stores_a_complete_folder() {
+    let data = tempfile::tempdir().unwrap();
+    let output = lumitexel()
+        .args([
+            "capture",
+            "--lamp",
+            "on",
+            "--move",
+            "turntable=30",
+            "--exposure",
+            "0.01",
+            "--exposure",
+            "0.04",
+            "--darks",
+            "1",
+            "--data",
+        ])
+        .arg(data.path())
+        .output()
+        .expect("runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let folder =
+        std::path::PathBuf::from(String::from_utf8_lossy(&output.stdout).trim().to_string());
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(folder.join("capture.json")).expect("capture.json"))
+            .unwrap();
+    let frames = record["frames"].as_array().unwrap();
+    assert_eq!(
+        frames.len(),
+        4,
+        "two light frames and one dark per exposure"
+    );
+    assert_eq!(frames.iter().filter(|f| f["role"] == "dark").count(), 2);
+    let turntable = record["rig"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["device"] == "turntable")
+        .unwrap();
+    assert!((turntable["status"]["position"].as_f64().unwrap() - 30f64.to_radians()).abs() < 1e-6);
+    let lamp = record["rig"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|d| d["device"] == "lamp")
+        .unwrap();
+    assert_eq!(lamp["status"]["on"], true);
+    for frame in frames {
+        assert!(
+            folder
+                .join(frame["image"]["name"].as_str().unwrap())
+                .exists()
+        );
+    }
+}
+
+#[test]
+fn a_bad_configuration_names_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rig.toml");
+    std::fs::write(
+        &path,
+        "[devices.camera]\nkind = \"camra\"\ndriver = \"sim\"\n",
+    )
+    .unwrap();
+    let output = lumitexel()
+        .args(["devices", "--config"])
+        .arg(&path)
+        .output()
+        .expect("runs");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("devices.camera.kind") && stderr.contains("camra"),
+        "{stderr}"
+    );
+}
