@@ -6,6 +6,7 @@ pub mod brdf;
 pub mod camera;
 pub mod export;
 pub mod geometry;
+pub mod hdr;
 pub mod linear_image;
 pub mod objects;
 pub mod render;
