@@ -2,6 +2,8 @@
 
 use std::path::Path;
 
+use image::ImageEncoder;
+
 /// Why an image file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum ImageError {
@@ -72,20 +74,52 @@ impl LinearImage {
 
     /// Write as an 8-bit sRGB-encoded PNG after multiplying by `scale` (previews).
     pub fn write_preview_png(&self, path: &Path, scale: f32) -> Result<(), ImageError> {
-        let bytes: Vec<u8> = self
-            .pixels
-            .iter()
-            .flat_map(|p| p.map(|c| srgb_byte(c * scale)))
-            .collect();
         image::save_buffer_with_format(
             path,
-            &bytes,
+            &self.preview_bytes(scale),
             self.width,
             self.height,
             image::ColorType::Rgb8,
             image::ImageFormat::Png,
         )
         .map_err(|e| file_error(path, format!("cannot write PNG: {e}")))
+    }
+
+    /// The same preview as an in-memory PNG file.
+    pub fn preview_png(&self, scale: f32) -> Result<Vec<u8>, ImageError> {
+        let mut png = Vec::new();
+        image::codecs::png::PngEncoder::new(&mut png)
+            .write_image(
+                &self.preview_bytes(scale),
+                self.width,
+                self.height,
+                image::ExtendedColorType::Rgb8,
+            )
+            .map_err(|e| file_error(Path::new("<preview>"), format!("cannot encode PNG: {e}")))?;
+        Ok(png)
+    }
+
+    /// Scale that maps the `quantile` (0..1) of the green channel to 0.9: an automatic exposure.
+    pub fn auto_exposure_scale(&self, quantile: f64) -> f32 {
+        let mut green: Vec<f32> = self
+            .pixels
+            .iter()
+            .map(|p| p[1])
+            .filter(|g| g.is_finite() && *g > 0.0)
+            .collect();
+        if green.is_empty() {
+            return 1.0;
+        }
+        let k = ((green.len() - 1) as f64 * quantile.clamp(0.0, 1.0)) as usize;
+        let (_, value, _) = green.select_nth_unstable_by(k, f32::total_cmp);
+        0.9 / *value
+    }
+
+    fn preview_bytes(&self, scale: f32) -> Vec<u8> {
+        self.pixels
+            .iter()
+            .flat_map(|p| p.map(|c| srgb_byte(c * scale)))
+            .collect()
     }
 }
 

@@ -644,7 +644,7 @@ fn an_injected_camera_fault_is_a_typed_error_and_the_daemon_keeps_serving() {
 }
 
 #[test]
-fn stored_files_download_whole_and_by_range_with_their_checksum() {
+fn stored_files_download_whole_by_range_and_as_a_preview() {
     let daemon = daemon();
     let record = capture(&daemon, json!({"camera": "camera", "exposures_s": [0.01]}));
     let image = &record["frames"][0]["image"];

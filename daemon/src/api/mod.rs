@@ -10,6 +10,7 @@ pub mod estop;
 pub mod events;
 pub mod health;
 pub mod openapi;
+pub mod previews;
 
 use std::sync::Arc;
 
@@ -67,6 +68,7 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(captures::create, captures::list))
         .routes(routes!(captures::get_one))
         .routes(routes!(captures::file))
+        .routes(routes!(previews::preview))
         .routes(routes!(estop::estop))
         .routes(routes!(estop::reset))
         .routes(routes!(events::events))
