@@ -11,15 +11,9 @@
 //! `homed` once the move ends (seen by `status`). Axes without homing always report homed.
 //! `status` reports the commanded profile (the encoder); the world also holds the true position.
 
-use std::sync::Arc;
-
 use lumitexel_drivers::axis::check_target;
-use lumitexel_drivers::{
-    Axis, Device, DeviceError, DeviceErrorKind, DeviceInfo, FaultClearer, FaultInjection,
-};
-use lumitexel_protocol::{
-    AxisCapabilities, AxisMotion, AxisStatus, Capabilities, DeviceKind, FaultRequest,
-};
+use lumitexel_drivers::{Axis, Device, DeviceError, DeviceErrorKind, DeviceInfo, FaultInjection};
+use lumitexel_protocol::{AxisCapabilities, AxisMotion, AxisStatus, Capabilities, DeviceKind};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 use toml::Table;
@@ -174,19 +168,7 @@ impl Device for SimAxis {
     }
 }
 
-impl FaultInjection for SimAxis {
-    fn inject(&mut self, fault: &FaultRequest) -> Result<(), DeviceError> {
-        self.faults.inject(&self.info.id, fault)
-    }
-
-    fn clear_faults(&mut self) {
-        self.faults.clear();
-    }
-
-    fn fault_clearer(&self) -> Option<Arc<dyn FaultClearer>> {
-        Some(Arc::new(self.faults.clone()))
-    }
-}
+crate::faults::fault_injection_by_handle!(SimAxis);
 
 impl Axis for SimAxis {
     fn start_move(&mut self, target: f64) -> Result<(), DeviceError> {
@@ -294,6 +276,7 @@ impl Axis for SimAxis {
 
 #[cfg(test)]
 mod tests {
+    use lumitexel_protocol::FaultRequest;
     use std::time::Duration;
 
     use lumitexel_protocol::FaultKind;

@@ -15,10 +15,10 @@ use lumitexel_core::camera::Intrinsics;
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::render::renderer::{RenderOptions, render};
 use lumitexel_drivers::{
-    Camera, Device, DeviceError, DeviceInfo, ExposureSettings, FaultClearer, FaultInjection, Frame,
+    Camera, Device, DeviceError, DeviceInfo, ExposureSettings, FaultInjection, Frame,
 };
 use lumitexel_protocol::{
-    CameraCapabilities, Capabilities, DeviceKind, FaultRequest, FrameSettings, PixelFormat,
+    CameraCapabilities, Capabilities, DeviceKind, FrameSettings, PixelFormat,
 };
 use toml::Table;
 
@@ -352,19 +352,7 @@ impl Device for SimCamera {
     }
 }
 
-impl FaultInjection for SimCamera {
-    fn inject(&mut self, fault: &FaultRequest) -> Result<(), DeviceError> {
-        self.faults.inject(&self.info.id, fault)
-    }
-
-    fn clear_faults(&mut self) {
-        self.faults.clear();
-    }
-
-    fn fault_clearer(&self) -> Option<Arc<dyn FaultClearer>> {
-        Some(Arc::new(self.faults.clone()))
-    }
-}
+crate::faults::fault_injection_by_handle!(SimCamera);
 
 impl Camera for SimCamera {
     fn camera_capabilities(&self) -> CameraCapabilities {
@@ -450,6 +438,7 @@ impl Camera for SimCamera {
 mod tests {
     use lumitexel_drivers::{DeviceErrorKind, FrameData};
     use lumitexel_protocol::FaultKind;
+    use lumitexel_protocol::FaultRequest;
 
     use super::*;
     use crate::faults::corrupt_band;

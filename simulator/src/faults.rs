@@ -301,6 +301,30 @@ impl lumitexel_drivers::FaultClearer for FaultHandle {
     }
 }
 
+/// Implements `FaultInjection` for a simulated device with `info: DeviceInfo` and
+/// `faults: FaultHandle` fields: all of them inject, clear and hand out clearers alike.
+macro_rules! fault_injection_by_handle {
+    ($device:ty) => {
+        impl lumitexel_drivers::FaultInjection for $device {
+            fn inject(
+                &mut self,
+                fault: &lumitexel_protocol::FaultRequest,
+            ) -> Result<(), lumitexel_drivers::DeviceError> {
+                self.faults.inject(&self.info.id, fault)
+            }
+
+            fn clear_faults(&mut self) {
+                self.faults.clear();
+            }
+
+            fn fault_clearer(&self) -> Option<std::sync::Arc<dyn lumitexel_drivers::FaultClearer>> {
+                Some(std::sync::Arc::new(self.faults.clone()))
+            }
+        }
+    };
+}
+pub(crate) use fault_injection_by_handle;
+
 #[cfg(test)]
 mod tests {
     use std::time::Instant;

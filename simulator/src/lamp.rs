@@ -3,10 +3,8 @@
 //! Options: `intensity_w_sr` (radiant intensity at full power, W/sr, a number for grey or three
 //! for RGB; default 20), `faults` (see `faults`). The world has one lamp, off at start.
 
-use std::sync::Arc;
-
-use lumitexel_drivers::{Device, DeviceError, DeviceInfo, FaultClearer, FaultInjection, Lamp};
-use lumitexel_protocol::{Capabilities, DeviceKind, FaultRequest, LampCapabilities, LampStatus};
+use lumitexel_drivers::{Device, DeviceError, DeviceInfo, FaultInjection, Lamp};
+use lumitexel_protocol::{Capabilities, DeviceKind, LampCapabilities, LampStatus};
 use toml::Table;
 
 use crate::config::{OptionError, Options};
@@ -91,19 +89,7 @@ impl Device for SimLamp {
     }
 }
 
-impl FaultInjection for SimLamp {
-    fn inject(&mut self, fault: &FaultRequest) -> Result<(), DeviceError> {
-        self.faults.inject(&self.info.id, fault)
-    }
-
-    fn clear_faults(&mut self) {
-        self.faults.clear();
-    }
-
-    fn fault_clearer(&self) -> Option<Arc<dyn FaultClearer>> {
-        Some(Arc::new(self.faults.clone()))
-    }
-}
+crate::faults::fault_injection_by_handle!(SimLamp);
 
 impl Lamp for SimLamp {
     fn set(&mut self, on: bool, intensity: f64) -> Result<LampStatus, DeviceError> {
@@ -137,6 +123,7 @@ impl Lamp for SimLamp {
 mod tests {
     use lumitexel_drivers::DeviceErrorKind;
     use lumitexel_protocol::FaultKind;
+    use lumitexel_protocol::FaultRequest;
 
     use super::*;
     use crate::world::World;
