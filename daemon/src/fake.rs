@@ -494,6 +494,7 @@ impl Camera for FakeCamera {
             formats: vec![PixelFormat::RawLinear, PixelFormat::Rgb8],
             bit_depth: 12,
             lens_cap: true,
+            noise: None,
         }
     }
     fn configure(&mut self, settings: &ExposureSettings) -> Result<FrameSettings, DeviceError> {

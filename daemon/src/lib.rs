@@ -6,7 +6,6 @@ pub mod actor;
 pub mod api;
 pub mod capture;
 pub mod config;
-pub mod hdr;
 pub mod latch;
 pub mod motion;
 pub mod rig;

@@ -6,6 +6,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use lumitexel_core::hdr::merged::MergedHdr;
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_drivers::{Frame, FrameData};
 use lumitexel_protocol::{CaptureRecord, StoredFile};
@@ -150,7 +151,11 @@ pub fn stored_files(record: &CaptureRecord) -> impl Iterator<Item = &StoredFile>
         .frames
         .iter()
         .flat_map(|f| [Some(&f.image), f.exr.as_ref(), f.truth.as_ref()])
-        .chain([record.hdr.as_ref(), record.truth.as_ref()])
+        .chain([
+            record.hdr.as_ref(),
+            record.truth.as_ref(),
+            record.merge.as_ref().and_then(|m| m.response.as_ref()),
+        ])
         .flatten()
 }
 
@@ -173,10 +178,28 @@ impl CaptureDir {
 
     /// Store a linear image as an RGB f32 EXR file durably.
     pub fn write_exr(&self, name: &str, image: &LinearImage) -> Result<StoredFile, StorageError> {
+        self.write_with(name, |path| {
+            image.write_exr(path).map_err(|e| e.to_string())
+        })
+    }
+
+    /// Store a merged HDR as an EXR with its variance layer, durably.
+    pub fn write_merged(&self, name: &str, merged: &MergedHdr) -> Result<StoredFile, StorageError> {
+        self.write_with(name, |path| {
+            merged.write_exr(path).map_err(|e| e.to_string())
+        })
+    }
+
+    /// Store a file that `encode` writes to the path it is given, durably.
+    fn write_with(
+        &self,
+        name: &str,
+        encode: impl FnOnce(&Path) -> Result<(), String>,
+    ) -> Result<StoredFile, StorageError> {
         let part = self.path.join(format!(".part-{name}"));
-        image.write_exr(&part).map_err(|e| StorageError::Encode {
+        encode(&part).map_err(|message| StorageError::Encode {
             path: part.display().to_string(),
-            message: e.to_string(),
+            message,
         })?;
         File::open(&part)
             .and_then(|f| f.sync_all())

@@ -27,6 +27,9 @@ pub struct CaptureRequest {
     pub hdr: bool,
     #[serde(default)]
     pub format: Option<PixelFormat>,
+    /// Spacing of an automatic bracket in stops (EV); 2 when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ev_step: Option<f64>,
 }
 
 /// Role of a frame within a capture.
@@ -80,6 +83,13 @@ pub struct FrameRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<StoredFile>,
     pub sequence: u64,
+    /// How many times the frame was taken again after coming out wrong (0 or 1).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub retakes: u32,
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 /// The record of a capture, stored as `capture.json` and returned by the API.
@@ -98,8 +108,87 @@ pub struct CaptureRecord {
     /// frame of the capture saw the same radiance; each frame's own truth is in its record.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<StoredFile>,
+    /// How `hdr` was made: units, darks matched, channels no frame measured, response curve.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merge: Option<MergeRecord>,
+    /// The bracket an automatic capture chose, and the metering that led to it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bracket: Option<BracketRecord>,
     /// Rig state at capture time: axis positions and lamp settings by device id.
     pub rig: Vec<RigDeviceState>,
+}
+
+/// Units of a merged HDR image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RadianceUnits {
+    /// W m⁻² sr⁻¹, through the camera's radiometric calibration.
+    RadianceWM2Sr,
+    /// Sensor counts above black per second at ISO 100 (RAW frames, no calibration).
+    DnPerSIso100,
+    /// Exposure of the recovered response curve per second at ISO 100, byte 128 ↦ 1 (8-bit
+    /// frames: the curve fixes the shape, not the scale).
+    ResponseRelative,
+}
+
+/// How a master dark was matched to a light frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DarkMatchKind {
+    /// Taken at the frame's exposure, ISO and temperature.
+    Exact,
+    /// Taken at another exposure and scaled by the exposure ratio.
+    Scaled,
+}
+
+/// The master dark subtracted from one light frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct DarkUse {
+    /// Index of the light frame in the capture.
+    pub frame: u32,
+    pub kind: DarkMatchKind,
+    /// Exposure of the master dark, seconds.
+    pub dark_exposure_s: f64,
+    /// Factor on the master's signal (1 for exact matches).
+    pub scale: f64,
+    /// Dark frames the master was made from.
+    pub dark_frames: usize,
+}
+
+/// How a capture's light frames were merged into `hdr.exr`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct MergeRecord {
+    pub units: RadianceUnits,
+    /// Master darks used, one per light frame that had one.
+    #[serde(default)]
+    pub darks: Vec<DarkUse>,
+    /// Channel values saturated in every frame (filled from the shortest exposure, a lower bound).
+    pub saturated: usize,
+    /// Channel values too dark in every frame (filled from the longest unsaturated exposure).
+    pub unexposed: usize,
+    /// The response curve recovered from an 8-bit bracket (`response.json`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub response: Option<StoredFile>,
+    /// Anything the merge had to assume (a default noise model, frames without darks).
+    #[serde(default)]
+    pub notes: Vec<String>,
+}
+
+/// What automatic bracketing measured and chose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct BracketRecord {
+    /// Metering exposures taken, in order, seconds.
+    pub metering_s: Vec<f64>,
+    /// Spacing asked for, stops.
+    pub ev_step: f64,
+    /// Exposure times chosen, shortest first, seconds.
+    pub exposures_s: Vec<f64>,
+    /// Brightest and dimmest object radiance the metering saw, ISO-100 DN per second.
+    pub brightest_dn_s: f64,
+    pub dimmest_dn_s: f64,
+    /// Anything the choice could not satisfy (a range beyond the camera's exposures).
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 /// Position of an axis or setting of a lamp when a capture was taken.

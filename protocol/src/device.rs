@@ -123,6 +123,26 @@ pub struct CameraCapabilities {
     pub bit_depth: u32,
     /// The camera can cover its lens (or close its shutter) for dark frames.
     pub lens_cap: bool,
+    /// The sensor's noise model and radiometric scale, when known (from the driver,
+    /// configuration or a calibration); the HDR merge weights frames by it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<SensorNoiseModel>,
+}
+
+/// Noise parameters of a RAW sensor, and optionally its radiometric calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct SensorNoiseModel {
+    /// Electrons per DN at ISO 100 (it scales with 100/ISO).
+    pub electrons_per_dn_iso100: f64,
+    /// Read noise, electrons RMS.
+    pub read_noise_e: f64,
+    /// Mean dark current of ordinary pixels at the sensor's temperature, e⁻/s.
+    #[serde(default)]
+    pub dark_current_e_s: f64,
+    /// Electrons per (W m⁻² sr⁻¹ · s) per pixel and channel: turns ISO-100 DN/s into
+    /// radiance in W m⁻² sr⁻¹ (radiance = DN/s · electrons_per_dn_iso100 / this).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensitivity_e_per_radiance_s: Option<f64>,
 }
 
 /// Whether an axis turns or slides.
@@ -271,6 +291,26 @@ mod tests {
         assert_eq!(
             "laser".parse::<DeviceKind>().unwrap_err().to_string(),
             "unknown kind `laser`; use camera, axis or lamp"
+        );
+    }
+
+    #[test]
+    fn camera_capabilities_without_a_noise_model_still_parse() {
+        let old = r#"{"width": 4, "height": 3, "exposure_min_s": 0.001, "exposure_max_s": 30,
+            "exposure_steps_s": [], "bulb": true, "iso_values": [100], "formats": ["raw_linear"],
+            "bit_depth": 14, "lens_cap": true}"#;
+        let caps: CameraCapabilities = serde_json::from_str(old).unwrap();
+        assert_eq!(caps.noise, None);
+        let noise = r#"{"electrons_per_dn_iso100": 2.7, "read_noise_e": 3}"#;
+        let model: SensorNoiseModel = serde_json::from_str(noise).unwrap();
+        assert_eq!(
+            model,
+            SensorNoiseModel {
+                electrons_per_dn_iso100: 2.7,
+                read_noise_e: 3.0,
+                dark_current_e_s: 0.0,
+                sensitivity_e_per_radiance_s: None,
+            }
         );
     }
 }

@@ -19,12 +19,13 @@ use lumitexel_drivers::{
 };
 use lumitexel_protocol::{
     CameraCapabilities, Capabilities, DeviceKind, FaultRequest, FrameSettings, PixelFormat,
+    SensorNoiseModel,
 };
 use toml::Table;
 
 use crate::config::{OptionError, Options};
 use crate::faults::{FaultConfig, FaultHandle, corrupt_frame};
-use crate::sensor::{Sensor, SensorConfig};
+use crate::sensor::{READ_NOISE_E, SENSITIVITY, Sensor, SensorConfig};
 use crate::world::{SharedWorld, lock};
 
 /// Longest timed (non-bulb) exposure step of `third_stops` cameras, seconds.
@@ -379,6 +380,12 @@ impl Camera for SimCamera {
             formats: vec![PixelFormat::RawLinear, PixelFormat::Rgb8],
             bit_depth: self.config.bit_depth,
             lens_cap: true,
+            noise: Some(SensorNoiseModel {
+                electrons_per_dn_iso100: self.sensor.electrons_per_dn(100),
+                read_noise_e: READ_NOISE_E,
+                dark_current_e_s: self.sensor.dark_current_e_s(),
+                sensitivity_e_per_radiance_s: Some(SENSITIVITY),
+            }),
         }
     }
 
@@ -619,6 +626,11 @@ mod tests {
         );
         assert_eq!(caps.iso_values, vec![100, 400]);
         assert!(caps.exposure_steps_s.is_empty() && caps.lens_cap);
+        // 14 bits: 44 000 e⁻ over 16383 − 256 DN at ISO 100.
+        let noise = caps.noise.unwrap();
+        assert!((noise.electrons_per_dn_iso100 - 44_000.0 / 16_127.0).abs() < 1e-12);
+        assert_eq!(noise.read_noise_e, READ_NOISE_E);
+        assert_eq!(noise.sensitivity_e_per_radiance_s, Some(SENSITIVITY));
         assert_eq!(cam.applied_settings().exposure_s, 1.0 / 60.0);
         let err = SimCameraConfig::from_options(&toml::from_str("fov = 30").unwrap()).unwrap_err();
         assert_eq!(err.key(), "fov");

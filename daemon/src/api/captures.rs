@@ -231,7 +231,7 @@ mod tests {
             body["error"]["message"]
                 .as_str()
                 .unwrap()
-                .contains("needs a response curve")
+                .contains("needs at least 3 different exposures")
         );
     }
 

@@ -2,6 +2,7 @@
 //! read back, expose, verify and store each frame before the next; darks; check the rig stood
 //! still; optional HDR merge; the record last. The API and `lumitexel capture` both run this.
 
+pub mod hdr;
 pub mod plan;
 pub mod verify;
 
@@ -11,12 +12,11 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame};
 use lumitexel_protocol::{
     CameraStatus, CaptureRecord, CaptureRequest, DeviceKind, DeviceState, DeviceStatus, Event,
-    FrameRecord, FrameRole, FrameSettings, PixelFormat, StoredFile,
+    FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat, StoredFile,
 };
 use tokio::sync::broadcast;
 
 use crate::actor::{self, DeviceHandle};
-use crate::hdr::{self, HdrError};
 use crate::rig::{Rig, RigError};
 use crate::storage::{self, CaptureDir, Storage, StorageError};
 
@@ -51,7 +51,7 @@ pub enum CaptureError {
     #[error(transparent)]
     Storage(#[from] StorageError),
     #[error(transparent)]
-    Hdr(HdrError),
+    Hdr(hdr::MergeError),
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -94,7 +94,12 @@ pub async fn run(
         });
         e
     };
-    let (frames, hdr, truth) = result.map_err(fail)?;
+    let Taken {
+        frames,
+        hdr,
+        truth,
+        merge,
+    } = result.map_err(fail)?;
     let resolved = CaptureRequest {
         iso: Some(plan.iso),
         format: Some(plan.format),
@@ -111,6 +116,8 @@ pub async fn run(
         frames,
         hdr,
         truth,
+        merge,
+        bracket: None,
         rig: rig_state,
     };
     blocking({
@@ -126,7 +133,16 @@ pub async fn run(
     Ok(record)
 }
 
-type Taken = (Vec<FrameRecord>, Option<StoredFile>, Option<StoredFile>);
+/// What `take_all` stored: frame records, and the merge when asked for.
+struct Taken {
+    frames: Vec<FrameRecord>,
+    hdr: Option<StoredFile>,
+    truth: Option<StoredFile>,
+    merge: Option<MergeRecord>,
+}
+
+/// Frames kept for the merge, by index in the capture.
+type Kept = Vec<(u32, Frame)>;
 
 /// Every frame, then the check that the rig stood as in `before`, then the HDR merge.
 async fn take_all(
@@ -136,7 +152,7 @@ async fn take_all(
     before: &[lumitexel_protocol::RigDeviceState],
     estops: u64,
 ) -> Result<Taken, CaptureError> {
-    let (records, lights) = take_frames(plan, dir, rig.events()).await?;
+    let (frames, lights, darks) = take_frames(plan, dir, rig.events()).await?;
     let after = rig.snapshot().await;
     let changes = verify::rig_changes(rig, before, &after, rig.latch().trips() != estops);
     if !changes.is_empty() {
@@ -146,26 +162,37 @@ async fn take_all(
         });
     }
     if !plan.hdr {
-        return Ok((records, None, None));
+        return Ok(Taken {
+            frames,
+            hdr: None,
+            truth: None,
+            merge: None,
+        });
     }
     let dir = dir.clone();
+    let noise = plan.capabilities.noise;
     blocking(move || {
-        let (hdr, truth) = merge(&dir, &lights)?;
-        Ok((records, Some(hdr), truth))
+        let (hdr, truth, merge) = merge(&dir, &lights, &darks, noise.as_ref())?;
+        Ok(Taken {
+            frames,
+            hdr: Some(hdr),
+            truth,
+            merge: Some(merge),
+        })
     })
     .await
 }
 
-/// Take and store the frames in order: lights, then darks; hands back the light frames when
-/// they are to be merged.
+/// Take and store the frames in order: lights, then darks; hands back the light and dark
+/// frames when they are to be merged.
 async fn take_frames(
     plan: &Plan,
     dir: &CaptureDir,
     events: &broadcast::Sender<Event>,
-) -> Result<(Vec<FrameRecord>, Vec<Frame>), CaptureError> {
+) -> Result<(Vec<FrameRecord>, Kept, Kept), CaptureError> {
     let of = plan.frame_count();
     let mut records = Vec::with_capacity(of as usize);
-    let mut lights = Vec::new();
+    let (mut lights, mut darks) = (Vec::new(), Vec::new());
     let mut sequence = None;
     let shots = plan
         .exposures_s
@@ -178,11 +205,11 @@ async fn take_frames(
         );
     for (index, (exposure_s, role)) in shots.enumerate() {
         let index = index as u32;
-        let frame = take(plan, exposure_s, role, sequence).await?;
+        let (frame, retakes) = take(plan, exposure_s, role, sequence).await?;
         sequence = Some(frame.sequence);
         let (record, frame) = blocking({
             let dir = dir.clone();
-            move || store_frame(&dir, index, role, frame)
+            move || store_frame(&dir, index, role, retakes, frame)
         })
         .await?;
         note_frame(&plan.camera, &record.settings);
@@ -192,32 +219,50 @@ async fn take_frames(
             of,
         });
         records.push(record);
-        if plan.hdr && role == FrameRole::Light {
-            lights.push(frame);
+        if plan.hdr {
+            match role {
+                FrameRole::Light => lights.push((index, frame)),
+                FrameRole::Dark => darks.push((index, frame)),
+            }
         }
     }
-    Ok((records, lights))
+    Ok((records, lights, darks))
 }
 
-/// Write `hdr.exr`, and `truth.exr` when every light frame saw the same known radiance.
+/// Write `hdr.exr` (with its variance layer), `response.json` for 8-bit brackets, and
+/// `truth.exr` when every light frame saw the same known radiance.
 fn merge(
     dir: &CaptureDir,
-    lights: &[Frame],
-) -> Result<(StoredFile, Option<StoredFile>), CaptureError> {
-    let merged = hdr::merge(&lights.iter().collect::<Vec<_>>()).map_err(CaptureError::Hdr)?;
-    if merged.saturated > 0 || merged.unexposed > 0 {
+    lights: &[(u32, Frame)],
+    darks: &[(u32, Frame)],
+    noise: Option<&lumitexel_protocol::SensorNoiseModel>,
+) -> Result<(StoredFile, Option<StoredFile>, MergeRecord), CaptureError> {
+    let merged =
+        hdr::merge(&hdr::shots(lights), &hdr::shots(darks), noise).map_err(CaptureError::Hdr)?;
+    let mut record = merged.record;
+    if record.saturated > 0 || record.unexposed > 0 {
         tracing::warn!(
             capture = %dir.id,
-            saturated = merged.saturated,
-            unexposed = merged.unexposed,
+            saturated = record.saturated,
+            unexposed = record.unexposed,
             "some channels were saturated or too dark in every frame of the bracket"
         );
     }
-    let hdr = dir.write_exr("hdr.exr", &merged.image)?;
-    let Some(first) = lights.first() else {
-        return Ok((hdr, None));
+    let stored = dir.write_merged("hdr.exr", &merged.hdr)?;
+    if let Some(curve) = &merged.curve {
+        let json = serde_json::to_vec_pretty(&hdr::ResponseFile::of(curve)).map_err(|e| {
+            StorageError::Encode {
+                path: dir.path.join("response.json").display().to_string(),
+                message: e.to_string(),
+            }
+        })?;
+        record.response = Some(dir.write("response.json", &json)?);
+    }
+    let frames: Vec<&Frame> = lights.iter().map(|(_, f)| f).collect();
+    let Some(first) = frames.first() else {
+        return Ok((stored, None, record));
     };
-    let steady = lights.iter().all(|f| verify::same_radiance(first, f));
+    let steady = frames.iter().all(|f| verify::same_radiance(first, f));
     let truth = match &first.reference_radiance {
         Some(r) if steady => Some(dir.write_exr(
             "truth.exr",
@@ -232,7 +277,7 @@ fn merge(
         }
         None => None,
     };
-    Ok((hdr, truth))
+    Ok((stored, truth, record))
 }
 
 /// Why one attempt at a frame did not give a usable frame.
@@ -244,16 +289,16 @@ enum Attempt {
     Fail(CaptureError),
 }
 
-/// One frame, retaken once when it comes out wrong.
+/// One frame, retaken once when it comes out wrong; with the number of retakes.
 async fn take(
     plan: &Plan,
     exposure_s: f64,
     role: FrameRole,
     after: Option<u64>,
-) -> Result<Frame, CaptureError> {
+) -> Result<(Frame, u32), CaptureError> {
     let camera = plan.camera.id().to_string();
     match take_once(plan, exposure_s, role, after).await {
-        Ok(frame) => return Ok(frame),
+        Ok(frame) => return Ok((frame, 0)),
         Err(Attempt::Fail(e)) => return Err(e),
         Err(Attempt::Retake(reason)) => {
             tracing::warn!(camera = %camera, "retaking a frame: {reason}");
@@ -267,7 +312,7 @@ async fn take(
         }
     }
     match take_once(plan, exposure_s, role, after).await {
-        Ok(frame) => Ok(frame),
+        Ok(frame) => Ok((frame, 1)),
         Err(Attempt::Fail(e)) => Err(e),
         Err(Attempt::RetakeDevice(error)) => Err(CaptureError::Device(error)),
         Err(Attempt::Retake(message)) => Err(CaptureError::Verify { camera, message }),
@@ -325,6 +370,7 @@ fn store_frame(
     dir: &CaptureDir,
     index: u32,
     role: FrameRole,
+    retakes: u32,
     frame: Frame,
 ) -> Result<(FrameRecord, Frame), CaptureError> {
     let stem = match role {
@@ -357,6 +403,7 @@ fn store_frame(
         exr,
         truth,
         sequence: frame.sequence,
+        retakes,
     };
     Ok((record, frame))
 }

@@ -6,8 +6,8 @@ use std::sync::Arc;
 use lumitexel_protocol::{CameraCapabilities, Capabilities, CaptureRequest, PixelFormat};
 
 use super::CaptureError;
+use super::hdr::{MIN_CURVE_EXPOSURES, MergeError};
 use crate::actor::DeviceHandle;
-use crate::hdr::HdrError;
 use crate::rig::Rig;
 
 /// Most exposures one capture may ask for.
@@ -150,8 +150,14 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
             ),
         ));
     }
-    if request.hdr && format != PixelFormat::RawLinear {
-        return Err(invalid("hdr", "invalid", HdrError::NonLinear.to_string()));
+    if request.hdr && format == PixelFormat::Rgb8 {
+        let mut distinct = request.exposures_s.clone();
+        distinct.sort_by(f64::total_cmp);
+        distinct.dedup_by(|a, b| close(*a, *b));
+        if distinct.len() < MIN_CURVE_EXPOSURES {
+            let e = MergeError::TooFewExposures(distinct.len());
+            return Err(invalid("hdr", "invalid", e.to_string()));
+        }
     }
     Ok(Plan {
         camera,

@@ -31,10 +31,16 @@ pub struct Args {
     #[arg(
         long = "exposure",
         value_name = "S",
-        required = true,
+        required_unless_present = "auto_bracket",
         allow_negative_numbers = true
     )]
     pub exposures_s: Vec<f64>,
+    /// Choose the bracket from a metering frame instead of --exposure
+    #[arg(long, conflicts_with = "exposures_s")]
+    pub auto_bracket: bool,
+    /// Spacing of the automatic bracket, stops (default 2)
+    #[arg(long, value_name = "EV", requires = "auto_bracket")]
+    pub ev_step: Option<f64>,
     /// ISO (default: 100 where offered)
     #[arg(long, value_name = "N")]
     pub iso: Option<u32>,
@@ -81,11 +87,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let request = CaptureRequest {
             camera,
             exposures_s: args.exposures_s.clone(),
-            auto_bracket: false,
+            auto_bracket: args.auto_bracket,
             iso: args.iso,
             darks: args.darks,
             hdr: args.hdr,
             format: None,
+            ev_step: args.ev_step,
         };
         let progress = tokio::spawn(show_progress(events.subscribe()));
         let result = lumitexel_daemon::capture::run(rig.clone(), storage.clone(), request).await;
