@@ -2,6 +2,7 @@
 //! read back, expose, verify and store each frame before the next; darks; check the rig stood
 //! still; optional HDR merge; the record last. The API and `lumitexel capture` both run this.
 
+pub mod bracket;
 pub mod hdr;
 pub mod plan;
 pub mod verify;
@@ -62,7 +63,7 @@ pub async fn run(
     storage: Arc<Storage>,
     request: CaptureRequest,
 ) -> Result<CaptureRecord, CaptureError> {
-    let plan = plan(&rig, &request)?;
+    let mut plan = plan(&rig, &request)?;
     let camera = plan.camera.clone();
     let _claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
         camera: camera.id().to_string(),
@@ -76,6 +77,19 @@ pub async fn run(
     })
     .await?;
     let events = rig.events();
+    let bracket = if plan.auto_bracket {
+        let chosen = meter(&plan).await.inspect_err(|e| {
+            let _ = events.send(Event::CaptureFailed {
+                capture: dir.id.clone(),
+                message: e.to_string(),
+            });
+        })?;
+        tracing::info!(capture = %dir.id, exposures = ?chosen.exposures_s, "bracket chosen");
+        plan.exposures_s = chosen.exposures_s.clone();
+        Some(chosen)
+    } else {
+        None
+    };
     let _ = events.send(Event::CaptureStarted {
         capture: dir.id.clone(),
         camera: camera.id().to_string(),
@@ -117,7 +131,7 @@ pub async fn run(
         hdr,
         truth,
         merge,
-        bracket: None,
+        bracket,
         rig: rig_state,
     };
     blocking({
@@ -278,6 +292,40 @@ fn merge(
         None => None,
     };
     Ok((stored, truth, record))
+}
+
+/// Metering frames (RAW where the camera offers it, not stored), then the bracket they call
+/// for; 8-bit HDR brackets get at least the exposures a response recovery needs.
+async fn meter(plan: &Plan) -> Result<lumitexel_protocol::BracketRecord, CaptureError> {
+    let caps = &plan.capabilities;
+    let format = if caps.formats.is_empty() || caps.formats.contains(&PixelFormat::RawLinear) {
+        PixelFormat::RawLinear
+    } else {
+        plan.format
+    };
+    let metering = Plan {
+        format,
+        darks: 0,
+        ..plan.clone()
+    };
+    let sigma_dn = match &caps.noise {
+        Some(n) if n.electrons_per_dn_iso100 > 0.0 => {
+            n.read_noise_e / (n.electrons_per_dn_iso100 * 100.0 / f64::from(plan.iso.max(1)))
+        }
+        _ => verify::MIN_READ_NOISE_DN,
+    };
+    let mut frames = Vec::new();
+    let mut sequence = None;
+    while let Some(exposure_s) = bracket::next_metering(&frames, caps) {
+        let (frame, _) = take(&metering, exposure_s, FrameRole::Light, sequence).await?;
+        sequence = Some(frame.sequence);
+        frames.push(bracket::Metered::of(&frame, sigma_dn));
+    }
+    let mut chosen = bracket::choose(&frames, plan.ev_step, caps);
+    if plan.hdr && plan.format == PixelFormat::Rgb8 {
+        bracket::widen(&mut chosen, hdr::MIN_CURVE_EXPOSURES, caps);
+    }
+    Ok(chosen)
 }
 
 /// Why one attempt at a frame did not give a usable frame.

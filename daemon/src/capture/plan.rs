@@ -6,6 +6,7 @@ use std::sync::Arc;
 use lumitexel_protocol::{CameraCapabilities, Capabilities, CaptureRequest, PixelFormat};
 
 use super::CaptureError;
+use super::bracket::{DEFAULT_EV_STEP, MAX_EV_STEP};
 use super::hdr::{MIN_CURVE_EXPOSURES, MergeError};
 use crate::actor::DeviceHandle;
 use crate::rig::Rig;
@@ -30,6 +31,7 @@ fn invalid(
 }
 
 /// A checked request: everything the run needs, with defaults filled in.
+#[derive(Clone)]
 pub struct Plan {
     pub camera: Arc<DeviceHandle>,
     pub capabilities: CameraCapabilities,
@@ -38,6 +40,10 @@ pub struct Plan {
     pub format: PixelFormat,
     pub darks: u32,
     pub hdr: bool,
+    /// Exposures come from metering frames (`exposures_s` is filled in by the run).
+    pub auto_bracket: bool,
+    /// Spacing of an automatic bracket, stops.
+    pub ev_step: f64,
 }
 
 impl Plan {
@@ -62,14 +68,34 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         }
     };
     let id = &request.camera;
-    if request.auto_bracket {
+    if request.auto_bracket && !request.exposures_s.is_empty() {
         return Err(invalid(
             "auto_bracket",
             "invalid",
-            "automatic bracketing is not supported yet; list exposures_s",
+            "give exposures_s or auto_bracket, not both",
         ));
     }
-    if request.exposures_s.is_empty() {
+    let ev_step = match request.ev_step {
+        Some(_) if !request.auto_bracket => {
+            return Err(invalid(
+                "ev_step",
+                "invalid",
+                "ev_step spaces an automatic bracket; set auto_bracket too",
+            ));
+        }
+        Some(ev) if !(ev > 0.0 && ev <= MAX_EV_STEP) => {
+            return Err(invalid(
+                "ev_step",
+                "out_of_range",
+                format!(
+                    "ev_step {ev} must lie in (0, {MAX_EV_STEP}] stops so that neighbouring frames overlap"
+                ),
+            ));
+        }
+        Some(ev) => ev,
+        None => DEFAULT_EV_STEP,
+    };
+    if request.exposures_s.is_empty() && !request.auto_bracket {
         return Err(invalid(
             "exposures_s",
             "invalid",
@@ -150,7 +176,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
             ),
         ));
     }
-    if request.hdr && format == PixelFormat::Rgb8 {
+    if request.hdr && format == PixelFormat::Rgb8 && !request.auto_bracket {
         let mut distinct = request.exposures_s.clone();
         distinct.sort_by(f64::total_cmp);
         distinct.dedup_by(|a, b| close(*a, *b));
@@ -167,6 +193,8 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         format,
         darks: request.darks,
         hdr: request.hdr,
+        auto_bracket: request.auto_bracket,
+        ev_step,
     })
 }
 

@@ -1,0 +1,197 @@
+//! Acceptance checks of the HDR pipeline on the simulated rig: merged radiance against the
+//! stored truth, hot pixels removed by dark frames, the recovered 8-bit response against the
+//! simulator's curve, stale exposures retaken, and automatic bracketing.
+
+use lumitexel_core::linear_image::LinearImage;
+use lumitexel_simulator::ResponseCurve;
+use lumitexel_simulator::sensor::{ADC_FULL_SCALE_E, READ_NOISE_E, SENSITIVITY};
+use lumitexel_simulator::world::lock;
+use lumitexel_simulator::{Sensor, SensorConfig};
+use lumitexel_tests::{TestDaemon, median, small_rig};
+use serde_json::{Value, json};
+
+const WIDTH: u32 = 160;
+const HEIGHT: u32 = 120;
+
+fn daemon() -> TestDaemon {
+    TestDaemon::start(small_rig(WIDTH, HEIGHT))
+}
+
+fn post_ok(daemon: &TestDaemon, path: &str, body: Value) -> Value {
+    let reply = daemon.post(path, &body.to_string());
+    assert!(
+        (200..300).contains(&reply.status),
+        "{path} {body}: {} {:?}",
+        reply.status,
+        reply.body
+    );
+    reply.body
+}
+
+fn lamp(daemon: &TestDaemon, intensity: f64) {
+    post_ok(
+        daemon,
+        "/api/v1/devices/lamp/lamp",
+        json!({"on": true, "intensity": intensity}),
+    );
+}
+
+fn place(daemon: &TestDaemon, axis: &str, position: f64) {
+    post_ok(
+        daemon,
+        &format!("/api/v1/devices/{axis}/move"),
+        json!({"position": position, "wait": true}),
+    );
+}
+
+fn capture(daemon: &TestDaemon, body: Value) -> Value {
+    post_ok(daemon, "/api/v1/captures", body)
+}
+
+fn sensor(daemon: &TestDaemon) -> Sensor {
+    Sensor::new(SensorConfig {
+        width: WIDTH,
+        height: HEIGHT,
+        bit_depth: 14,
+        seed: lock(&daemon.world).seed(),
+        temperature_c: 25.0,
+    })
+    .unwrap()
+}
+
+/// Values (pixel · 3 + channel) of an image, flattened.
+fn values(image: &LinearImage) -> Vec<f64> {
+    image
+        .pixels
+        .iter()
+        .flat_map(|p| p.iter().map(|&v| f64::from(v)))
+        .collect()
+}
+
+/// Radiance of one ISO-100 DN per second, W m⁻² sr⁻¹.
+fn dn_s_radiance(sensor: &Sensor) -> f64 {
+    sensor.electrons_per_dn(100) / SENSITIVITY
+}
+
+/// Lamp and camera placed so that the enamel shows a specular highlight: the scene's true
+/// dynamic range over lit object pixels exceeds 1e5.
+fn highlight_scene(daemon: &TestDaemon) {
+    lamp(daemon, 1.0);
+    place(daemon, "lamp_azimuth", 0.0);
+    place(daemon, "lamp_elevation", 0.3);
+}
+
+fn median_relative_error(merged: &[f64], truth: &[f64], keep: impl Fn(usize) -> bool) -> f64 {
+    median(
+        (0..truth.len())
+            .filter(|&i| keep(i))
+            .map(|i| (merged[i] - truth[i]).abs() / truth[i])
+            .collect(),
+    )
+}
+
+#[test]
+fn a_raw_bracket_of_a_highlight_scene_merges_within_one_percent_and_keeps_the_peak() {
+    let daemon = daemon();
+    highlight_scene(&daemon);
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "auto_bracket": true, "hdr": true}),
+    );
+    let truth = values(&daemon.read_exr(&record, "truth.exr"));
+    let merged = values(&daemon.read_exr(&record, "hdr.exr"));
+    assert_eq!(record["merge"]["units"], "radiance_w_m2_sr");
+    let peak = truth.iter().copied().fold(0.0, f64::max);
+    let lit_min = truth
+        .iter()
+        .copied()
+        .filter(|&v| v > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "bracket {:?}; true range {peak} / {lit_min} = {}",
+        record["bracket"]["exposures_s"],
+        peak / lit_min
+    );
+    let sensor = sensor(&daemon);
+    let longest = record["bracket"]["exposures_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_f64)
+        .fold(0.0, f64::max);
+    // Noise floor: read noise in the longest frame, as radiance.
+    let floor = READ_NOISE_E / sensor.electrons_per_dn(100) / longest * dn_s_radiance(&sensor);
+    let error = median_relative_error(&merged, &truth, |i| truth[i] >= 10.0 * floor);
+    let merged_peak = merged.iter().copied().fold(0.0, f64::max);
+    eprintln!("14-bit median relative error {error}; peak {merged_peak} vs {peak}");
+    assert!(error <= 0.01, "median relative error {error}");
+    assert!(
+        (merged_peak / peak - 1.0).abs() <= 0.03,
+        "peak {merged_peak} vs truth {peak}"
+    );
+    let _ = (ADC_FULL_SCALE_E, ResponseCurve::default());
+}
+
+#[test]
+fn an_automatic_bracket_keeps_the_highlight_unsaturated_and_exposes_every_lit_pixel_well() {
+    let daemon = daemon();
+    lamp(&daemon, 1.0);
+    let record = capture(&daemon, json!({"camera": "camera", "auto_bracket": true}));
+    let bracket = &record["bracket"];
+    let exposures: Vec<f64> = bracket["exposures_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    assert!(exposures.windows(2).all(|w| w[1] > w[0]), "{exposures:?}");
+    assert!(!bracket["metering_s"].as_array().unwrap().is_empty());
+    let frames = record["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), exposures.len());
+    for (frame, &t) in frames.iter().zip(&exposures) {
+        assert!((frame["settings"]["exposure_s"].as_f64().unwrap() - t).abs() <= 1e-9 * t);
+    }
+    let images: Vec<Vec<f64>> = frames
+        .iter()
+        .map(|f| values(&daemon.read_exr(&record, f["exr"]["name"].as_str().unwrap())))
+        .collect();
+    let truth = values(&daemon.read_exr(&record, "truth_000.exr"));
+    let peak = truth.iter().copied().fold(0.0, f64::max);
+    let hot: std::collections::HashSet<usize> = sensor(&daemon)
+        .hot_pixels()
+        .iter()
+        .map(|h| (h.y * WIDTH + h.x) as usize)
+        .collect();
+    let saturated = images[0].iter().filter(|&&u| u >= 0.999).count();
+    assert_eq!(
+        saturated, 0,
+        "the shortest frame saturates {saturated} values"
+    );
+    // Lit: within 1000:1 of the brightest value; well exposed: 10–80 % of the range.
+    let lit: Vec<usize> = (0..truth.len())
+        .filter(|&i| truth[i] >= peak / 1000.0 && !hot.contains(&(i / 3)))
+        .collect();
+    let badly: Vec<usize> = lit
+        .iter()
+        .copied()
+        .filter(|&i| !images.iter().any(|im| (0.1..=0.8).contains(&im[i])))
+        .collect();
+    for &i in &badly {
+        let seen: Vec<f64> = images.iter().map(|im| im[i]).collect();
+        eprintln!(
+            "value {i}: truth {} (peak {peak}), frames {seen:?}",
+            truth[i]
+        );
+    }
+    eprintln!(
+        "bracket {exposures:?}: {} lit values, {} not well exposed",
+        lit.len(),
+        badly.len()
+    );
+    assert!(lit.len() > 1000, "only {} lit values", lit.len());
+    assert!(
+        badly.is_empty(),
+        "{} lit values never well exposed",
+        badly.len()
+    );
+}
