@@ -242,3 +242,73 @@ fn a_bad_configuration_names_the_key() {
         "{stderr}"
     );
 }
+
+#[test]
+fn hdr_merges_a_stored_capture_folder_offline_to_the_radiance_of_its_truth() {
+    let data = tempfile::tempdir().unwrap();
+    let mut capture = lumitexel();
+    capture.args(["capture", "--lamp", "on", "--darks", "1", "--data"]);
+    capture.arg(data.path());
+    for exposure in ["0.004", "0.016", "0.064"] {
+        capture.args(["--exposure", exposure]);
+    }
+    let output = capture.output().expect("runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let folder =
+        std::path::PathBuf::from(String::from_utf8_lossy(&output.stdout).trim().to_string());
+    let out = data.path().join("offline.exr");
+    let merged = lumitexel()
+        .arg("hdr")
+        .arg(&folder)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("runs");
+    assert!(
+        merged.status.success(),
+        "{}",
+        String::from_utf8_lossy(&merged.stderr)
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&merged.stdout).trim(),
+        out.display().to_string()
+    );
+    let hdr = lumitexel_core::linear_image::LinearImage::read_exr(&out).unwrap();
+    let truth =
+        lumitexel_core::linear_image::LinearImage::read_exr(&folder.join("truth_000.exr")).unwrap();
+    // The simulated camera states its radiometric scale: the merge is in W m⁻² sr⁻¹ like the
+    // truth. Over well-lit values (≥ 1 % of the brightest) the median error is below 1 %.
+    let peak = truth
+        .pixels
+        .iter()
+        .flatten()
+        .copied()
+        .fold(0.0f32, f32::max);
+    let mut errors: Vec<f32> = hdr
+        .pixels
+        .iter()
+        .flatten()
+        .zip(truth.pixels.iter().flatten())
+        .filter(|(_, t)| **t >= 0.01 * peak)
+        .map(|(h, t)| (h - t).abs() / t)
+        .collect();
+    assert!(errors.len() > 100, "{} well-lit values", errors.len());
+    errors.sort_by(f32::total_cmp);
+    let median = errors[errors.len() / 2];
+    assert!(median <= 0.01, "median relative error {median}");
+    let missing = lumitexel()
+        .arg("hdr")
+        .arg(data.path())
+        .output()
+        .expect("runs");
+    assert!(!missing.status.success());
+    assert!(
+        String::from_utf8_lossy(&missing.stderr).contains("capture.json"),
+        "{}",
+        String::from_utf8_lossy(&missing.stderr)
+    );
+}

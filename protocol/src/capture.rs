@@ -111,6 +111,9 @@ pub struct CaptureRecord {
     /// How `hdr` was made: units, darks matched, channels no frame measured, response curve.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merge: Option<MergeRecord>,
+    /// The camera's noise model at capture time, when it states one; offline merges use it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<crate::SensorNoiseModel>,
     /// The bracket an automatic capture chose, and the metering that led to it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bracket: Option<BracketRecord>,

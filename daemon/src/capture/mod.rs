@@ -4,6 +4,7 @@
 
 pub mod bracket;
 pub mod hdr;
+pub mod offline;
 pub mod plan;
 pub mod verify;
 
@@ -131,6 +132,7 @@ pub async fn run(
         hdr,
         truth,
         merge,
+        noise: plan.capabilities.noise,
         bracket,
         rig: rig_state,
     };

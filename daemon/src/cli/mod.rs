@@ -3,6 +3,7 @@
 
 pub mod capture;
 pub mod devices;
+pub mod hdr;
 pub mod objects;
 pub mod serve;
 
@@ -29,6 +30,8 @@ pub enum Command {
     Devices(devices::Args),
     /// Take one capture in-process (bracket, darks, HDR) and store it
     Capture(capture::Args),
+    /// Merge a stored capture folder into an HDR EXR, offline
+    Hdr(hdr::Args),
     /// List and export the built-in objects with their ground-truth materials
     Objects(objects::Args),
 }
@@ -38,6 +41,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(args),
         Command::Devices(args) => devices::run(args),
         Command::Capture(args) => capture::run(args),
+        Command::Hdr(args) => hdr::run(args),
         Command::Objects(args) => objects::run(args),
     }
 }
