@@ -68,6 +68,31 @@ fn values(image: &LinearImage) -> Vec<f64> {
         .collect()
 }
 
+/// The "variance" layer of an `hdr.exr`.
+fn read_variance(daemon: &TestDaemon, record: &Value) -> Vec<f64> {
+    use exr::prelude::*;
+    let path = daemon.capture_dir(record).join("hdr.exr");
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .specific_channels()
+        .required("variance.R")
+        .required("variance.G")
+        .required("variance.B")
+        .collect_pixels(
+            |size, _| vec![0.0f64; size.width() * size.height() * 3],
+            |v: &mut Vec<f64>, at, (r, g, b): (f32, f32, f32)| {
+                let i = (at.y() * WIDTH as usize + at.x()) * 3;
+                v[i..i + 3].copy_from_slice(&[f64::from(r), f64::from(g), f64::from(b)]);
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(&path)
+        .expect("variance layer reads");
+    image.layer_data.channel_data.pixels
+}
+
 /// Radiance of one ISO-100 DN per second, W m⁻² sr⁻¹.
 fn dn_s_radiance(sensor: &Sensor) -> f64 {
     sensor.electrons_per_dn(100) / SENSITIVITY
@@ -129,7 +154,6 @@ fn a_raw_bracket_of_a_highlight_scene_merges_within_one_percent_and_keeps_the_pe
         (merged_peak / peak - 1.0).abs() <= 0.03,
         "peak {merged_peak} vs truth {peak}"
     );
-    let _ = (ADC_FULL_SCALE_E, ResponseCurve::default());
 }
 
 #[test]
@@ -194,4 +218,151 @@ fn an_automatic_bracket_keeps_the_highlight_unsaturated_and_exposes_every_lit_pi
         "{} lit values never well exposed",
         badly.len()
     );
+}
+
+/// Exposure per second of the recovered curve (byte 128 ↦ 1) in W m⁻² sr⁻¹: byte 128 is the
+/// simulator's normalised exposure x₁₂₈, and x = L·t·SENSITIVITY / ADC_FULL_SCALE_E at ISO 100.
+fn curve_unit_radiance() -> f64 {
+    ResponseCurve::default().inverse(128.0 / 255.0) * ADC_FULL_SCALE_E / SENSITIVITY
+}
+
+#[test]
+fn an_eight_bit_bracket_merges_through_its_own_recovered_response() {
+    let daemon = daemon();
+    highlight_scene(&daemon);
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "auto_bracket": true, "hdr": true, "format": "rgb8"}),
+    );
+    assert_eq!(record["merge"]["units"], "response_relative");
+    assert_eq!(record["merge"]["response"]["name"], "response.json");
+    let truth = values(&daemon.read_exr(&record, "truth.exr"));
+    let unit = curve_unit_radiance();
+    let merged: Vec<f64> = values(&daemon.read_exr(&record, "hdr.exr"))
+        .iter()
+        .map(|v| v * unit)
+        .collect();
+    let sensor = sensor(&daemon);
+    let longest = record["bracket"]["exposures_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_f64)
+        .fold(0.0, f64::max);
+    let floor = READ_NOISE_E / sensor.electrons_per_dn(100) / longest * dn_s_radiance(&sensor);
+    let error = median_relative_error(&merged, &truth, |i| truth[i] >= 10.0 * floor);
+    let peak = truth.iter().copied().fold(0.0, f64::max);
+    let merged_peak = merged.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "8-bit bracket {:?}: median relative error {error}; peak {merged_peak} vs {peak}",
+        record["bracket"]["exposures_s"]
+    );
+    assert!(error <= 0.01, "8-bit median relative error {error}");
+    assert!(
+        (merged_peak / peak - 1.0).abs() <= 0.05,
+        "peak {merged_peak} vs truth {peak}"
+    );
+}
+
+#[test]
+fn the_response_recovered_from_an_eight_bit_bracket_is_the_simulators_within_two_percent() {
+    let daemon = daemon();
+    lamp(&daemon, 1.0);
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "auto_bracket": true, "ev_step": 1.0, "hdr": true,
+               "format": "rgb8"}),
+    );
+    let path = daemon.capture_dir(&record).join("response.json");
+    let file: Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    assert_eq!(file["reference_byte"], 128);
+    let curve = ResponseCurve::default();
+    let reference = curve.inverse(128.0 / 255.0);
+    // Worst relative error of exp g(z) against the simulator's exposure for byte z, and where.
+    let worst = |bytes: std::ops::RangeInclusive<usize>| {
+        let mut worst = (0.0f64, 0);
+        for z in bytes {
+            let expected = curve.inverse(z as f64 / 255.0) / reference;
+            for c in 0..3 {
+                let g = file["log_exposure"][c][z].as_f64().unwrap();
+                let error = (g.exp() / expected - 1.0).abs();
+                if error > worst.0 {
+                    worst = (error, z);
+                }
+            }
+        }
+        worst
+    };
+    // The middle 80 % of the byte range; at its bottom (byte 26 ≈ 38 e⁻) shot noise of ~16 %
+    // bends the mean byte away from the noise-free curve, so there the bound is 3 %.
+    let (middle, at) = worst(26..=229);
+    let (upper, upper_at) = worst(32..=229);
+    eprintln!(
+        "worst relative response error: {middle} over bytes 26–229 (at {at}), {upper} over 32–229 (at {upper_at})"
+    );
+    assert!(middle <= 0.03, "response off by {middle} at byte {at}");
+    assert!(upper <= 0.02, "response off by {upper} at byte {upper_at}");
+}
+
+#[test]
+fn dark_frames_remove_the_hot_pixels_of_long_exposures_to_within_three_sigma() {
+    let daemon = daemon();
+    lamp(&daemon, 0.0005);
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "exposures_s": [7.5, 30.0], "darks": 4, "hdr": true}),
+    );
+    let darks = &record["merge"]["darks"];
+    assert_eq!(darks.as_array().unwrap().len(), 2, "{darks}");
+    assert!(
+        darks
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|d| d["kind"] == "exact")
+    );
+    let truth = values(&daemon.read_exr(&record, "truth.exr"));
+    let merged = values(&daemon.read_exr(&record, "hdr.exr"));
+    let variance = read_variance(&daemon, &record);
+    let sensor = sensor(&daemon);
+    let mut worst = 0.0f64;
+    let mut checked = 0;
+    for hot in sensor.hot_pixels() {
+        for c in 0..3 {
+            let i = ((hot.y * WIDTH + hot.x) * 3) as usize + c;
+            let sigma = variance[i].sqrt();
+            assert!(sigma.is_finite() && sigma > 0.0, "hot value {i}: σ {sigma}");
+            worst = worst.max((merged[i] - truth[i]).abs() / sigma);
+            checked += 1;
+        }
+    }
+    eprintln!("{checked} hot values, worst deviation {worst} σ");
+    assert!(checked >= 30, "only {checked} hot values");
+    assert!(worst <= 3.0, "a hot value deviates by {worst} σ");
+}
+
+#[test]
+fn a_stale_exposure_in_a_bracket_is_detected_and_retaken() {
+    let daemon = daemon();
+    lamp(&daemon, 1.0);
+    post_ok(
+        &daemon,
+        "/api/v1/devices/camera/faults",
+        json!({"fault": "stale_exposure", "count": 1}),
+    );
+    let asked = [0.002, 0.008, 0.032];
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "exposures_s": asked, "hdr": true}),
+    );
+    let frames = record["frames"].as_array().unwrap();
+    let retakes: Vec<u64> = frames
+        .iter()
+        .map(|f| f["retakes"].as_u64().unwrap_or(0))
+        .collect();
+    assert_eq!(retakes, [1, 0, 0], "the first frame kept the old exposure");
+    for (frame, t) in frames.iter().zip(asked) {
+        assert_eq!(frame["settings"]["exposure_s"].as_f64().unwrap(), t);
+    }
+    assert!(record["hdr"].is_object());
 }
