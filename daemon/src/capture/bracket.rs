@@ -1,6 +1,6 @@
 //! Automatic bracketing: metering frames (shortened while the highlight saturates, lengthened
 //! while the frame is black), then exposure times `ev_step` stops apart from one that keeps the
-//! brightest object value at `TARGET_HIGH` of the range to one that lifts the dimmest to `LOW`, so that
+//! brightest object value at `TARGET_HIGH` of the range to one that lifts the dimmest to `TARGET_LOW`, so that
 //! every object value is well exposed in some frame; within the camera's exposure range.
 
 use lumitexel_drivers::{Frame, FrameData};
@@ -19,6 +19,8 @@ pub const HIGH: f64 = 0.8;
 /// The shortest frame puts the brightest metered value here, a margin under `HIGH` for noise
 /// and metering error.
 pub const TARGET_HIGH: f64 = 0.7;
+/// The longest frame lifts the dimmest metered value at least here, a margin over `LOW`.
+pub const TARGET_LOW: f64 = 0.125;
 /// A value at or above this fraction of the range is taken as saturated.
 pub const SATURATED: f64 = 0.92;
 /// A frame whose brightest object value stays below this fraction is black: meter longer.
@@ -163,7 +165,7 @@ pub fn choose(frames: &[Metered], ev_step: f64, caps: &CameraCapabilities) -> Br
         TARGET_HIGH / brightest.max(f64::MIN_POSITIVE),
         caps,
     )];
-    let needed = LOW / dimmest;
+    let needed = TARGET_LOW / dimmest;
     while let Some(&last) = exposures.last() {
         if last >= needed * 0.999 || exposures.len() >= MAX_EXPOSURES {
             break;

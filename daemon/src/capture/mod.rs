@@ -684,4 +684,59 @@ mod tests {
         let folder = dir.path().join("captures").join(&record.id);
         assert!(!folder.join("frame_000.exr").exists());
     }
+
+    #[tokio::test]
+    async fn auto_bracket_requests_are_checked_naming_the_field() {
+        let (state, _world, _dir) = fake::state(None);
+        for (body, field, code) in [
+            (
+                r#"{"camera": "camera", "auto_bracket": true, "exposures_s": [0.1]}"#,
+                "auto_bracket",
+                "invalid",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": [0.1], "ev_step": 1}"#,
+                "ev_step",
+                "invalid",
+            ),
+            (
+                r#"{"camera": "camera", "auto_bracket": true, "ev_step": 4}"#,
+                "ev_step",
+                "out_of_range",
+            ),
+        ] {
+            let (status, answer) = post(&state, "/api/v1/captures", body).await;
+            assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {answer}");
+            assert_eq!(
+                error_of(&answer),
+                (code.to_string(), Some(field.to_string())),
+                "{body}"
+            );
+        }
+    }
+
+    #[tokio::test]
+    async fn an_automatic_bracket_of_the_fake_scene_covers_its_radiance_range() {
+        let (state, _world, _dir) = fake::state(None);
+        let record = capture(
+            &state,
+            r#"{"camera": "camera", "auto_bracket": true, "ev_step": 1, "hdr": true}"#,
+        )
+        .await;
+        let bracket = record.bracket.unwrap();
+        assert_eq!(bracket.ev_step, 1.0);
+        let times: Vec<f64> = record
+            .frames
+            .iter()
+            .map(|f| f.settings.exposure_s)
+            .collect();
+        assert_eq!(times, bracket.exposures_s);
+        // Fake radiance runs from 0.05 to 0.05·(1 + 7 + 10 + 6) = 1.2 per second · GAIN counts.
+        let span = fake::WHITE - fake::BLACK;
+        let (bright, dim) = (1.2 * fake::GAIN, 0.05 * fake::GAIN);
+        assert!(bright * times[0] <= 0.8 * span, "{times:?}");
+        assert!(dim * times[times.len() - 1] >= 0.1 * span, "{times:?}");
+        let merge = record.merge.unwrap();
+        assert_eq!((merge.saturated, merge.unexposed), (0, 0));
+    }
 }
