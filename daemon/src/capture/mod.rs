@@ -2,6 +2,9 @@
 //! read back, expose, verify and store each frame before the next; darks; check the rig stood
 //! still; optional HDR merge; the record last. The API and `lumitexel capture` both run this.
 
+pub mod bracket;
+pub mod hdr;
+pub mod offline;
 pub mod plan;
 pub mod verify;
 
@@ -11,12 +14,11 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame};
 use lumitexel_protocol::{
     CameraStatus, CaptureRecord, CaptureRequest, DeviceKind, DeviceState, DeviceStatus, Event,
-    FrameRecord, FrameRole, FrameSettings, PixelFormat, StoredFile,
+    FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat, StoredFile,
 };
 use tokio::sync::broadcast;
 
 use crate::actor::{self, DeviceHandle};
-use crate::hdr::{self, HdrError};
 use crate::rig::{Rig, RigError};
 use crate::storage::{self, CaptureDir, Storage, StorageError};
 
@@ -51,7 +53,7 @@ pub enum CaptureError {
     #[error(transparent)]
     Storage(#[from] StorageError),
     #[error(transparent)]
-    Hdr(HdrError),
+    Hdr(hdr::MergeError),
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -62,7 +64,7 @@ pub async fn run(
     storage: Arc<Storage>,
     request: CaptureRequest,
 ) -> Result<CaptureRecord, CaptureError> {
-    let plan = plan(&rig, &request)?;
+    let mut plan = plan(&rig, &request)?;
     let camera = plan.camera.clone();
     let _claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
         camera: camera.id().to_string(),
@@ -76,6 +78,19 @@ pub async fn run(
     })
     .await?;
     let events = rig.events();
+    let bracket = if plan.auto_bracket {
+        let chosen = meter(&plan).await.inspect_err(|e| {
+            let _ = events.send(Event::CaptureFailed {
+                capture: dir.id.clone(),
+                message: e.to_string(),
+            });
+        })?;
+        tracing::info!(capture = %dir.id, exposures = ?chosen.exposures_s, "bracket chosen");
+        plan.exposures_s = chosen.exposures_s.clone();
+        Some(chosen)
+    } else {
+        None
+    };
     let _ = events.send(Event::CaptureStarted {
         capture: dir.id.clone(),
         camera: camera.id().to_string(),
@@ -94,7 +109,12 @@ pub async fn run(
         });
         e
     };
-    let (frames, hdr, truth) = result.map_err(fail)?;
+    let Taken {
+        frames,
+        hdr,
+        truth,
+        merge,
+    } = result.map_err(fail)?;
     let resolved = CaptureRequest {
         iso: Some(plan.iso),
         format: Some(plan.format),
@@ -111,6 +131,9 @@ pub async fn run(
         frames,
         hdr,
         truth,
+        merge,
+        noise: plan.capabilities.noise,
+        bracket,
         rig: rig_state,
     };
     blocking({
@@ -126,7 +149,16 @@ pub async fn run(
     Ok(record)
 }
 
-type Taken = (Vec<FrameRecord>, Option<StoredFile>, Option<StoredFile>);
+/// What `take_all` stored: frame records, and the merge when asked for.
+struct Taken {
+    frames: Vec<FrameRecord>,
+    hdr: Option<StoredFile>,
+    truth: Option<StoredFile>,
+    merge: Option<MergeRecord>,
+}
+
+/// Frames kept for the merge, by index in the capture.
+type Kept = Vec<(u32, Frame)>;
 
 /// Every frame, then the check that the rig stood as in `before`, then the HDR merge.
 async fn take_all(
@@ -136,7 +168,7 @@ async fn take_all(
     before: &[lumitexel_protocol::RigDeviceState],
     estops: u64,
 ) -> Result<Taken, CaptureError> {
-    let (records, lights) = take_frames(plan, dir, rig.events()).await?;
+    let (frames, lights, darks) = take_frames(plan, dir, rig.events()).await?;
     let after = rig.snapshot().await;
     let changes = verify::rig_changes(rig, before, &after, rig.latch().trips() != estops);
     if !changes.is_empty() {
@@ -146,26 +178,37 @@ async fn take_all(
         });
     }
     if !plan.hdr {
-        return Ok((records, None, None));
+        return Ok(Taken {
+            frames,
+            hdr: None,
+            truth: None,
+            merge: None,
+        });
     }
     let dir = dir.clone();
+    let noise = plan.capabilities.noise;
     blocking(move || {
-        let (hdr, truth) = merge(&dir, &lights)?;
-        Ok((records, Some(hdr), truth))
+        let (hdr, truth, merge) = merge(&dir, &lights, &darks, noise.as_ref())?;
+        Ok(Taken {
+            frames,
+            hdr: Some(hdr),
+            truth,
+            merge: Some(merge),
+        })
     })
     .await
 }
 
-/// Take and store the frames in order: lights, then darks; hands back the light frames when
-/// they are to be merged.
+/// Take and store the frames in order: lights, then darks; hands back the light and dark
+/// frames when they are to be merged.
 async fn take_frames(
     plan: &Plan,
     dir: &CaptureDir,
     events: &broadcast::Sender<Event>,
-) -> Result<(Vec<FrameRecord>, Vec<Frame>), CaptureError> {
+) -> Result<(Vec<FrameRecord>, Kept, Kept), CaptureError> {
     let of = plan.frame_count();
     let mut records = Vec::with_capacity(of as usize);
-    let mut lights = Vec::new();
+    let (mut lights, mut darks) = (Vec::new(), Vec::new());
     let mut sequence = None;
     let shots = plan
         .exposures_s
@@ -178,11 +221,11 @@ async fn take_frames(
         );
     for (index, (exposure_s, role)) in shots.enumerate() {
         let index = index as u32;
-        let frame = take(plan, exposure_s, role, sequence).await?;
+        let (frame, retakes) = take(plan, exposure_s, role, sequence).await?;
         sequence = Some(frame.sequence);
         let (record, frame) = blocking({
             let dir = dir.clone();
-            move || store_frame(&dir, index, role, frame)
+            move || store_frame(&dir, index, role, retakes, frame)
         })
         .await?;
         note_frame(&plan.camera, &record.settings);
@@ -192,32 +235,50 @@ async fn take_frames(
             of,
         });
         records.push(record);
-        if plan.hdr && role == FrameRole::Light {
-            lights.push(frame);
+        if plan.hdr {
+            match role {
+                FrameRole::Light => lights.push((index, frame)),
+                FrameRole::Dark => darks.push((index, frame)),
+            }
         }
     }
-    Ok((records, lights))
+    Ok((records, lights, darks))
 }
 
-/// Write `hdr.exr`, and `truth.exr` when every light frame saw the same known radiance.
+/// Write `hdr.exr` (with its variance layer), `response.json` for 8-bit brackets, and
+/// `truth.exr` when every light frame saw the same known radiance.
 fn merge(
     dir: &CaptureDir,
-    lights: &[Frame],
-) -> Result<(StoredFile, Option<StoredFile>), CaptureError> {
-    let merged = hdr::merge(&lights.iter().collect::<Vec<_>>()).map_err(CaptureError::Hdr)?;
-    if merged.saturated > 0 || merged.unexposed > 0 {
+    lights: &[(u32, Frame)],
+    darks: &[(u32, Frame)],
+    noise: Option<&lumitexel_protocol::SensorNoiseModel>,
+) -> Result<(StoredFile, Option<StoredFile>, MergeRecord), CaptureError> {
+    let merged =
+        hdr::merge(&hdr::shots(lights), &hdr::shots(darks), noise).map_err(CaptureError::Hdr)?;
+    let mut record = merged.record;
+    if record.saturated > 0 || record.unexposed > 0 {
         tracing::warn!(
             capture = %dir.id,
-            saturated = merged.saturated,
-            unexposed = merged.unexposed,
+            saturated = record.saturated,
+            unexposed = record.unexposed,
             "some channels were saturated or too dark in every frame of the bracket"
         );
     }
-    let hdr = dir.write_exr("hdr.exr", &merged.image)?;
-    let Some(first) = lights.first() else {
-        return Ok((hdr, None));
+    let stored = dir.write_merged("hdr.exr", &merged.hdr)?;
+    if let Some(curve) = &merged.curve {
+        let json = serde_json::to_vec_pretty(&hdr::ResponseFile::of(curve)).map_err(|e| {
+            StorageError::Encode {
+                path: dir.path.join("response.json").display().to_string(),
+                message: e.to_string(),
+            }
+        })?;
+        record.response = Some(dir.write("response.json", &json)?);
+    }
+    let frames: Vec<&Frame> = lights.iter().map(|(_, f)| f).collect();
+    let Some(first) = frames.first() else {
+        return Ok((stored, None, record));
     };
-    let steady = lights.iter().all(|f| verify::same_radiance(first, f));
+    let steady = frames.iter().all(|f| verify::same_radiance(first, f));
     let truth = match &first.reference_radiance {
         Some(r) if steady => Some(dir.write_exr(
             "truth.exr",
@@ -232,7 +293,41 @@ fn merge(
         }
         None => None,
     };
-    Ok((hdr, truth))
+    Ok((stored, truth, record))
+}
+
+/// Metering frames (RAW where the camera offers it, not stored), then the bracket they call
+/// for; 8-bit HDR brackets get at least the exposures a response recovery needs.
+async fn meter(plan: &Plan) -> Result<lumitexel_protocol::BracketRecord, CaptureError> {
+    let caps = &plan.capabilities;
+    let format = if caps.formats.is_empty() || caps.formats.contains(&PixelFormat::RawLinear) {
+        PixelFormat::RawLinear
+    } else {
+        plan.format
+    };
+    let metering = Plan {
+        format,
+        darks: 0,
+        ..plan.clone()
+    };
+    let sigma_dn = match &caps.noise {
+        Some(n) if n.electrons_per_dn_iso100 > 0.0 => {
+            n.read_noise_e / (n.electrons_per_dn_iso100 * 100.0 / f64::from(plan.iso.max(1)))
+        }
+        _ => verify::MIN_READ_NOISE_DN,
+    };
+    let mut frames = Vec::new();
+    let mut sequence = None;
+    while let Some(exposure_s) = bracket::next_metering(&frames, caps) {
+        let (frame, _) = take(&metering, exposure_s, FrameRole::Light, sequence).await?;
+        sequence = Some(frame.sequence);
+        frames.push(bracket::Metered::of(&frame, sigma_dn));
+    }
+    let mut chosen = bracket::choose(&frames, plan.ev_step, caps);
+    if plan.hdr && plan.format == PixelFormat::Rgb8 {
+        bracket::widen(&mut chosen, hdr::MIN_CURVE_EXPOSURES, caps);
+    }
+    Ok(chosen)
 }
 
 /// Why one attempt at a frame did not give a usable frame.
@@ -244,16 +339,16 @@ enum Attempt {
     Fail(CaptureError),
 }
 
-/// One frame, retaken once when it comes out wrong.
+/// One frame, retaken once when it comes out wrong; with the number of retakes.
 async fn take(
     plan: &Plan,
     exposure_s: f64,
     role: FrameRole,
     after: Option<u64>,
-) -> Result<Frame, CaptureError> {
+) -> Result<(Frame, u32), CaptureError> {
     let camera = plan.camera.id().to_string();
     match take_once(plan, exposure_s, role, after).await {
-        Ok(frame) => return Ok(frame),
+        Ok(frame) => return Ok((frame, 0)),
         Err(Attempt::Fail(e)) => return Err(e),
         Err(Attempt::Retake(reason)) => {
             tracing::warn!(camera = %camera, "retaking a frame: {reason}");
@@ -267,7 +362,7 @@ async fn take(
         }
     }
     match take_once(plan, exposure_s, role, after).await {
-        Ok(frame) => Ok(frame),
+        Ok(frame) => Ok((frame, 1)),
         Err(Attempt::Fail(e)) => Err(e),
         Err(Attempt::RetakeDevice(error)) => Err(CaptureError::Device(error)),
         Err(Attempt::Retake(message)) => Err(CaptureError::Verify { camera, message }),
@@ -325,6 +420,7 @@ fn store_frame(
     dir: &CaptureDir,
     index: u32,
     role: FrameRole,
+    retakes: u32,
     frame: Frame,
 ) -> Result<(FrameRecord, Frame), CaptureError> {
     let stem = match role {
@@ -357,6 +453,7 @@ fn store_frame(
         exr,
         truth,
         sequence: frame.sequence,
+        retakes,
     };
     Ok((record, frame))
 }
@@ -586,5 +683,60 @@ mod tests {
         assert_eq!(names, ["frame_000.png", "truth_000.exr"]);
         let folder = dir.path().join("captures").join(&record.id);
         assert!(!folder.join("frame_000.exr").exists());
+    }
+
+    #[tokio::test]
+    async fn auto_bracket_requests_are_checked_naming_the_field() {
+        let (state, _world, _dir) = fake::state(None);
+        for (body, field, code) in [
+            (
+                r#"{"camera": "camera", "auto_bracket": true, "exposures_s": [0.1]}"#,
+                "auto_bracket",
+                "invalid",
+            ),
+            (
+                r#"{"camera": "camera", "exposures_s": [0.1], "ev_step": 1}"#,
+                "ev_step",
+                "invalid",
+            ),
+            (
+                r#"{"camera": "camera", "auto_bracket": true, "ev_step": 4}"#,
+                "ev_step",
+                "out_of_range",
+            ),
+        ] {
+            let (status, answer) = post(&state, "/api/v1/captures", body).await;
+            assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {answer}");
+            assert_eq!(
+                error_of(&answer),
+                (code.to_string(), Some(field.to_string())),
+                "{body}"
+            );
+        }
+    }
+
+    #[tokio::test]
+    async fn an_automatic_bracket_of_the_fake_scene_covers_its_radiance_range() {
+        let (state, _world, _dir) = fake::state(None);
+        let record = capture(
+            &state,
+            r#"{"camera": "camera", "auto_bracket": true, "ev_step": 1, "hdr": true}"#,
+        )
+        .await;
+        let bracket = record.bracket.unwrap();
+        assert_eq!(bracket.ev_step, 1.0);
+        let times: Vec<f64> = record
+            .frames
+            .iter()
+            .map(|f| f.settings.exposure_s)
+            .collect();
+        assert_eq!(times, bracket.exposures_s);
+        // Fake radiance runs from 0.05 to 0.05·(1 + 7 + 10 + 6) = 1.2 per second · GAIN counts.
+        let span = fake::WHITE - fake::BLACK;
+        let (bright, dim) = (1.2 * fake::GAIN, 0.05 * fake::GAIN);
+        assert!(bright * times[0] <= 0.8 * span, "{times:?}");
+        assert!(dim * times[times.len() - 1] >= 0.1 * span, "{times:?}");
+        let merge = record.merge.unwrap();
+        assert_eq!((merge.saturated, merge.unexposed), (0, 0));
     }
 }
