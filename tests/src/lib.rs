@@ -9,7 +9,8 @@ use lumitexel_core::linear_image::LinearImage;
 use lumitexel_daemon::{AppState, Rig, Storage, config, router};
 use lumitexel_drivers::Registry;
 use lumitexel_simulator::camera::SimCameraConfig;
-use lumitexel_simulator::{SharedWorld, SimFactory, World};
+use lumitexel_simulator::world::lock;
+use lumitexel_simulator::{Sensor, SensorConfig, SharedWorld, SimFactory, World};
 use serde_json::Value;
 
 /// The built-in rig's configuration as a TOML table, for tests to adjust.
@@ -160,8 +161,8 @@ impl TestDaemon {
         (status, head, bytes)
     }
 
-    /// Intrinsics of the simulated camera as configured.
-    pub fn intrinsics(&self) -> Intrinsics {
+    /// The simulated camera's options as configured.
+    fn camera_config(&self) -> SimCameraConfig {
         let mut options = self.config["devices"]["camera"]
             .as_table()
             .cloned()
@@ -169,9 +170,26 @@ impl TestDaemon {
         for key in ["kind", "driver", "timeout_s"] {
             options.remove(key);
         }
-        SimCameraConfig::from_options(&options)
-            .expect("camera options")
-            .intrinsics()
+        SimCameraConfig::from_options(&options).expect("camera options")
+    }
+
+    /// Intrinsics of the simulated camera as configured.
+    pub fn intrinsics(&self) -> Intrinsics {
+        self.camera_config().intrinsics()
+    }
+
+    /// The simulated camera's sensor (same size, depth, seed and temperature), for predictions.
+    pub fn sensor(&self) -> Sensor {
+        let camera = self.camera_config();
+        let seed = camera.seed.unwrap_or_else(|| lock(&self.world).seed());
+        Sensor::new(SensorConfig {
+            width: camera.width,
+            height: camera.height,
+            bit_depth: camera.bit_depth,
+            seed,
+            temperature_c: camera.temperature_c,
+        })
+        .expect("sensor of the configured camera")
     }
 
     /// Folder of a capture record on disk.

@@ -4,9 +4,8 @@
 
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_simulator::ResponseCurve;
+use lumitexel_simulator::Sensor;
 use lumitexel_simulator::sensor::{ADC_FULL_SCALE_E, READ_NOISE_E, SENSITIVITY};
-use lumitexel_simulator::world::lock;
-use lumitexel_simulator::{Sensor, SensorConfig};
 use lumitexel_tests::{TestDaemon, median, small_rig};
 use serde_json::{Value, json};
 
@@ -46,17 +45,6 @@ fn place(daemon: &TestDaemon, axis: &str, position: f64) {
 
 fn capture(daemon: &TestDaemon, body: Value) -> Value {
     post_ok(daemon, "/api/v1/captures", body)
-}
-
-fn sensor(daemon: &TestDaemon) -> Sensor {
-    Sensor::new(SensorConfig {
-        width: WIDTH,
-        height: HEIGHT,
-        bit_depth: 14,
-        seed: lock(&daemon.world).seed(),
-        temperature_c: 25.0,
-    })
-    .unwrap()
 }
 
 /// Values (pixel · 3 + channel) of an image, flattened.
@@ -137,7 +125,7 @@ fn a_raw_bracket_of_a_highlight_scene_merges_within_one_percent_and_keeps_the_pe
         record["bracket"]["exposures_s"],
         peak / lit_min
     );
-    let sensor = sensor(&daemon);
+    let sensor = daemon.sensor();
     let longest = record["bracket"]["exposures_s"]
         .as_array()
         .unwrap()
@@ -181,7 +169,8 @@ fn an_automatic_bracket_keeps_the_highlight_unsaturated_and_exposes_every_lit_pi
         .collect();
     let truth = values(&daemon.read_exr(&record, "truth_000.exr"));
     let peak = truth.iter().copied().fold(0.0, f64::max);
-    let hot: std::collections::HashSet<usize> = sensor(&daemon)
+    let hot: std::collections::HashSet<usize> = daemon
+        .sensor()
         .hot_pixels()
         .iter()
         .map(|h| (h.y * WIDTH + h.x) as usize)
@@ -242,7 +231,7 @@ fn an_eight_bit_bracket_merges_through_its_own_recovered_response() {
         .iter()
         .map(|v| v * unit)
         .collect();
-    let sensor = sensor(&daemon);
+    let sensor = daemon.sensor();
     let longest = record["bracket"]["exposures_s"]
         .as_array()
         .unwrap()
@@ -325,7 +314,7 @@ fn dark_frames_remove_the_hot_pixels_of_long_exposures_to_within_three_sigma() {
     let truth = values(&daemon.read_exr(&record, "truth.exr"));
     let merged = values(&daemon.read_exr(&record, "hdr.exr"));
     let variance = read_variance(&daemon, &record);
-    let sensor = sensor(&daemon);
+    let sensor = daemon.sensor();
     let mut worst = 0.0f64;
     let mut checked = 0;
     for hot in sensor.hot_pixels() {

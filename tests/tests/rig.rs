@@ -6,7 +6,7 @@ use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::objects::sphere5;
 use lumitexel_core::render::renderer::{RenderOptions, render};
 use lumitexel_simulator::world::lock;
-use lumitexel_simulator::{Joint, Sensor, SensorConfig, World};
+use lumitexel_simulator::{Joint, Sensor, World};
 use lumitexel_tests::{TestDaemon, median, small_rig};
 use nalgebra::{Point2, Vector3};
 use serde_json::{Value, json};
@@ -43,18 +43,6 @@ fn median_relative_difference(image: &LinearImage, reference: &LinearImage, floo
         .map(|(a, b)| f64::from((a - b).abs() / b))
         .collect();
     median(errors)
-}
-
-/// The simulated camera's sensor, rebuilt from the rig's seed for predictions.
-fn sensor(daemon: &TestDaemon) -> Sensor {
-    Sensor::new(SensorConfig {
-        width: WIDTH,
-        height: HEIGHT,
-        bit_depth: 14,
-        seed: lock(&daemon.world).seed(),
-        temperature_c: 25.0,
-    })
-    .unwrap()
 }
 
 /// The stored frame (normalised RAW) agrees with the sensor model applied to the stored truth:
@@ -210,7 +198,7 @@ fn moving_the_turntable_changes_the_image_as_predicted() {
         err_unmoved > 0.1,
         "the image must change with the turntable (difference {err_unmoved})"
     );
-    let sensor = sensor(&daemon);
+    let sensor = daemon.sensor();
     assert_frame_follows_truth(
         &daemon.read_exr(&before, "frame_000.exr"),
         &truth_before,
@@ -313,7 +301,7 @@ fn dark_frames_show_the_hot_pixels_growing_with_exposure() {
     };
     let (short, white) = dark_image(1.0);
     let (long, _) = dark_image(4.0);
-    let sensor = sensor(&daemon);
+    let sensor = daemon.sensor();
     let hot = sensor.hot_pixels();
     assert!(
         hot.len() as f64 >= 0.0005 * f64::from(WIDTH * HEIGHT),
