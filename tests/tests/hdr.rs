@@ -292,6 +292,22 @@ fn the_response_recovered_from_an_eight_bit_bracket_is_the_simulators_within_two
     );
     assert!(middle <= 0.035, "response off by {middle} at byte {at}");
     assert!(upper <= 0.02, "response off by {upper} at byte {upper_at}");
+    // The curve as a response, exposure → value: the byte the recovered curve gives the
+    // simulator's exposure for byte z, interpolated between bytes, against z itself.
+    let mut worst_value = 0.0f64;
+    for z in 26..=229usize {
+        let target = (curve.inverse(z as f64 / 255.0) / reference).ln();
+        for c in 0..3 {
+            let g = |b: usize| file["log_exposure"][c][b].as_f64().unwrap();
+            let b = (1..255)
+                .find(|&b| g(b) >= target)
+                .expect("exposure within the curve");
+            let value = (b - 1) as f64 + (target - g(b - 1)) / (g(b) - g(b - 1));
+            worst_value = worst_value.max((value / z as f64 - 1.0).abs());
+        }
+    }
+    eprintln!("worst relative response value error over bytes 26–229: {worst_value}");
+    assert!(worst_value <= 0.02, "response values off by {worst_value}");
 }
 
 #[test]
