@@ -7,13 +7,23 @@ use std::sync::Arc;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use lumitexel_daemon::{Rig, Storage, config, motion};
-use lumitexel_protocol::{AxisMotion, CaptureRequest, DeviceKind, DeviceStatus, Event};
+use lumitexel_protocol::{
+    AxisMotion, CaptureRequest, DeviceKind, DeviceStatus, Event, PixelFormat,
+};
 use tokio::sync::broadcast;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LampSwitch {
     On,
     Off,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// Linear 16-bit sensor values
+    Raw,
+    /// 8-bit values through the camera's response curve
+    Rgb8,
 }
 
 #[derive(Debug, clap::Args)]
@@ -47,6 +57,9 @@ pub struct Args {
     /// Dark frames per exposure
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub darks: u32,
+    /// Pixel format of the frames (default: the camera's own, RAW where offered)
+    #[arg(long, value_name = "raw|rgb8")]
+    pub format: Option<Format>,
     /// Merge the bracket into hdr.exr
     #[arg(long)]
     pub hdr: bool,
@@ -91,7 +104,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             iso: args.iso,
             darks: args.darks,
             hdr: args.hdr,
-            format: None,
+            format: args.format.map(|f| match f {
+                Format::Raw => PixelFormat::RawLinear,
+                Format::Rgb8 => PixelFormat::Rgb8,
+            }),
             ev_step: args.ev_step,
         };
         let progress = tokio::spawn(show_progress(events.subscribe()));
