@@ -312,7 +312,7 @@ mod tests {
         assert!(s.moving && (s.position - 7.5f64.to_radians()).abs() < 1e-9);
         advance(&w, 2.999);
         assert!(a.status().unwrap().moving);
-        advance(&w, 0.001);
+        advance(&w, 0.002); // a hair past the end: the clock is f64 seconds
         let s = a.status().unwrap();
         assert!(!s.moving);
         assert_eq!(s.position, 90f64.to_radians());
