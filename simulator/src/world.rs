@@ -580,7 +580,7 @@ mod tests {
         w.advance(Duration::from_millis(500));
         assert!((w.commanded_position(Joint::Turntable) - 0.125).abs() < 1e-9);
         assert!(w.is_moving(Joint::Turntable));
-        w.advance(Duration::from_millis(2000));
+        w.advance(Duration::from_millis(2001)); // just past the end: the clock is f64 seconds
         assert!(!w.is_moving(Joint::Turntable));
         assert_eq!(w.commanded_position(Joint::Turntable), 1.0);
         assert!((w.true_position(Joint::Turntable) - 1.01).abs() < 1e-12);
