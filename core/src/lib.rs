@@ -9,4 +9,5 @@ pub mod geometry;
 pub mod hdr;
 pub mod linear_image;
 pub mod objects;
+pub mod registration;
 pub mod render;
