@@ -312,3 +312,117 @@ fn hdr_merges_a_stored_capture_folder_offline_to_the_radiance_of_its_truth() {
         String::from_utf8_lossy(&missing.stderr)
     );
 }
+
+#[test]
+fn register_finds_the_pose_of_a_rendered_photo_from_a_commanded_start() {
+    use lumitexel_core::registration::simulated::{PoseErrors, ViewRange, silhouette_photo};
+    use nalgebra::{UnitQuaternion, Vector3};
+    use rand::SeedableRng;
+
+    let dir = tempfile::tempdir().unwrap();
+    let object = lumitexel_core::objects::builtin("figurine").unwrap();
+    let mesh_path = dir.path().join("figurine.ply");
+    object.mesh.save(&mesh_path).unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    let range = ViewRange {
+        width: 500,
+        height: 330,
+        ..ViewRange::standard()
+    };
+    let centre = object.mesh.centre_of_gravity();
+    let truth = range.random_camera(&centre, 0.12, &mut rng);
+    let lamp = truth.position() + Vector3::new(0.2, 0.3, 0.6);
+    let photo = silhouette_photo(&object, &truth, &lamp, 0.01, &mut rng);
+    photo.write_exr(&dir.path().join("photo.exr")).unwrap();
+    let i = truth.intrinsics;
+    std::fs::write(
+        dir.path().join("intrinsics.json"),
+        format!(
+            r#"{{"width": {}, "height": {}, "fx": {}, "fy": {}, "cx": {}, "cy": {}}}"#,
+            i.width, i.height, i.fx, i.fy, i.cx, i.cy
+        ),
+    )
+    .unwrap();
+    // The start: the true pose turned by 3° about the camera's x axis.
+    let turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 3f64.to_radians());
+    let start = lumitexel_core::camera::Camera {
+        intrinsics: i,
+        world_to_camera: nalgebra::Isometry3::from_parts(
+            truth.world_to_camera.translation,
+            turn * truth.world_to_camera.rotation,
+        ),
+    };
+    let r = start
+        .world_to_camera
+        .rotation
+        .to_rotation_matrix()
+        .into_inner();
+    let t = start.world_to_camera.translation.vector;
+    std::fs::write(
+        dir.path().join("start.json"),
+        format!(
+            r#"{{"R": [[{},{},{}],[{},{},{}],[{},{},{}]], "t": [{},{},{}]}}"#,
+            r[(0, 0)],
+            r[(0, 1)],
+            r[(0, 2)],
+            r[(1, 0)],
+            r[(1, 1)],
+            r[(1, 2)],
+            r[(2, 0)],
+            r[(2, 1)],
+            r[(2, 2)],
+            t.x,
+            t.y,
+            t.z
+        ),
+    )
+    .unwrap();
+    let output = lumitexel()
+        .arg("register")
+        .arg("--mesh")
+        .arg(&mesh_path)
+        .arg("--image")
+        .arg(dir.path().join("photo.exr"))
+        .arg("--intrinsics")
+        .arg(dir.path().join("intrinsics.json"))
+        .arg("--start")
+        .arg(dir.path().join("start.json"))
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let rows: Vec<Vec<f64>> = serde_json::from_value(json["R"].clone()).unwrap();
+    let t: Vec<f64> = serde_json::from_value(json["t"].clone()).unwrap();
+    let m = nalgebra::Matrix3::from_fn(|a, b| rows[a][b]);
+    let found = lumitexel_core::camera::Camera {
+        intrinsics: i,
+        world_to_camera: nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(t[0], t[1], t[2]),
+            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m)),
+        ),
+    };
+    let errors = PoseErrors::between(&found, &truth);
+    assert!(errors.rotation_deg < 0.3, "{errors:?}");
+    assert!(errors.translation_rel < 0.005, "{errors:?}");
+    assert_eq!(json["start"], "commanded");
+    assert!(json["confidence"].as_f64().unwrap() > 0.5, "{json}");
+    assert_eq!(json["fx"].as_f64().unwrap(), i.fx);
+
+    // A black image is refused with the option that caused it.
+    lumitexel_core::linear_image::LinearImage::new(500, 330)
+        .write_exr(&dir.path().join("black.exr"))
+        .unwrap();
+    let output = lumitexel()
+        .args(["register", "--mesh"])
+        .arg(&mesh_path)
+        .arg("--image")
+        .arg(dir.path().join("black.exr"))
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("--image"));
+}

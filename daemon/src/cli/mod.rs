@@ -1,10 +1,13 @@
 //! The subcommands, one file each with its `Args` and `run`; they use the same library code
 //! as the API.
 
+pub mod bench;
+mod camera_files;
 pub mod capture;
 pub mod devices;
 pub mod hdr;
 pub mod objects;
+pub mod register;
 pub mod serve;
 
 use std::sync::Arc;
@@ -34,6 +37,10 @@ pub enum Command {
     Hdr(hdr::Args),
     /// List and export the built-in objects with their ground-truth materials
     Objects(objects::Args),
+    /// Find the camera pose of a photo from its silhouette and the object's mesh
+    Register(register::Args),
+    /// Benchmarks on simulated data that print JSON
+    Bench(bench::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -43,6 +50,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Capture(args) => capture::run(args),
         Command::Hdr(args) => hdr::run(args),
         Command::Objects(args) => objects::run(args),
+        Command::Register(args) => register::run(args),
+        Command::Bench(args) => bench::run(args),
     }
 }
 

@@ -1,0 +1,197 @@
+//! `lumitexel bench registration`: simulated views of `figurine` at random known poses,
+//! registered from the automatic start and from a commanded pose 5° off; prints JSON.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use lumitexel_core::camera::Camera;
+use lumitexel_core::objects;
+use lumitexel_core::registration::simulated::{PoseErrors, ViewRange, silhouette_photo};
+use lumitexel_core::registration::{
+    Registration, RegistrationOptions, Silhouette, SilhouetteMesh, Start, register,
+};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+use serde::Serialize;
+
+use crate::cli::register::start_name;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub bench: Bench,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum Bench {
+    /// Register simulated views of figurine at random known poses
+    Registration(RegistrationArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RegistrationArgs {
+    /// Number of random poses
+    #[arg(long, default_value_t = 20)]
+    pub poses: usize,
+    /// Seed of poses, lamp positions and noise
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Also write the JSON here
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+}
+
+/// Angle of the commanded start's error, as the "within 5°".
+const COMMANDED_ERROR_DEG: f64 = 5.0;
+/// Relative distance error of the commanded start.
+const COMMANDED_DISTANCE_ERROR: f64 = 0.02;
+
+#[derive(Debug, Serialize)]
+struct PoseReport {
+    rotation_error_deg: f64,
+    translation_error_rel: f64,
+    fov_error_rel: f64,
+    seconds: f64,
+    start: &'static str,
+    residual_px: f64,
+    confidence: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct RegistrationReport {
+    image: [u32; 2],
+    poses: Vec<PoseReport>,
+    summary: Summary,
+}
+
+/// Counts against the bars: rotation ≤ 0.1°, translation ≤ 0.1 %, fov ≤ 0.2 %.
+#[derive(Debug, Serialize)]
+struct Summary {
+    auto_within_bars: usize,
+    commanded_within_bars: usize,
+    poses: usize,
+    auto_median_seconds: f64,
+    commanded_median_seconds: f64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.bench {
+        Bench::Registration(args) => {
+            let report = registration(&args)?;
+            let json = serde_json::to_string_pretty(&report)?;
+            if let Some(out) = &args.out {
+                std::fs::write(out, &json).with_context(|| format!("--out {}", out.display()))?;
+            }
+            println!("{json}");
+            Ok(())
+        }
+    }
+}
+
+fn registration(args: &RegistrationArgs) -> anyhow::Result<RegistrationReport> {
+    let object = objects::builtin("figurine").context("the figurine is built in")?;
+    let mesh = SilhouetteMesh::new(&object.mesh);
+    let range = ViewRange::standard();
+    let mut rng = Pcg64::seed_from_u64(args.seed);
+    let bar = ProgressBar::new(args.poses as u64).with_style(
+        ProgressStyle::with_template("{msg} {bar:30} {pos}/{len} [{elapsed}]")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_message("registering");
+    let mut auto = Vec::new();
+    let mut commanded = Vec::new();
+    for index in 0..args.poses {
+        let truth = range.random_camera(&mesh.centre_of_gravity, mesh.radius, &mut rng);
+        let lamp = random_lamp(&truth, &mut rng);
+        let photo = silhouette_photo(&object, &truth, &lamp, 0.01, &mut rng);
+        let silhouette = Silhouette::segment(&photo).with_context(|| format!("pose {index}"))?;
+        let options = RegistrationOptions {
+            seed: args.seed.wrapping_add(index as u64),
+            ..RegistrationOptions::default()
+        };
+        let start = Start::Commanded(perturbed(&truth, &mesh.centre_of_gravity, &mut rng));
+        for (start, out) in [(Start::Automatic, &mut auto), (start, &mut commanded)] {
+            let result = register(&mesh, &silhouette, &truth.intrinsics, &start, &options)?;
+            out.push(report(&result, &truth));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let within = |reports: &[PoseReport]| {
+        reports
+            .iter()
+            .filter(|r| {
+                r.rotation_error_deg <= 0.1
+                    && r.translation_error_rel <= 1e-3
+                    && r.fov_error_rel <= 2e-3
+            })
+            .count()
+    };
+    let summary = Summary {
+        auto_within_bars: within(&auto),
+        commanded_within_bars: within(&commanded),
+        poses: args.poses,
+        auto_median_seconds: median(auto.iter().map(|r| r.seconds).collect()),
+        commanded_median_seconds: median(commanded.iter().map(|r| r.seconds).collect()),
+    };
+    auto.extend(commanded);
+    Ok(RegistrationReport {
+        image: [range.width, range.height],
+        poses: auto,
+        summary,
+    })
+}
+
+fn report(result: &Registration, truth: &Camera) -> PoseReport {
+    let errors = PoseErrors::between(&result.camera, truth);
+    PoseReport {
+        rotation_error_deg: errors.rotation_deg,
+        translation_error_rel: errors.translation_rel,
+        fov_error_rel: errors.fov_rel,
+        seconds: result.seconds,
+        start: start_name(result.start),
+        residual_px: result.residual_px,
+        confidence: result.confidence,
+    }
+}
+
+/// A lamp 1–2 m from the object, above the turntable, somewhere on the camera's side.
+fn random_lamp(camera: &Camera, rng: &mut Pcg64) -> Point3<f64> {
+    let towards_camera = (camera.position() - Point3::origin()).normalize();
+    let sideways = Vector3::new(
+        rng.random_range(-0.7..0.7),
+        rng.random_range(-0.7..0.7),
+        rng.random_range(0.2..0.9),
+    );
+    Point3::from((towards_camera + sideways).normalize() * rng.random_range(1.0..2.0))
+}
+
+/// The true camera turned by `COMMANDED_ERROR_DEG` about a random axis through the object's
+/// centre and moved by `COMMANDED_DISTANCE_ERROR` of its distance: what a rig commands.
+fn perturbed(truth: &Camera, centre: &Point3<f64>, rng: &mut Pcg64) -> Camera {
+    let axis = Unit::new_normalize(Vector3::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    ));
+    let turn = UnitQuaternion::from_axis_angle(&axis, COMMANDED_ERROR_DEG.to_radians());
+    let centre_in_camera = truth.world_to_camera * centre;
+    let moved = centre_in_camera.coords * (1.0 + COMMANDED_DISTANCE_ERROR);
+    // x_cam = turn·R·(x − g) + moved.
+    let rotation = turn * truth.world_to_camera.rotation;
+    let translation = moved - rotation * centre.coords;
+    Camera {
+        intrinsics: truth.intrinsics,
+        world_to_camera: Isometry3::from_parts(Translation3::from(translation), rotation),
+    }
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
