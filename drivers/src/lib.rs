@@ -7,8 +7,10 @@ pub mod camera;
 pub mod device;
 pub mod error;
 pub mod faults;
+pub mod grbl;
 pub mod lamp;
 pub mod operator;
+pub mod options;
 pub mod registry;
 
 pub use axis::Axis;
@@ -18,4 +20,5 @@ pub use error::{DeviceError, DeviceErrorKind};
 pub use faults::{FaultClearer, FaultInjection};
 pub use lamp::Lamp;
 pub use operator::{Operator, OperatorAnswer, OperatorRequest};
+pub use options::OptionError;
 pub use registry::{AnyDevice, DeviceSpec, DriverFactory, Registry};

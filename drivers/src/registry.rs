@@ -49,7 +49,9 @@ pub struct Registry {
 impl Registry {
     /// The real drivers built into this binary (none need system libraries by default).
     pub fn with_builtin_drivers() -> Self {
-        Self::default()
+        let mut registry = Self::default();
+        registry.add(Box::new(crate::grbl::GrblFactory::default()));
+        registry
     }
 
     pub fn add(&mut self, factory: Box<dyn DriverFactory>) {

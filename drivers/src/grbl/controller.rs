@@ -1,0 +1,469 @@
+//! One GRBL controller on one port, shared by the axes it drives: send a line and wait for its
+//! `ok`/`error:N`, take in pushed alarms, messages and banners, realtime commands, and the state
+//! every axis reads (homed, last alarm, work offset, each axis's unfinished move).
+
+use std::collections::{BTreeMap, VecDeque};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use super::error::GrblError;
+use super::protocol::{
+    FEED_HOLD, Line, MachineState, Position, SOFT_RESET, STATUS_QUERY, StatusReport,
+    alarm_is_critical, alarm_loses_position, parse_line,
+};
+use super::transport::Transport;
+
+/// Axes one controller can drive (X, Y, Z, A).
+pub const MAX_AXES: usize = 4;
+/// Position tolerance, controller units: GRBL reports three decimals.
+const AT_TARGET: f64 = 1.5e-3;
+/// Idle reports after a move command before a move that never started counts as done.
+const IDLE_REPORTS_BEFORE_DONE: u8 = 3;
+/// Pause between status queries while waiting for the controller to settle.
+const POLL_INTERVAL: Duration = Duration::from_millis(10);
+
+/// How long the link waits for the controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkTiming {
+    /// For any reply: `ok`, a status report, the banner after a soft reset.
+    pub reply: Duration,
+    /// For the banner after opening the port (boards reset on open) before sending a soft reset.
+    pub boot: Duration,
+}
+
+/// What ended an axis's move while nobody was asking; its next `status` reports it once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Failure {
+    Alarm(u8),
+    Restarted,
+    /// `$H` answered `error:N`.
+    Homing(u8),
+}
+
+impl Failure {
+    fn into_error(self) -> GrblError {
+        match self {
+            Self::Alarm(code) => GrblError::Alarm { code },
+            Self::Restarted => GrblError::Restarted,
+            Self::Homing(code) => GrblError::Rejected {
+                code,
+                line: "$H".to_owned(),
+            },
+        }
+    }
+}
+
+/// An axis's move the controller has accepted but not been seen to finish.
+#[derive(Debug, Clone, Copy)]
+struct PendingMove {
+    target: f64,
+    seen_motion: bool,
+    idle_reports: u8,
+}
+
+#[derive(Debug, Default)]
+struct AxisSlot {
+    /// Device id of the axis opened on this letter.
+    device: Option<String>,
+    pending: Option<PendingMove>,
+    failure: Option<Failure>,
+}
+
+/// A command sent and not yet answered; `$H` is answered only once homing ends.
+#[derive(Debug)]
+struct Outstanding {
+    homing: bool,
+}
+
+/// A connected controller.
+pub struct Controller<T> {
+    transport: T,
+    timing: LinkTiming,
+    rx: Vec<u8>,
+    outstanding: VecDeque<Outstanding>,
+    version: String,
+    settings: BTreeMap<u16, f64>,
+    wco: Vec<f64>,
+    alarm: Option<u8>,
+    /// After a hard or soft limit GRBL ignores everything but a soft reset.
+    critical: bool,
+    homed: bool,
+    homing_owner: Option<usize>,
+    /// A banner is expected (connecting, or this driver sent a soft reset).
+    resetting: bool,
+    axes: [AxisSlot; MAX_AXES],
+}
+
+impl<T: Transport> Controller<T> {
+    /// Wait for the banner (soft-reset if none comes within `timing.boot`), then read the
+    /// settings (`$$`) and the first status report.
+    pub fn connect(transport: T, timing: LinkTiming) -> Result<Self, GrblError> {
+        let mut c = Self {
+            transport,
+            timing,
+            rx: Vec::new(),
+            outstanding: VecDeque::new(),
+            version: String::new(),
+            settings: BTreeMap::new(),
+            wco: vec![0.0; MAX_AXES],
+            alarm: None,
+            critical: false,
+            homed: false,
+            homing_owner: None,
+            resetting: true,
+            axes: Default::default(),
+        };
+        let booted = match c.wait_for_banner(timing.boot, "banner") {
+            Ok(()) => true,
+            Err(GrblError::Timeout { .. }) => false,
+            Err(e) => return Err(e),
+        };
+        c.resetting = false;
+        if !booted {
+            c.soft_reset()?;
+        }
+        c.command("$$")?;
+        c.query()?;
+        Ok(c)
+    }
+
+    /// Version from the last banner, e.g. `1.1h`.
+    pub fn version(&self) -> &str {
+        &self.version
+    }
+
+    /// Setting `$number` as printed by `$$` at connect.
+    pub fn setting(&self, number: u16) -> Option<f64> {
+        self.settings.get(&number).copied()
+    }
+
+    /// Homed since the last power-up, and no alarm lost the position since.
+    pub fn homed(&self) -> bool {
+        self.homed
+    }
+
+    /// Reserve axis `index` for `device`; the holder's id when taken.
+    pub fn claim(&mut self, index: usize, device: &str) -> Result<(), String> {
+        match &self.axes[index].device {
+            Some(holder) => Err(holder.clone()),
+            None => {
+                self.axes[index].device = Some(device.to_owned());
+                Ok(())
+            }
+        }
+    }
+
+    pub fn release(&mut self, index: usize) {
+        self.axes[index] = AxisSlot::default();
+    }
+
+    /// Remember that axis `index` moves to `target` (controller units).
+    pub fn set_pending(&mut self, index: usize, target: f64) {
+        self.axes[index].failure = None;
+        self.axes[index].pending = Some(PendingMove {
+            target,
+            seen_motion: false,
+            idle_reports: 0,
+        });
+    }
+
+    /// The failure that ended axis `index`'s move, once.
+    pub fn take_failure(&mut self, index: usize) -> Option<GrblError> {
+        self.axes[index].failure.take().map(Failure::into_error)
+    }
+
+    /// Whether axis `index`, now at `position`, still moves or has a move to finish; updates
+    /// its pending move with `state`.
+    pub fn axis_moving(&mut self, index: usize, state: MachineState, position: f64) -> bool {
+        if self.homing_owner.is_some() || state == MachineState::Home {
+            return true;
+        }
+        let slot = &mut self.axes[index];
+        let Some(pending) = slot.pending.as_mut() else {
+            return false;
+        };
+        let arrived = (position - pending.target).abs() <= AT_TARGET;
+        let done = match state {
+            s if s.in_motion() => {
+                pending.seen_motion = true;
+                arrived && !matches!(s, MachineState::Hold(_))
+            }
+            MachineState::Idle => {
+                pending.idle_reports += 1;
+                arrived || pending.seen_motion || pending.idle_reports >= IDLE_REPORTS_BEFORE_DONE
+            }
+            _ => true,
+        };
+        if done {
+            slot.pending = None;
+        }
+        !done
+    }
+
+    /// Work position of axis `index` in `report`: WPos, or MPos less the last WCO.
+    pub fn work_position(
+        &self,
+        report: &StatusReport,
+        index: usize,
+        letter: char,
+    ) -> Result<f64, GrblError> {
+        let (values, offset) = match &report.position {
+            Position::Work(w) => (w, 0.0),
+            Position::Machine(m) => (m, self.wco.get(index).copied().unwrap_or(0.0)),
+        };
+        values
+            .get(index)
+            .map(|v| v - offset)
+            .ok_or(GrblError::MissingAxis {
+                letter,
+                reported: values.len(),
+            })
+    }
+
+    /// Send `line` and wait for its `ok`; `error:N`, an alarm or a restart fail it.
+    pub fn command(&mut self, line: &str) -> Result<(), GrblError> {
+        self.ensure_free()?;
+        self.transport.send(format!("{line}\n").as_bytes())?;
+        self.outstanding.push_back(Outstanding { homing: false });
+        let deadline = Instant::now() + self.timing.reply;
+        loop {
+            match self.next_event(deadline, || format!("reply to `{line}`")) {
+                Ok(Line::Ok) if self.outstanding.is_empty() => return Ok(()),
+                Ok(Line::Error(code)) if self.outstanding.is_empty() => {
+                    return Err(if code == 9 {
+                        GrblError::Locked {
+                            line: line.to_owned(),
+                            alarm: self.alarm,
+                        }
+                    } else {
+                        GrblError::Rejected {
+                            code,
+                            line: line.to_owned(),
+                        }
+                    });
+                }
+                Ok(Line::Alarm(code)) => return Err(GrblError::Alarm { code }),
+                Ok(Line::Banner { .. }) => return Err(GrblError::Restarted),
+                Ok(_) | Err(GrblError::Garbled(_)) => {}
+                Err(e) => {
+                    self.outstanding.clear();
+                    return Err(e);
+                }
+            }
+        }
+    }
+
+    /// Start the homing cycle (`$H`, all axes); its `ok` comes when homing ends.
+    pub fn start_homing(&mut self, owner: usize) -> Result<(), GrblError> {
+        if self.critical {
+            self.soft_reset()?;
+        }
+        self.ensure_free()?;
+        self.transport.send(b"$H\n")?;
+        self.outstanding.push_back(Outstanding { homing: true });
+        self.homing_owner = Some(owner);
+        self.homed = false;
+        for slot in &mut self.axes {
+            slot.pending = None;
+            slot.failure = None;
+        }
+        Ok(())
+    }
+
+    /// Ask for a status report (`?`) and wait for it.
+    pub fn query(&mut self) -> Result<StatusReport, GrblError> {
+        self.transport.send(&[STATUS_QUERY])?;
+        let deadline = Instant::now() + self.timing.reply;
+        loop {
+            if let Line::Status(report) = self.next_event(deadline, || "status report".into())? {
+                return Ok(report);
+            }
+        }
+    }
+
+    /// Soft reset (Ctrl-X) and wait for the banner; clears the planner and the line buffer.
+    pub fn soft_reset(&mut self) -> Result<(), GrblError> {
+        self.resetting = true;
+        self.transport.send(&[SOFT_RESET])?;
+        let result = self.wait_for_banner(self.timing.reply, "banner after a soft reset");
+        self.resetting = false;
+        result
+    }
+
+    /// Bring every axis to rest where it is and leave the controller idle: feed hold, wait for
+    /// the hold to complete, soft reset to drop what is left of the move. Unlocks an alarm
+    /// (`$X`) where the position is still known, or where `unlock_unhomed` says the axis has
+    /// no homing to recover it with.
+    pub fn halt(&mut self, unlock_unhomed: bool, braking: Duration) -> Result<(), GrblError> {
+        let state = self.query()?.state;
+        match state {
+            MachineState::Home => self.soft_reset()?,
+            MachineState::Run
+            | MachineState::Jog
+            | MachineState::Hold(_)
+            | MachineState::Door(_) => {
+                self.transport.send(&[FEED_HOLD])?;
+                self.wait_until_standing(braking)?;
+                self.soft_reset()?;
+            }
+            _ => {}
+        }
+        if self.critical {
+            self.soft_reset()?;
+        }
+        if self.query()?.state == MachineState::Alarm && (self.homed || unlock_unhomed) {
+            self.command("$X")?;
+            self.alarm = None;
+        }
+        for slot in &mut self.axes {
+            slot.pending = None;
+            slot.failure = None;
+        }
+        Ok(())
+    }
+
+    fn wait_until_standing(&mut self, braking: Duration) -> Result<(), GrblError> {
+        let deadline = Instant::now() + braking + self.timing.reply;
+        loop {
+            let state = self.query()?.state;
+            if !state.in_motion() || state == MachineState::Hold(0) {
+                return Ok(());
+            }
+            if Instant::now() > deadline {
+                return Err(GrblError::Timeout {
+                    waiting_for: format!("end of the feed hold (state {state})"),
+                    timeout_s: (braking + self.timing.reply).as_secs_f64(),
+                });
+            }
+            thread::sleep(POLL_INTERVAL);
+        }
+    }
+
+    fn ensure_free(&self) -> Result<(), GrblError> {
+        if self.homing_owner.is_some() {
+            return Err(GrblError::Busy("homing in progress"));
+        }
+        if self.critical {
+            return Err(GrblError::AwaitingReset {
+                code: self.alarm.unwrap_or(0),
+            });
+        }
+        Ok(())
+    }
+
+    fn wait_for_banner(&mut self, wait: Duration, what: &str) -> Result<(), GrblError> {
+        let deadline = Instant::now() + wait;
+        loop {
+            if let Line::Banner { version } = self.next_event(deadline, || what.to_owned())? {
+                if !version.starts_with("1.1") {
+                    return Err(GrblError::Version { version });
+                }
+                return Ok(());
+            }
+        }
+    }
+
+    /// Read the next line before `deadline` and fold it into the shared state.
+    fn next_event(
+        &mut self,
+        deadline: Instant,
+        waiting_for: impl Fn() -> String,
+    ) -> Result<Line, GrblError> {
+        let mut buf = [0u8; 256];
+        loop {
+            if let Some(end) = self.rx.iter().position(|&b| b == b'\n' || b == b'\r') {
+                let raw: Vec<u8> = self.rx.drain(..=end).collect();
+                let text = String::from_utf8_lossy(&raw[..end]);
+                let text = text.trim();
+                if text.is_empty() {
+                    continue;
+                }
+                let line = parse_line(text)?;
+                self.observe(&line);
+                return Ok(line);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(GrblError::Timeout {
+                    waiting_for: waiting_for(),
+                    timeout_s: self.timing.reply.as_secs_f64(),
+                });
+            }
+            let n = self.transport.receive(&mut buf, deadline - now)?;
+            self.rx.extend_from_slice(&buf[..n]);
+        }
+    }
+
+    fn observe(&mut self, line: &Line) {
+        match line {
+            Line::Ok | Line::Error(_) => {
+                if self.outstanding.pop_front().is_some_and(|o| o.homing) {
+                    let owner = self.homing_owner.take();
+                    match (line, owner) {
+                        (Line::Ok, _) => {
+                            self.homed = true;
+                            self.alarm = None;
+                        }
+                        (Line::Error(code), Some(owner)) => {
+                            self.axes[owner].failure = Some(Failure::Homing(*code));
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            Line::Alarm(code) => {
+                tracing::warn!(alarm = code, "GRBL alarm");
+                self.alarm = Some(*code);
+                self.critical |= alarm_is_critical(*code);
+                if alarm_loses_position(*code) {
+                    self.homed = false;
+                }
+                self.end_moves(Some(Failure::Alarm(*code)));
+            }
+            Line::Banner { version } => {
+                self.version.clone_from(version);
+                self.critical = false;
+                if self.resetting {
+                    self.end_moves(None);
+                } else {
+                    tracing::warn!(version, "GRBL restarted on its own");
+                    self.homed = false;
+                    self.wco.fill(0.0);
+                    self.end_moves(Some(Failure::Restarted));
+                }
+            }
+            Line::Message(message) => {
+                tracing::info!(message, "GRBL message");
+                if message == "Reset to continue" {
+                    self.critical = true;
+                }
+            }
+            Line::Status(report) => {
+                if let Some(wco) = &report.wco {
+                    self.wco.clone_from(wco);
+                }
+                if matches!(report.state, MachineState::Alarm | MachineState::Sleep) {
+                    for slot in &mut self.axes {
+                        slot.pending = None;
+                    }
+                }
+            }
+            Line::Setting { number, value } => {
+                self.settings.insert(*number, *value);
+            }
+            Line::Feedback(_) | Line::Other(_) => {}
+        }
+    }
+
+    /// Drop every unanswered command and unfinished move (GRBL flushed them), recording
+    /// `failure` for the axes whose move or homing it ended.
+    fn end_moves(&mut self, failure: Option<Failure>) {
+        self.outstanding.clear();
+        let owner = self.homing_owner.take();
+        for (i, slot) in self.axes.iter_mut().enumerate() {
+            if slot.pending.take().is_some() || owner == Some(i) {
+                slot.failure = failure;
+            }
+        }
+    }
+}
