@@ -5,6 +5,7 @@
 pub mod axis;
 pub mod camera;
 pub mod config;
+pub mod emulators;
 pub mod factory;
 pub mod faults;
 pub mod lamp;

@@ -16,7 +16,7 @@ use super::transport::Transport;
 /// Axes one controller can drive (X, Y, Z, A).
 pub const MAX_AXES: usize = 4;
 /// Position tolerance, controller units: GRBL reports three decimals.
-const AT_TARGET: f64 = 1.5e-3;
+const AT_TARGET: f64 = 0.6e-3;
 /// Idle reports after a move command before a move that never started counts as done.
 const IDLE_REPORTS_BEFORE_DONE: u8 = 3;
 /// Pause between status queries while waiting for the controller to settle.
@@ -178,15 +178,22 @@ impl<T: Transport> Controller<T> {
         if self.homing_owner.is_some() || state == MachineState::Home {
             return true;
         }
+        let others_pending = self
+            .axes
+            .iter()
+            .enumerate()
+            .any(|(i, slot)| i != index && slot.pending.is_some());
         let slot = &mut self.axes[index];
         let Some(pending) = slot.pending.as_mut() else {
             return false;
         };
         let arrived = (position - pending.target).abs() <= AT_TARGET;
         let done = match state {
+            // The controller runs until its last block ends; a move of ours that arrived while
+            // another axis's block keeps it busy is done.
             s if s.in_motion() => {
                 pending.seen_motion = true;
-                arrived && !matches!(s, MachineState::Hold(_))
+                arrived && others_pending && !matches!(s, MachineState::Hold(_))
             }
             MachineState::Idle => {
                 pending.idle_reports += 1;

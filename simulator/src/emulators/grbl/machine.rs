@@ -1,0 +1,692 @@
+//! The emulated GRBL 1.1 machine: input bytes in, output bytes out, a four-axis carriage moved
+//! by trapezoidal profiles along each planned block, against a clock in seconds.
+
+use std::collections::VecDeque;
+use std::fmt::Write as _;
+
+use super::gcode::{self, Motion, Offset};
+use super::{GrblEmulatorConfig, GrblTruth};
+use crate::motion::{MotionState, Profile};
+
+const AXES: usize = 4;
+/// Blocks the planner holds before lines wait in the serial buffer.
+const PLANNER_BLOCKS: usize = 15;
+const LOCK_MESSAGE: &str = "[MSG:'$H'|'$X' to unlock]\r\n";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum State {
+    /// Powered but not yet through the bootloader; deaf and mute.
+    Booting,
+    Idle,
+    Run,
+    Hold,
+    Home,
+    Alarm,
+}
+
+/// A block being executed: a straight line parametrised by path length `s`.
+#[derive(Debug, Clone)]
+struct Running {
+    start: [f64; AXES],
+    direction: [f64; AXES],
+    length: f64,
+    speed: f64,
+    acceleration: f64,
+    profile: Profile,
+    homing: bool,
+}
+
+impl Running {
+    fn position_at(&self, s: f64) -> [f64; AXES] {
+        std::array::from_fn(|i| self.start[i] + self.direction[i] * s)
+    }
+}
+
+/// Faults switched on by tests.
+#[derive(Debug, Default)]
+pub struct Faults {
+    pub next_error: Option<u8>,
+    pub silent: bool,
+    pub reboot_mid_move: bool,
+    pub homing_alarm: Option<u8>,
+}
+
+/// Everything the emulated controller knows, plus the physical truth it cannot see.
+pub struct Machine {
+    config: GrblEmulatorConfig,
+    pub faults: Faults,
+    state: State,
+    /// Where the carriages really are (machine coordinates of a correctly homed machine).
+    physical: [f64; AXES],
+    /// physical − MPos: what a power cycle made the controller lose.
+    lost: [f64; AXES],
+    g92: [f64; AXES],
+    homed: bool,
+    alarm: Option<u8>,
+    critical: bool,
+    /// Soft limit hit while moving: alarm once the hold completes.
+    soft_limit_after_hold: bool,
+    running: Option<Running>,
+    queue: VecDeque<[f64; AXES]>,
+    queue_feeds: VecDeque<(f64, bool)>,
+    hold: bool,
+    absolute: bool,
+    inches: bool,
+    motion: Motion,
+    feed: Option<f64>,
+    rx: Vec<u8>,
+    lines: VecDeque<String>,
+    out: String,
+    boot_at: Option<f64>,
+    wco_countdown: u32,
+    ov_countdown: u32,
+    log: Vec<String>,
+    soft_resets: u32,
+    boots: u32,
+    feed_holds: u32,
+}
+
+impl Machine {
+    /// A machine just powered on at clock time `now`.
+    pub fn new(config: GrblEmulatorConfig, now: f64) -> Self {
+        let mut m = Self {
+            physical: config.start_position,
+            config,
+            faults: Faults::default(),
+            state: State::Booting,
+            lost: [0.0; AXES],
+            g92: [0.0; AXES],
+            homed: false,
+            alarm: None,
+            critical: false,
+            soft_limit_after_hold: false,
+            running: None,
+            queue: VecDeque::new(),
+            queue_feeds: VecDeque::new(),
+            hold: false,
+            absolute: true,
+            inches: false,
+            motion: Motion::Rapid,
+            feed: None,
+            rx: Vec::new(),
+            lines: VecDeque::new(),
+            out: String::new(),
+            boot_at: None,
+            wco_countdown: 0,
+            ov_countdown: 0,
+            log: Vec::new(),
+            soft_resets: 0,
+            boots: 0,
+            feed_holds: 0,
+        };
+        m.power_cycle(now);
+        m.lost = [0.0; AXES];
+        m
+    }
+
+    /// Bytes to send to the host since the last call.
+    pub fn take_output(&mut self) -> String {
+        std::mem::take(&mut self.out)
+    }
+
+    pub fn config_mut(&mut self) -> &mut GrblEmulatorConfig {
+        &mut self.config
+    }
+
+    fn mpos(&self, physical: [f64; AXES]) -> [f64; AXES] {
+        std::array::from_fn(|i| physical[i] - self.lost[i])
+    }
+
+    fn wco(&self) -> [f64; AXES] {
+        std::array::from_fn(|i| self.config.work_offset[i] + self.g92[i])
+    }
+
+    /// Physical position now (the running block evaluated at `now`).
+    fn physical_at(&self, now: f64) -> [f64; AXES] {
+        match &self.running {
+            Some(r) => r.position_at(r.profile.state_at(now).position),
+            None => self.physical,
+        }
+    }
+
+    pub fn truth(&self, now: f64) -> GrblTruth {
+        let physical = self.physical_at(now);
+        let machine = self.mpos(physical);
+        let wco = self.wco();
+        GrblTruth {
+            state: self.state_name(now),
+            physical,
+            machine,
+            work: std::array::from_fn(|i| machine[i] - wco[i]),
+            homed: self.homed,
+            moving: self
+                .running
+                .as_ref()
+                .is_some_and(|r| r.profile.state_at(now).moving),
+            alarm: self.alarm,
+            critical: self.critical,
+            soft_resets: self.soft_resets,
+            boots: self.boots,
+            feed_holds: self.feed_holds,
+            lines: self.log.clone(),
+        }
+    }
+
+    fn state_name(&self, now: f64) -> String {
+        match self.state {
+            State::Booting => "Booting".into(),
+            State::Idle => "Idle".into(),
+            State::Run => "Run".into(),
+            State::Home => "Home".into(),
+            State::Alarm => "Alarm".into(),
+            State::Hold => {
+                let braking = self
+                    .running
+                    .as_ref()
+                    .is_some_and(|r| r.profile.state_at(now).moving);
+                format!("Hold:{}", u8::from(braking))
+            }
+        }
+    }
+
+    /// Power cycle: motion stops dead, the controller forgets where it is (MPos restarts at 0)
+    /// and speaks again after the boot delay.
+    pub fn power_cycle(&mut self, now: f64) {
+        self.physical = self.physical_at(now);
+        self.lost = self.physical;
+        self.running = None;
+        self.queue.clear();
+        self.queue_feeds.clear();
+        self.hold = false;
+        self.g92 = [0.0; AXES];
+        self.homed = false;
+        self.alarm = None;
+        self.critical = false;
+        self.soft_limit_after_hold = false;
+        self.rx.clear();
+        self.lines.clear();
+        self.reset_modes();
+        self.state = State::Booting;
+        self.boot_at = Some(now + self.config.boot_delay.as_secs_f64());
+        self.boots += 1;
+    }
+
+    fn reset_modes(&mut self) {
+        self.absolute = true;
+        self.inches = false;
+        self.motion = Motion::Rapid;
+        self.feed = None;
+        self.wco_countdown = 0;
+    }
+
+    fn banner(&mut self) {
+        let _ = write!(
+            self.out,
+            "\r\nGrbl {} ['$' for help]\r\n",
+            self.config.version
+        );
+        if self.state == State::Alarm {
+            self.out.push_str(LOCK_MESSAGE);
+        }
+    }
+
+    /// Raise `ALARM:code`: motion stops where it is, the planner is flushed.
+    pub fn raise_alarm(&mut self, code: u8, now: f64) {
+        self.physical = self.physical_at(now);
+        self.running = None;
+        self.queue.clear();
+        self.queue_feeds.clear();
+        self.hold = false;
+        self.state = State::Alarm;
+        self.alarm = Some(code);
+        if !matches!(code, 2 | 4 | 5) {
+            self.homed = false;
+        }
+        let _ = write!(self.out, "ALARM:{code}\r\n");
+        if matches!(code, 1 | 2) {
+            self.critical = true;
+            self.rx.clear();
+            self.out.push_str("[MSG:Reset to continue]\r\n");
+        }
+    }
+
+    fn soft_reset(&mut self, now: f64) {
+        self.soft_resets += 1;
+        let braking = self
+            .running
+            .as_ref()
+            .is_some_and(|r| r.profile.state_at(now).moving);
+        match self.state {
+            State::Run => self.raise_alarm(3, now),
+            State::Home => self.raise_alarm(6, now),
+            State::Hold if braking => self.raise_alarm(3, now),
+            State::Hold => {
+                self.physical = self.physical_at(now);
+                self.running = None;
+                self.state = State::Idle;
+            }
+            _ => {}
+        }
+        self.critical = false;
+        self.hold = false;
+        self.queue.clear();
+        self.queue_feeds.clear();
+        self.rx.clear();
+        self.lines.clear();
+        self.g92 = [0.0; AXES];
+        self.reset_modes();
+        self.banner();
+    }
+
+    /// Bytes from the host: realtime commands act at once, the rest is buffered as lines.
+    pub fn input(&mut self, bytes: &[u8], now: f64) {
+        if self.faults.silent || self.state == State::Booting {
+            return;
+        }
+        for &b in bytes {
+            match b {
+                b'?' => self.status_report(now),
+                b'!' => self.feed_hold(now),
+                b'~' => self.resume(now),
+                0x18 => self.soft_reset(now),
+                b'\n' | b'\r' => {
+                    if !self.critical && !self.rx.is_empty() {
+                        let line = String::from_utf8_lossy(&self.rx).into_owned();
+                        self.lines.push_back(line);
+                    }
+                    self.rx.clear();
+                }
+                0x80.. => {}
+                _ if self.critical => {}
+                _ => self.rx.push(b),
+            }
+        }
+    }
+
+    fn feed_hold(&mut self, now: f64) {
+        self.feed_holds += 1;
+        if self.state != State::Run {
+            return;
+        }
+        if let Some(r) = self.running.as_mut() {
+            let s = r.profile.state_at(now);
+            r.profile = Profile::stop(s, now, r.acceleration);
+        }
+        self.hold = true;
+        self.state = State::Hold;
+    }
+
+    fn resume(&mut self, now: f64) {
+        if self.state != State::Hold || self.soft_limit_after_hold {
+            return;
+        }
+        self.hold = false;
+        self.state = State::Run;
+        if let Some(r) = self.running.as_mut() {
+            let s = r.profile.state_at(now);
+            r.profile = Profile::to_target(s, now, r.length, r.speed, r.acceleration);
+        }
+    }
+
+    fn status_report(&mut self, now: f64) {
+        let machine = self.mpos(self.physical_at(now));
+        let wco = self.wco();
+        let (name, values) = if self.config.report_work_position {
+            (
+                "WPos",
+                std::array::from_fn::<f64, AXES, _>(|i| machine[i] - wco[i]),
+            )
+        } else {
+            ("MPos", machine)
+        };
+        let feed = self
+            .running
+            .as_ref()
+            .map_or(0.0, |r| r.profile.state_at(now).velocity.abs() * 60.0);
+        let _ = write!(self.out, "<{}|{name}:", self.state_name(now));
+        write_coordinates(&mut self.out, &values);
+        let _ = write!(self.out, "|FS:{feed:.0},0");
+        if self.wco_countdown == 0 {
+            self.out.push_str("|WCO:");
+            write_coordinates(&mut self.out, &wco);
+            self.wco_countdown = if self.state == State::Idle { 10 } else { 30 };
+        } else {
+            self.wco_countdown -= 1;
+            if self.ov_countdown == 0 {
+                self.out.push_str("|Ov:100,100,100");
+                self.ov_countdown = 20;
+            } else {
+                self.ov_countdown -= 1;
+            }
+        }
+        self.out.push_str(">\r\n");
+    }
+
+    /// Advance to clock time `now`: finish blocks, boot, and execute buffered lines.
+    pub fn tick(&mut self, now: f64) {
+        if let Some(at) = self.boot_at
+            && now >= at
+        {
+            self.boot_at = None;
+            self.state = if self.config.homing {
+                State::Alarm
+            } else {
+                State::Idle
+            };
+            self.banner();
+        }
+        self.advance_motion(now);
+        while self.queue.len() < PLANNER_BLOCKS
+            && matches!(
+                self.state,
+                State::Idle | State::Run | State::Hold | State::Alarm
+            )
+            && let Some(line) = self.lines.pop_front()
+        {
+            self.execute(&line, now);
+        }
+    }
+
+    fn advance_motion(&mut self, now: f64) {
+        let Some(r) = &self.running else { return };
+        let s = r.profile.state_at(now);
+        if self.faults.reboot_mid_move && !r.homing && s.position >= r.length / 2.0 {
+            self.faults.reboot_mid_move = false;
+            self.power_cycle(now);
+            return;
+        }
+        if s.moving {
+            return;
+        }
+        let (homing, end) = (r.homing, r.position_at(s.position));
+        if self.hold {
+            if self.soft_limit_after_hold {
+                self.soft_limit_after_hold = false;
+                self.raise_alarm(2, now);
+            }
+            return;
+        }
+        self.physical = end;
+        self.running = None;
+        if homing {
+            self.finish_homing(now);
+        } else {
+            self.start_next_block(now);
+        }
+    }
+
+    /// The homing cycle reached the switches: position known again, or the injected failure.
+    fn finish_homing(&mut self, now: f64) {
+        match self.faults.homing_alarm.take() {
+            Some(code) => self.raise_alarm(code, now),
+            None => {
+                self.lost = [0.0; AXES];
+                self.homed = true;
+                self.alarm = None;
+                self.state = State::Idle;
+                self.out.push_str("ok\r\n");
+            }
+        }
+    }
+
+    fn start_next_block(&mut self, now: f64) {
+        match (self.queue.pop_front(), self.queue_feeds.pop_front()) {
+            (Some(target), Some((feed, rapid))) => {
+                self.running = self.plan(target, feed, rapid, false, now);
+                self.state = State::Run;
+                if self.running.is_none() {
+                    self.start_next_block(now);
+                }
+            }
+            _ => self.state = State::Idle,
+        }
+    }
+
+    /// A straight move from where the carriage is to `target` (machine coordinates).
+    fn plan(
+        &self,
+        target: [f64; AXES],
+        feed: f64,
+        rapid: bool,
+        homing: bool,
+        now: f64,
+    ) -> Option<Running> {
+        let start = self.physical;
+        let goal: [f64; AXES] = if homing {
+            target
+        } else {
+            std::array::from_fn(|i| target[i] + self.lost[i])
+        };
+        let delta: [f64; AXES] = std::array::from_fn(|i| goal[i] - start[i]);
+        let length = delta.iter().map(|d| d * d).sum::<f64>().sqrt();
+        if length < 1e-9 {
+            return None;
+        }
+        let direction = delta.map(|d| d / length);
+        let mut speed = if rapid { f64::INFINITY } else { feed / 60.0 };
+        let mut acceleration = f64::INFINITY;
+        for (u, axis) in direction.iter().zip(&self.config.axes) {
+            if u.abs() > 1e-12 {
+                speed = speed.min(axis.max_rate / 60.0 / u.abs());
+                acceleration = acceleration.min(axis.acceleration / u.abs());
+            }
+        }
+        let rest = MotionState {
+            position: 0.0,
+            velocity: 0.0,
+            moving: false,
+        };
+        Some(Running {
+            start,
+            direction,
+            length,
+            speed,
+            acceleration,
+            profile: Profile::to_target(rest, now, length, speed, acceleration),
+            homing,
+        })
+    }
+
+    fn execute(&mut self, line: &str, now: f64) {
+        self.log.push(line.to_owned());
+        if let Some(code) = self.faults.next_error.take() {
+            let _ = write!(self.out, "error:{code}\r\n");
+            return;
+        }
+        let reply = if let Some(command) = line.trim().strip_prefix('$') {
+            self.system_command(command.trim(), now)
+        } else if matches!(self.state, State::Alarm) {
+            Err(9)
+        } else {
+            self.gcode(line, now)
+        };
+        match reply {
+            Ok(true) => self.out.push_str("ok\r\n"),
+            Ok(false) => {}
+            Err(code) => {
+                let _ = write!(self.out, "error:{code}\r\n");
+            }
+        }
+    }
+
+    /// A `$` command; `Ok(false)` when the reply comes later (homing) or never (alarm).
+    fn system_command(&mut self, command: &str, now: f64) -> Result<bool, u8> {
+        let idle = matches!(self.state, State::Idle | State::Alarm);
+        match command {
+            "" => self
+                .out
+                .push_str("[HLP:$$ $# $G $I $N $x=val $Nx=line $J=line $C $X $H ~ ! ? ctrl-x]\r\n"),
+            "$" => self.print_settings(),
+            "I" => {
+                let _ = write!(
+                    self.out,
+                    "[VER:{}.20190830:]\r\n[OPT:V,15,128]\r\n",
+                    self.config.version
+                );
+            }
+            "G" => {
+                let _ = write!(
+                    self.out,
+                    "[GC:{} G54 G17 {} {} G94 M5 M9 T0 F{} S0]\r\n",
+                    if self.motion == Motion::Rapid {
+                        "G0"
+                    } else {
+                        "G1"
+                    },
+                    if self.inches { "G20" } else { "G21" },
+                    if self.absolute { "G90" } else { "G91" },
+                    self.feed.unwrap_or(0.0)
+                );
+            }
+            "X" if !idle => return Err(8),
+            "X" => {
+                if self.state == State::Alarm {
+                    self.state = State::Idle;
+                    self.alarm = None;
+                    self.out.push_str("[MSG:Caution: Unlocked]\r\n");
+                }
+            }
+            "H" if !self.config.homing => return Err(5),
+            "H" if !idle => return Err(8),
+            "H" => {
+                let home = self.config.axes.map(|a| a.home);
+                let rate = self.config.homing_rate;
+                self.running = self.plan(home, rate, false, true, now);
+                self.state = State::Home;
+                if self.running.is_none() {
+                    self.finish_homing(now);
+                }
+                return Ok(false);
+            }
+            other => {
+                let (number, value) = other.split_once('=').ok_or(3)?;
+                let value: f64 = value.trim().parse().map_err(|_| 2)?;
+                if !idle {
+                    return Err(8);
+                }
+                match number.trim() {
+                    "10" => self.config.report_work_position = value == 0.0,
+                    "20" if value != 0.0 && !self.config.homing => return Err(10),
+                    "20" => self.config.soft_limits = value != 0.0,
+                    "22" => self.config.homing = value != 0.0,
+                    _ => return Err(3),
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    fn print_settings(&mut self) {
+        let c = &self.config;
+        let mut settings = vec![
+            (10, if c.report_work_position { 0.0 } else { 1.0 }),
+            (20, f64::from(u8::from(c.soft_limits))),
+            (22, f64::from(u8::from(c.homing))),
+            (25, c.homing_rate),
+        ];
+        for (i, a) in c.axes.iter().enumerate() {
+            let i = i as u16;
+            settings.extend([
+                (100 + i, 250.0),
+                (110 + i, a.max_rate),
+                (120 + i, a.acceleration),
+                (130 + i, a.travel.1 - a.travel.0),
+            ]);
+        }
+        for (n, v) in settings {
+            let _ = write!(self.out, "${n}={v:.3}\r\n");
+        }
+    }
+
+    /// The machine position the planner ends at (where a relative move starts from).
+    fn planned_end(&self, now: f64) -> [f64; AXES] {
+        match self.queue.back() {
+            Some(target) => *target,
+            None => match &self.running {
+                Some(r) => self.mpos(r.position_at(r.length)),
+                None => self.mpos(self.physical_at(now)),
+            },
+        }
+    }
+
+    fn gcode(&mut self, line: &str, now: f64) -> Result<bool, u8> {
+        let block = gcode::parse(line)?;
+        let scale = if block.inches.unwrap_or(self.inches) {
+            25.4
+        } else {
+            1.0
+        };
+        let motion = block.motion.unwrap_or(self.motion);
+        let feed = block.feed.map(|f| f * scale).or(self.feed);
+        if motion == Motion::Feed && block.has_axis_words() && feed.is_none() {
+            return Err(22);
+        }
+        if let Some(inches) = block.inches {
+            self.inches = inches;
+        }
+        if let Some(absolute) = block.absolute {
+            self.absolute = absolute;
+        }
+        self.motion = motion;
+        self.feed = feed;
+        let from = self.planned_end(now);
+        let wco = self.wco();
+        match block.offset {
+            Some(Offset::Set) => {
+                for (i, word) in block.axes.iter().enumerate() {
+                    if let Some(value) = word {
+                        self.g92[i] = from[i] - self.config.work_offset[i] - value * scale;
+                    }
+                }
+                self.wco_countdown = 0;
+                return Ok(true);
+            }
+            Some(Offset::Clear) => {
+                self.g92 = [0.0; AXES];
+                self.wco_countdown = 0;
+                return Ok(true);
+            }
+            None => {}
+        }
+        if !block.has_axis_words() {
+            return Ok(true);
+        }
+        let target: [f64; AXES] = std::array::from_fn(|i| match block.axes[i] {
+            None => from[i],
+            Some(v) if block.machine_coordinates => v * scale,
+            Some(v) if self.absolute => v * scale + wco[i],
+            Some(v) => from[i] + v * scale,
+        });
+        if self.config.soft_limits
+            && target
+                .iter()
+                .zip(&self.config.axes)
+                .any(|(t, a)| *t < a.travel.0 - 1e-9 || *t > a.travel.1 + 1e-9)
+        {
+            if self.state == State::Run {
+                self.feed_hold(now);
+                self.soft_limit_after_hold = true;
+                self.critical = true;
+            } else {
+                self.raise_alarm(2, now);
+            }
+            return Ok(false);
+        }
+        self.queue.push_back(target);
+        self.queue_feeds
+            .push_back((feed.unwrap_or(0.0), motion == Motion::Rapid));
+        if self.running.is_none() && self.state == State::Idle {
+            self.start_next_block(now);
+        }
+        Ok(true)
+    }
+}
+
+fn write_coordinates(out: &mut String, values: &[f64; AXES]) {
+    for (i, v) in values.iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+        }
+        let _ = write!(out, "{v:.3}");
+    }
+}

@@ -1,0 +1,6 @@
+//! Protocol emulators of real controllers on pseudo-terminals, so real drivers are tested over
+//! a real serial port against a device whose state the test can read.
+
+pub mod grbl;
+
+pub use grbl::{EmulatedAxis, GrblEmulator, GrblEmulatorConfig, GrblTruth};
