@@ -486,3 +486,39 @@ fn two_axes_share_one_controller_through_the_registry() {
     );
     assert!(!x.status().unwrap().moving);
 }
+
+#[test]
+fn stop_during_homing_resets_into_alarm_6_and_moves_wait_for_homing() {
+    let mut config = GrblEmulatorConfig::quick();
+    config.start_position[0] = 60.0;
+    config.homing_rate = 12_000.0;
+    let (emu, path) = emulator(config);
+    let mut x = open(&GrblFactory::default(), "x", &path, X);
+    x.home().unwrap();
+    assert!(x.status().unwrap().moving);
+    let err = x.start_move(0.1).unwrap_err();
+    assert_eq!(err.kind, DeviceErrorKind::Busy, "{}", err.message);
+    assert_eq!(x.home().unwrap_err().kind, DeviceErrorKind::Busy);
+    wait_for(&emu, "started homing", |t| t.physical[0] < 55.0);
+    x.stop().unwrap();
+    let truth = emu.truth();
+    assert_eq!((truth.state.as_str(), truth.alarm), ("Alarm", Some(6)));
+    assert!(!truth.moving && truth.physical[0] > 0.0);
+    let status = x.status().expect("stop already reported the homing's end");
+    assert!(!status.moving && !status.homed);
+    home(&mut x);
+    assert_eq!(emu.truth().physical[0], 0.0);
+}
+
+#[test]
+fn controllers_other_than_grbl_1_1_are_refused() {
+    let mut config = GrblEmulatorConfig::quick();
+    config.version = "0.9j".into();
+    let (_emu, path) = emulator(config);
+    let err = GrblFactory::default()
+        .open_axis("x", &options(&path, X))
+        .err()
+        .expect("GRBL 0.9 refused");
+    assert_eq!(err.kind, DeviceErrorKind::Unsupported);
+    assert!(err.message.contains("0.9j"), "{}", err.message);
+}
