@@ -12,6 +12,7 @@ pub mod lamp;
 pub mod operator;
 pub mod options;
 pub mod registry;
+pub mod serial;
 
 pub use axis::Axis;
 pub use camera::{Camera, ExposureSettings, Frame, FrameData};

@@ -11,7 +11,7 @@ use super::protocol::{
     FEED_HOLD, Line, MachineState, Position, SOFT_RESET, STATUS_QUERY, StatusReport,
     alarm_is_critical, alarm_loses_position, parse_line,
 };
-use super::transport::Transport;
+use crate::serial::Transport;
 
 /// Axes one controller can drive (X, Y, Z, A).
 pub const MAX_AXES: usize = 4;

@@ -16,9 +16,9 @@ use lumitexel_protocol::DeviceKind;
 
 use super::config::GrblAxisConfig;
 use super::controller::{Controller, LinkTiming};
-use super::transport::SerialTransport;
 use super::{GrblAxis, GrblError};
-use crate::{AnyDevice, DeviceError, DeviceErrorKind, DeviceSpec, DriverFactory};
+use crate::serial::SerialTransport;
+use crate::{AnyDevice, DeviceError, DeviceSpec, DriverFactory};
 
 /// Driver name of GRBL axes in a rig configuration.
 pub const DRIVER_NAME: &str = "grbl";
@@ -58,17 +58,7 @@ impl GrblFactory {
             }
             return Ok(link);
         }
-        let transport = SerialTransport::open(port, baud).map_err(|e| {
-            let kind = match e.kind() {
-                serialport::ErrorKind::NoDevice => DeviceErrorKind::Disconnected,
-                serialport::ErrorKind::Io(std::io::ErrorKind::PermissionDenied) => {
-                    DeviceErrorKind::PermissionDenied
-                }
-                _ => DeviceErrorKind::Other,
-            };
-            DeviceError::new(kind, id, format!("cannot open serial port {port}: {e}"))
-                .with_source(e)
-        })?;
+        let transport = SerialTransport::open_device(id, port, baud)?;
         let controller = Controller::connect(transport, timing)
             .map_err(|e: GrblError| e.into_device_error(id))?;
         let link = Arc::new(Mutex::new(controller));

@@ -11,7 +11,6 @@ mod controller;
 mod error;
 mod factory;
 pub mod protocol;
-mod transport;
 
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
@@ -21,11 +20,11 @@ use lumitexel_protocol::{AxisCapabilities, AxisMotion, AxisStatus, Capabilities,
 use crate::axis::check_target;
 use crate::{Axis, Device, DeviceError, DeviceErrorKind, DeviceInfo};
 
+pub use crate::serial::{SerialTransport, Transport};
 pub use config::GrblAxisConfig;
 pub use controller::{Controller, LinkTiming, MAX_AXES};
 pub use error::GrblError;
 pub use factory::{DRIVER_NAME, GrblFactory};
-pub use transport::{SerialTransport, Transport};
 
 /// A controller shared by the axes on its port.
 pub type SharedController<T> = Arc<Mutex<Controller<T>>>;

@@ -11,14 +11,10 @@
 mod gcode;
 mod machine;
 
-use std::io::{self, Read, Write};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
-use std::thread::{self, JoinHandle};
-use std::time::{Duration, Instant};
+use std::io;
+use std::time::Duration;
 
-use serialport::{SerialPort, TTYPort};
-
+use super::pty::{PtyDevice, PtyServer};
 use machine::Machine;
 
 /// One emulated axis, in controller units (mm or degrees).
@@ -118,62 +114,39 @@ pub struct GrblTruth {
     pub lines: Vec<String>,
 }
 
-struct Shared {
-    machine: Mutex<Machine>,
-    changed: Condvar,
-    stop: AtomicBool,
-    epoch: Instant,
-}
-
-impl Shared {
-    fn now(&self) -> f64 {
-        self.epoch.elapsed().as_secs_f64()
-    }
-
-    fn lock(&self) -> MutexGuard<'_, Machine> {
-        self.machine.lock().unwrap_or_else(|p| p.into_inner())
-    }
-}
-
 /// A running emulator; dropping it stops its thread.
 pub struct GrblEmulator {
-    shared: Arc<Shared>,
-    thread: Option<JoinHandle<()>>,
+    server: PtyServer<Machine>,
+}
+
+impl PtyDevice for Machine {
+    fn input(&mut self, bytes: &[u8], now: f64) {
+        self.receive(bytes, now);
+    }
+
+    fn tick(&mut self, now: f64) -> Vec<u8> {
+        self.advance(now);
+        self.take_output().into_bytes()
+    }
+
+    fn opened(&mut self, now: f64) {
+        if self.reset_on_open() {
+            self.power_cycle(now);
+        }
+    }
 }
 
 impl GrblEmulator {
     /// Power up an emulated controller on a new pseudo-terminal; returns it and the path of
     /// the terminal a serial port library opens.
     pub fn start(config: GrblEmulatorConfig) -> io::Result<(Self, String)> {
-        let (master, slave) = TTYPort::pair().map_err(io::Error::from)?;
-        let path = slave
-            .name()
-            .ok_or_else(|| io::Error::other("pseudo-terminal without a name"))?;
-        // Closing our end of the slave leaves the master hung up until the host opens it.
-        drop(slave);
-        let reset_on_open = config.reset_on_open;
-        let shared = Arc::new(Shared {
-            machine: Mutex::new(Machine::new(config, 0.0)),
-            changed: Condvar::new(),
-            stop: AtomicBool::new(false),
-            epoch: Instant::now(),
-        });
-        let thread = thread::Builder::new().name("grbl-emulator".into()).spawn({
-            let shared = shared.clone();
-            move || serve(master, &shared, reset_on_open)
-        })?;
-        Ok((
-            Self {
-                shared,
-                thread: Some(thread),
-            },
-            path,
-        ))
+        let (server, path) = PtyServer::start(Machine::new(config, 0.0), "grbl-emulator")?;
+        Ok((Self { server }, path))
     }
 
     /// The machine now.
     pub fn truth(&self) -> GrblTruth {
-        self.shared.lock().truth(self.shared.now())
+        self.server.with(|m, now| m.truth(now))
     }
 
     /// Wait up to `timeout` until `done` holds; the truth then, or `None` on timeout.
@@ -182,98 +155,44 @@ impl GrblEmulator {
         timeout: Duration,
         done: impl Fn(&GrblTruth) -> bool,
     ) -> Option<GrblTruth> {
-        let deadline = Instant::now() + timeout;
-        let mut machine = self.shared.lock();
-        loop {
-            let truth = machine.truth(self.shared.now());
-            if done(&truth) {
-                return Some(truth);
-            }
-            let left = deadline.checked_duration_since(Instant::now())?;
-            machine = self
-                .shared
-                .changed
-                .wait_timeout(machine, left)
-                .unwrap_or_else(|p| p.into_inner())
-                .0;
-        }
+        self.server.wait_for(timeout, |m, now| {
+            let truth = m.truth(now);
+            done(&truth).then_some(truth)
+        })
     }
 
     /// Answer the next line with `error:code` instead of executing it.
     pub fn inject_error(&self, code: u8) {
-        self.shared.lock().faults.next_error = Some(code);
+        self.server.with(|m, _| m.faults.next_error = Some(code));
     }
 
     /// Push `ALARM:code` now, as if a limit switch or probe had tripped.
     pub fn push_alarm(&self, code: u8) {
-        self.shared.lock().raise_alarm(code, self.shared.now());
+        self.server.with(|m, now| m.raise_alarm(code, now));
     }
 
     /// Stop answering anything (a hung controller), or answer again.
     pub fn set_silent(&self, silent: bool) {
-        self.shared.lock().faults.silent = silent;
+        self.server.with(|m, _| m.faults.silent = silent);
     }
 
     /// Power cycle now: the controller reboots and forgets its position.
     pub fn power_cycle(&self) {
-        self.shared.lock().power_cycle(self.shared.now());
+        self.server.with(|m, now| m.power_cycle(now));
     }
 
     /// Power cycle once the next move is halfway done.
     pub fn power_cycle_mid_move(&self) {
-        self.shared.lock().faults.reboot_mid_move = true;
+        self.server.with(|m, _| m.faults.reboot_mid_move = true);
     }
 
     /// End the next homing cycle with `ALARM:code` (8 or 9: switch not cleared or not found).
     pub fn fail_next_homing(&self, code: u8) {
-        self.shared.lock().faults.homing_alarm = Some(code);
+        self.server.with(|m, _| m.faults.homing_alarm = Some(code));
     }
 
     /// Change `$22` behind the host's back.
     pub fn set_homing_enabled(&self, enabled: bool) {
-        self.shared.lock().config_mut().homing = enabled;
-    }
-}
-
-impl Drop for GrblEmulator {
-    fn drop(&mut self) {
-        self.shared.stop.store(true, Ordering::Relaxed);
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
-    }
-}
-
-/// The emulator's thread: read the host's bytes, advance the machine, write its output.
-fn serve(mut master: TTYPort, shared: &Shared, reset_on_open: bool) {
-    let mut buf = [0u8; 512];
-    let mut open = false;
-    if master.set_timeout(Duration::from_millis(1)).is_err() {
-        return;
-    }
-    while !shared.stop.load(Ordering::Relaxed) {
-        let (n, now_open) = match master.read(&mut buf) {
-            Ok(n) => (n, true),
-            Err(e) if e.kind() == io::ErrorKind::TimedOut => (0, true),
-            Err(_) => (0, false),
-        };
-        let output = {
-            let mut machine = shared.lock();
-            let now = shared.now();
-            if now_open && !open && reset_on_open {
-                machine.power_cycle(now);
-            }
-            machine.input(&buf[..n], now);
-            machine.tick(now);
-            machine.take_output()
-        };
-        open = now_open;
-        if open && !output.is_empty() {
-            let _ = master.write_all(output.as_bytes());
-        }
-        shared.changed.notify_all();
-        if !open {
-            thread::sleep(Duration::from_millis(2));
-        }
+        self.server.with(|m, _| m.config_mut().homing = enabled);
     }
 }

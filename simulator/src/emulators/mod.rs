@@ -2,5 +2,6 @@
 //! a real serial port against a device whose state the test can read.
 
 pub mod grbl;
+pub mod pty;
 
 pub use grbl::{EmulatedAxis, GrblEmulator, GrblEmulatorConfig, GrblTruth};

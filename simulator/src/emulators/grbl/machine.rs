@@ -129,6 +129,10 @@ impl Machine {
         std::mem::take(&mut self.out)
     }
 
+    pub fn reset_on_open(&self) -> bool {
+        self.config.reset_on_open
+    }
+
     pub fn config_mut(&mut self) -> &mut GrblEmulatorConfig {
         &mut self.config
     }
@@ -279,7 +283,7 @@ impl Machine {
     }
 
     /// Bytes from the host: realtime commands act at once, the rest is buffered as lines.
-    pub fn input(&mut self, bytes: &[u8], now: f64) {
+    pub fn receive(&mut self, bytes: &[u8], now: f64) {
         if self.faults.silent || self.state == State::Booting {
             return;
         }
@@ -363,7 +367,7 @@ impl Machine {
     }
 
     /// Advance to clock time `now`: finish blocks, boot, and execute buffered lines.
-    pub fn tick(&mut self, now: f64) {
+    pub fn advance(&mut self, now: f64) {
         if let Some(at) = self.boot_at
             && now >= at
         {

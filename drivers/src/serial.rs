@@ -1,10 +1,12 @@
-//! The seam between the controller logic and the wire: a byte stream whose reads wait a bounded
-//! time. The real one is a serial port; tests plug in the simulator's emulator through a pty.
+//! The seam between serial drivers (GRBL, DMX) and the wire: a byte stream whose reads wait a
+//! bounded time. The real one is a serial port; tests open the simulator's emulators on a pty.
 
 use std::io::{self, Read, Write};
 use std::time::Duration;
 
-/// A byte stream to a controller; every read returns within `wait`.
+use crate::{DeviceError, DeviceErrorKind};
+
+/// A byte stream to a device; every read returns within `wait`.
 pub trait Transport: Send {
     fn send(&mut self, bytes: &[u8]) -> io::Result<()>;
     /// Read what has arrived, waiting at most `wait`; `Ok(0)` means nothing came.
@@ -23,6 +25,22 @@ impl SerialTransport {
             .timeout(Duration::from_millis(50))
             .open()?;
         Ok(Self { port })
+    }
+
+    /// `open` for device `id`, failing with a device error that names the port.
+    pub fn open_device(id: &str, path: &str, baud: u32) -> Result<Self, DeviceError> {
+        Self::open(path, baud).map_err(|e| {
+            let kind = match e.kind() {
+                serialport::ErrorKind::NoDevice => DeviceErrorKind::Disconnected,
+                serialport::ErrorKind::Io(io::ErrorKind::PermissionDenied) => {
+                    DeviceErrorKind::PermissionDenied
+                }
+                serialport::ErrorKind::Io(io::ErrorKind::NotFound) => DeviceErrorKind::Disconnected,
+                _ => DeviceErrorKind::Other,
+            };
+            DeviceError::new(kind, id, format!("cannot open serial port {path}: {e}"))
+                .with_source(e)
+        })
     }
 }
 
