@@ -5,6 +5,7 @@
 pub mod axis;
 pub mod camera;
 pub mod device;
+pub mod dmx;
 pub mod error;
 pub mod faults;
 pub mod grbl;

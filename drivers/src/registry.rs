@@ -51,6 +51,7 @@ impl Registry {
     pub fn with_builtin_drivers() -> Self {
         let mut registry = Self::default();
         registry.add(Box::new(crate::grbl::GrblFactory::default()));
+        registry.add(Box::new(crate::dmx::DmxFactory::default()));
         registry
     }
 
