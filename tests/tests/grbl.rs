@@ -280,10 +280,9 @@ fn pushed_alarms_end_the_move_are_reported_once_and_stop_recovers() {
     for code in 1..=10u8 {
         let start = emu.truth().physical[0];
         let target = if start < 150.0 { 0.29 } else { 0.01 };
+        emu.alarm_mid_move(code);
         x.start_move(target).unwrap();
-        wait_for(&emu, "moved", |t| (t.physical[0] - start).abs() > 20.0);
-        emu.push_alarm(code);
-        let err = x.status().unwrap_err();
+        let err = first_error(&mut x);
         let kind = if code == 3 {
             DeviceErrorKind::Alarm
         } else {
@@ -299,6 +298,11 @@ fn pushed_alarms_end_the_move_are_reported_once_and_stop_recovers() {
         let truth = emu.truth();
         assert!(!status.moving && !truth.moving);
         assert!((status.position - truth.work[0] / 1000.0).abs() < 1e-6);
+        let halfway = (start + target * 1000.0) / 2.0;
+        assert!(
+            (truth.physical[0] - halfway).abs() < 0.5 * (halfway - start).abs(),
+            "{truth:?}"
+        );
         let retained = matches!(code, 2 | 4 | 5);
         assert_eq!(status.homed, retained, "ALARM:{code}");
         x.stop().unwrap();
@@ -313,6 +317,34 @@ fn pushed_alarms_end_the_move_are_reported_once_and_stop_recovers() {
             home(&mut x);
         }
     }
+}
+
+#[test]
+fn an_alarm_while_idle_fails_no_status_but_the_next_move() {
+    let (emu, path) = emulator(GrblEmulatorConfig::quick());
+    let mut x = open(&GrblFactory::default(), "x", &path, X);
+    home(&mut x);
+    emu.push_alarm(1);
+    let status = x.status().expect("no move was interrupted");
+    assert!(!status.moving && !status.homed);
+    let err = x.start_move(0.1).unwrap_err();
+    assert_eq!(err.kind, DeviceErrorKind::Alarm, "{}", err.message);
+    assert!(err.message.contains("ALARM:1"), "{}", err.message);
+    assert_eq!(
+        moves_sent(&emu.truth()),
+        0,
+        "refused while awaiting a reset"
+    );
+    x.stop().unwrap();
+    assert_eq!(
+        emu.truth().state,
+        "Alarm",
+        "position lost: stays locked until homed"
+    );
+    home(&mut x);
+    x.start_move(0.1).unwrap();
+    settle(&mut x);
+    assert!((emu.truth().physical[0] - 100.0).abs() < 1e-9);
 }
 
 #[test]
@@ -336,9 +368,13 @@ fn soft_limit_alarm_from_the_controller_locks_until_stop() {
         sent,
         "nothing sent while awaiting a reset"
     );
+    let resets = emu.truth().soft_resets;
     x.stop().unwrap();
     let truth = emu.truth();
-    assert_eq!((truth.state.as_str(), truth.soft_resets), ("Idle", 1));
+    assert_eq!(
+        (truth.state.as_str(), truth.soft_resets),
+        ("Idle", resets + 1)
+    );
     x.start_move(0.05).unwrap();
     let status = settle(&mut x);
     assert!((emu.truth().physical[0] - 50.0).abs() < 1e-9 && status.homed);
@@ -353,6 +389,7 @@ fn stop_mid_move_holds_then_ends_idle_where_it_stopped() {
     x.start_move(0.29).unwrap();
     assert!(x.status().unwrap().moving);
     wait_for(&emu, "passed 20 mm", |t| t.physical[0] > 20.0);
+    let resets = emu.truth().soft_resets;
     x.stop().unwrap();
     let truth = emu.truth();
     assert_eq!(truth.state, "Idle");
@@ -364,7 +401,7 @@ fn stop_mid_move_holds_then_ends_idle_where_it_stopped() {
         truth.physical[0] > 20.0 && truth.physical[0] < 290.0,
         "{truth:?}"
     );
-    assert_eq!((truth.feed_holds, truth.soft_resets), (1, 1));
+    assert_eq!((truth.feed_holds, truth.soft_resets), (1, resets + 1));
     let status = x.status().unwrap();
     assert!(!status.moving && status.homed);
     assert!((status.position - truth.work[0] / 1000.0).abs() < 1e-6);
@@ -490,7 +527,7 @@ fn two_axes_share_one_controller_through_the_registry() {
 #[test]
 fn stop_during_homing_resets_into_alarm_6_and_moves_wait_for_homing() {
     let mut config = GrblEmulatorConfig::quick();
-    config.start_position[0] = 60.0;
+    config.start_position[0] = 200.0;
     config.homing_rate = 12_000.0;
     let (emu, path) = emulator(config);
     let mut x = open(&GrblFactory::default(), "x", &path, X);
@@ -499,15 +536,14 @@ fn stop_during_homing_resets_into_alarm_6_and_moves_wait_for_homing() {
     let err = x.start_move(0.1).unwrap_err();
     assert_eq!(err.kind, DeviceErrorKind::Busy, "{}", err.message);
     assert_eq!(x.home().unwrap_err().kind, DeviceErrorKind::Busy);
-    wait_for(&emu, "started homing", |t| t.physical[0] < 55.0);
+    wait_for(&emu, "started homing", |t| t.physical[0] < 195.0);
     x.stop().unwrap();
     let truth = emu.truth();
     assert_eq!((truth.state.as_str(), truth.alarm), ("Alarm", Some(6)));
     assert!(!truth.moving && truth.physical[0] > 0.0);
     let status = x.status().expect("stop already reported the homing's end");
     assert!(!status.moving && !status.homed);
-    home(&mut x);
-    assert_eq!(emu.truth().physical[0], 0.0);
+    assert_eq!(x.start_move(0.1).unwrap_err().kind, DeviceErrorKind::Alarm);
 }
 
 #[test]

@@ -15,8 +15,6 @@ use crate::serial::Transport;
 
 /// Axes one controller can drive (X, Y, Z, A).
 pub const MAX_AXES: usize = 4;
-/// Position tolerance, controller units: GRBL reports three decimals.
-const AT_TARGET: f64 = 0.6e-3;
 /// Idle reports after a move command before a move that never started counts as done.
 const IDLE_REPORTS_BEFORE_DONE: u8 = 3;
 /// Pause between status queries while waiting for the controller to settle.
@@ -172,9 +170,15 @@ impl<T: Transport> Controller<T> {
         self.axes[index].failure.take().map(Failure::into_error)
     }
 
-    /// Whether axis `index`, now at `position`, still moves or has a move to finish; updates
-    /// its pending move with `state`.
-    pub fn axis_moving(&mut self, index: usize, state: MachineState, position: f64) -> bool {
+    /// Whether axis `index`, now at `position`, still moves or has a move to finish (it has
+    /// arrived within `tolerance` of its target); updates its pending move with `state`.
+    pub fn axis_moving(
+        &mut self,
+        index: usize,
+        state: MachineState,
+        position: f64,
+        tolerance: f64,
+    ) -> bool {
         if self.homing_owner.is_some() || state == MachineState::Home {
             return true;
         }
@@ -187,7 +191,7 @@ impl<T: Transport> Controller<T> {
         let Some(pending) = slot.pending.as_mut() else {
             return false;
         };
-        let arrived = (position - pending.target).abs() <= AT_TARGET;
+        let arrived = (position - pending.target).abs() <= tolerance;
         let done = match state {
             // The controller runs until its last block ends; a move of ours that arrived while
             // another axis's block keeps it busy is done.

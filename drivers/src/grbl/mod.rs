@@ -37,6 +37,9 @@ pub struct GrblAxis<T: Transport = SerialTransport> {
     limits: AxisCapabilities,
     /// Cruise speed, SI units per second.
     speed: f64,
+    /// How close to its target (controller units) the axis counts as arrived: half a step,
+    /// and no finer than the three decimals GRBL reports.
+    tolerance: f64,
     target: Option<f64>,
 }
 
@@ -65,6 +68,8 @@ impl<T: Transport> GrblAxis<T> {
         };
         let max_rate = setting(110)?;
         let acceleration = setting(120)?;
+        let steps = c.setting(100 + config.index as u16).unwrap_or(1000.0);
+        let tolerance = (0.5 / steps).max(0.6e-3);
         let controller_homing = c.setting(22).is_some_and(|v| v != 0.0);
         let homing = config.homing.unwrap_or(controller_homing);
         if homing && !controller_homing {
@@ -123,6 +128,7 @@ impl<T: Transport> GrblAxis<T> {
         Ok(Self {
             info,
             speed: feed / 60.0 / ups,
+            tolerance,
             config,
             link,
             limits,
@@ -186,7 +192,7 @@ impl<T: Transport> Axis for GrblAxis<T> {
         let position = c
             .work_position(&report, index, self.config.letter)
             .map_err(|e| self.error(e))?;
-        let moving = c.axis_moving(index, report.state, position);
+        let moving = c.axis_moving(index, report.state, position, self.tolerance);
         Ok(AxisStatus {
             position: position / self.config.units_per_si,
             target: self.target,

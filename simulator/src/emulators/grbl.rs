@@ -6,7 +6,7 @@
 //! until `$X` or `$H`), and moves four axes along trapezoidal profiles in real time. Blocks run
 //! one after the other from rest (no junction blending). Opening the port reboots it, like an
 //! Arduino's DTR reset, when `reset_on_open` is set. Fault knobs: an `error:N` for the next
-//! line, a pushed alarm, silence, a power cycle now or halfway through the next move.
+//! line, a pushed alarm, silence, a power cycle or an alarm now or halfway through the next move.
 
 mod gcode;
 mod machine;
@@ -15,7 +15,7 @@ use std::io;
 use std::time::Duration;
 
 use super::pty::{PtyDevice, PtyServer};
-use machine::Machine;
+use machine::{Machine, MidMove};
 
 /// One emulated axis, in controller units (mm or degrees).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,7 +56,7 @@ pub struct GrblEmulatorConfig {
 
 impl GrblEmulatorConfig {
     /// A quick four-axis machine for tests: 0–300 mm travel on X, Y, Z, ±720° on A, homing
-    /// enabled, soft limits off, MPos reports, reboot on open after 50 ms.
+    /// enabled, soft limits off, MPos reports, reboot on open with a 100 ms boot.
     pub fn quick() -> Self {
         let linear = EmulatedAxis {
             max_rate: 60_000.0,
@@ -84,7 +84,7 @@ impl GrblEmulatorConfig {
             start_position: [0.0; 4],
             homing_rate: 60_000.0,
             reset_on_open: true,
-            boot_delay: Duration::from_millis(50),
+            boot_delay: Duration::from_millis(100),
         }
     }
 }
@@ -183,7 +183,14 @@ impl GrblEmulator {
 
     /// Power cycle once the next move is halfway done.
     pub fn power_cycle_mid_move(&self) {
-        self.server.with(|m, _| m.faults.reboot_mid_move = true);
+        self.server
+            .with(|m, _| m.faults.mid_move = Some(MidMove::PowerCycle));
+    }
+
+    /// Push `ALARM:code` once the next move is halfway done, as a tripped switch would.
+    pub fn alarm_mid_move(&self, code: u8) {
+        self.server
+            .with(|m, _| m.faults.mid_move = Some(MidMove::Alarm(code)));
     }
 
     /// End the next homing cycle with `ALARM:code` (8 or 9: switch not cleared or not found).

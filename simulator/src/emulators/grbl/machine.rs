@@ -42,12 +42,19 @@ impl Running {
     }
 }
 
+/// What happens halfway through the next move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MidMove {
+    PowerCycle,
+    Alarm(u8),
+}
+
 /// Faults switched on by tests.
 #[derive(Debug, Default)]
 pub struct Faults {
     pub next_error: Option<u8>,
     pub silent: bool,
-    pub reboot_mid_move: bool,
+    pub mid_move: Option<MidMove>,
     pub homing_alarm: Option<u8>,
 }
 
@@ -394,10 +401,12 @@ impl Machine {
     fn advance_motion(&mut self, now: f64) {
         let Some(r) = &self.running else { return };
         let s = r.profile.state_at(now);
-        if self.faults.reboot_mid_move && !r.homing && s.position >= r.length / 2.0 {
-            self.faults.reboot_mid_move = false;
-            self.power_cycle(now);
-            return;
+        if !r.homing && s.position >= r.length / 2.0 {
+            match self.faults.mid_move.take() {
+                Some(MidMove::PowerCycle) => return self.power_cycle(now),
+                Some(MidMove::Alarm(code)) => return self.raise_alarm(code, now),
+                None => {}
+            }
         }
         if s.moving {
             return;
