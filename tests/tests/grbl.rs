@@ -299,10 +299,7 @@ fn pushed_alarms_end_the_move_are_reported_once_and_stop_recovers() {
         assert!(!status.moving && !truth.moving);
         assert!((status.position - truth.work[0] / 1000.0).abs() < 1e-6);
         let halfway = (start + target * 1000.0) / 2.0;
-        assert!(
-            (truth.physical[0] - halfway).abs() < 0.5 * (halfway - start).abs(),
-            "{truth:?}"
-        );
+        assert!((truth.physical[0] - halfway).abs() < 1e-6, "{truth:?}");
         let retained = matches!(code, 2 | 4 | 5);
         assert_eq!(status.homed, retained, "ALARM:{code}");
         x.stop().unwrap();
@@ -429,9 +426,8 @@ fn power_cycle_mid_move_loses_the_position_until_homed() {
     assert_eq!(err.kind, DeviceErrorKind::Alarm, "{}", err.message);
     assert!(err.message.contains("restarted"), "{}", err.message);
     let truth = emu.truth();
-    let stopped = truth.physical[0];
     assert!(
-        (100.0..200.0).contains(&stopped) && truth.machine[0] == 0.0,
+        (truth.physical[0] - 100.0).abs() < 1e-6 && truth.machine[0] == 0.0,
         "{truth:?}"
     );
     let status = x.status().unwrap();
@@ -513,7 +509,8 @@ fn two_axes_share_one_controller_through_the_registry() {
     let (sx, sa) = (settle(x.as_mut()), settle(a.as_mut()));
     let truth = emu.truth();
     assert!((truth.physical[0] - 250.0).abs() < 1e-9 && (truth.physical[3] - 180.0).abs() < 1e-9);
-    assert!((sx.position - 0.25).abs() < 1e-6 && (sa.position - PI).abs() < 2e-5);
+    // X may count as arrived within half a step (1/250 mm) while A's block keeps GRBL running.
+    assert!((sx.position - 0.25).abs() <= 2.1e-6 && (sa.position - PI).abs() < 2e-5);
     x.start_move(0.05).unwrap();
     a.stop().unwrap();
     let truth = emu.truth();

@@ -85,6 +85,8 @@ pub struct Machine {
     lines: VecDeque<String>,
     out: String,
     boot_at: Option<f64>,
+    /// Clock time of the previous `advance`.
+    last_tick: f64,
     wco_countdown: u32,
     ov_countdown: u32,
     log: Vec<String>,
@@ -119,6 +121,7 @@ impl Machine {
             lines: VecDeque::new(),
             out: String::new(),
             boot_at: None,
+            last_tick: now,
             wco_countdown: 0,
             ov_countdown: 0,
             log: Vec::new(),
@@ -399,12 +402,15 @@ impl Machine {
     }
 
     fn advance_motion(&mut self, now: f64) {
+        let last_tick = std::mem::replace(&mut self.last_tick, now);
         let Some(r) = &self.running else { return };
         let s = r.profile.state_at(now);
         if !r.homing && s.position >= r.length / 2.0 {
+            // Act at the instant the halfway point was crossed, however late this tick is.
+            let halfway = crossing_time(&r.profile, r.length / 2.0, last_tick, now);
             match self.faults.mid_move.take() {
-                Some(MidMove::PowerCycle) => return self.power_cycle(now),
-                Some(MidMove::Alarm(code)) => return self.raise_alarm(code, now),
+                Some(MidMove::PowerCycle) => return self.power_cycle(halfway),
+                Some(MidMove::Alarm(code)) => return self.raise_alarm(code, halfway),
                 None => {}
             }
         }
@@ -702,4 +708,18 @@ fn write_coordinates(out: &mut String, values: &[f64; AXES]) {
         }
         let _ = write!(out, "{v:.3}");
     }
+}
+
+/// When `profile` reached path length `s`, known to lie between clock times `after` and `now`.
+fn crossing_time(profile: &Profile, s: f64, after: f64, now: f64) -> f64 {
+    let (mut lo, mut hi) = (after, now);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if profile.state_at(mid).position >= s {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
 }
