@@ -40,7 +40,7 @@ pub enum Line {
     Error(u8),
     /// Pushed `ALARM:N`.
     Alarm(u8),
-    /// `Grbl 1.1h ['$' for help]`: the controller (re)started; `version` is `1.1h`.
+    /// `Grbl 1.1h ['$' for help]` (or grblHAL's): the controller (re)started; `version` is `1.1h`.
     Banner { version: String },
     /// Pushed `[MSG:...]`, without the brackets and prefix.
     Message(String),
@@ -72,7 +72,10 @@ pub fn parse_line(line: &str) -> Result<Line, ParseError> {
             .map(Line::Alarm)
             .map_err(|_| garbled("alarm", line));
     }
-    if let Some(rest) = line.strip_prefix("Grbl ") {
+    if let Some(rest) = line
+        .strip_prefix("Grbl ")
+        .or_else(|| line.strip_prefix("GrblHAL "))
+    {
         let version = rest.split_whitespace().next().unwrap_or_default();
         return Ok(Line::Banner {
             version: version.to_owned(),
@@ -321,6 +324,12 @@ mod tests {
         check(
             "[MSG:'$H'|'$X' to unlock]",
             Line::Message("'$H'|'$X' to unlock".into()),
+        );
+        check(
+            "GrblHAL 1.1f ['$' or '$HELP' for help]",
+            Line::Banner {
+                version: "1.1f".into(),
+            },
         );
         check("[GC:G0 G54 G17]", Line::Feedback("GC:G0 G54 G17".into()));
         check(
