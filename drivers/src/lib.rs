@@ -5,11 +5,15 @@
 pub mod axis;
 pub mod camera;
 pub mod device;
+pub mod dmx;
 pub mod error;
 pub mod faults;
+pub mod grbl;
 pub mod lamp;
 pub mod operator;
+pub mod options;
 pub mod registry;
+pub mod serial;
 
 pub use axis::Axis;
 pub use camera::{Camera, ExposureSettings, Frame, FrameData};
@@ -18,4 +22,5 @@ pub use error::{DeviceError, DeviceErrorKind};
 pub use faults::{FaultClearer, FaultInjection};
 pub use lamp::Lamp;
 pub use operator::{Operator, OperatorAnswer, OperatorRequest};
+pub use options::OptionError;
 pub use registry::{AnyDevice, DeviceSpec, DriverFactory, Registry};
