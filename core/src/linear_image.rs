@@ -51,25 +51,23 @@ impl LinearImage {
 
     /// Read the RGB layer of an OpenEXR file (channels `R`, `G`, `B`, any sample type).
     pub fn read_exr(path: &Path) -> Result<Self, ImageError> {
-        use exr::prelude::*;
-        let image = read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .specific_channels()
-            .required("R")
-            .required("G")
-            .required("B")
-            .collect_pixels(
-                |size, _| LinearImage::new(size.width() as u32, size.height() as u32),
-                |image: &mut LinearImage, at, (r, g, b): (f32, f32, f32)| {
-                    image.set(at.x() as u32, at.y() as u32, [r, g, b])
-                },
-            )
-            .first_valid_layer()
-            .all_attributes()
-            .from_file(path)
+        Self::read_exr_layer(path, "")
+    }
+
+    /// Read layer `layer` (channels `layer.R`, `layer.G`, `layer.B`; `""` is the RGB layer).
+    pub fn read_exr_layer(path: &Path, layer: &str) -> Result<Self, ImageError> {
+        let file = std::fs::File::open(path)
             .map_err(|e| file_error(path, format!("cannot read EXR: {e}")))?;
-        Ok(image.layer_data.channel_data.pixels)
+        read_layer(std::io::BufReader::new(file), layer, path)
+    }
+
+    /// Read layer `layer` of an OpenEXR file already in memory; `origin` names it in errors.
+    pub fn read_exr_layer_bytes(
+        bytes: &[u8],
+        layer: &str,
+        origin: &Path,
+    ) -> Result<Self, ImageError> {
+        read_layer(std::io::Cursor::new(bytes), layer, origin)
     }
 
     /// Write as an 8-bit sRGB-encoded PNG after multiplying by `scale` (previews).
@@ -166,6 +164,41 @@ pub fn write_exr_layers(path: &Path, layers: &[(&str, &LinearImage)]) -> Result<
         .map_err(|e| file_error(path, format!("cannot write EXR: {e}")))
 }
 
+/// The three channels of `layer` (see `write_exr_layers`) read from `source` as f32.
+fn read_layer(
+    source: impl std::io::Read + std::io::Seek + Send,
+    layer: &str,
+    origin: &Path,
+) -> Result<LinearImage, ImageError> {
+    use exr::prelude::*;
+    let name = |c: &str| {
+        if layer.is_empty() {
+            c.to_string()
+        } else {
+            format!("{layer}.{c}")
+        }
+    };
+    let (r, g, b) = (name("R"), name("G"), name("B"));
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .specific_channels()
+        .required(r.as_str())
+        .required(g.as_str())
+        .required(b.as_str())
+        .collect_pixels(
+            |size, _| LinearImage::new(size.width() as u32, size.height() as u32),
+            |image: &mut LinearImage, at, (r, g, b): (f32, f32, f32)| {
+                image.set(at.x() as u32, at.y() as u32, [r, g, b])
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(source)
+        .map_err(|e| file_error(origin, format!("cannot read EXR: {e}")))?;
+    Ok(image.layer_data.channel_data.pixels)
+}
+
 fn file_error(path: &Path, message: impl std::fmt::Display) -> ImageError {
     ImageError::File {
         path: path.display().to_string(),
@@ -232,6 +265,17 @@ mod tests {
             .for_each(|(i, p)| *p = [i as f32; 3]);
         write_exr_layers(&path, &[("", &image), ("variance", &variance)]).unwrap();
         assert_eq!(LinearImage::read_exr(&path).unwrap(), image);
+        assert_eq!(
+            LinearImage::read_exr_layer(&path, "variance").unwrap(),
+            variance
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(
+            LinearImage::read_exr_layer_bytes(&bytes, "variance", &path).unwrap(),
+            variance
+        );
+        assert!(LinearImage::read_exr_layer_bytes(&bytes[..100], "", &path).is_err());
+        assert!(LinearImage::read_exr_layer(&path, "signal").is_err());
         let file = exr::prelude::read_all_flat_layers_from_file(&path).unwrap();
         let names: Vec<String> = file.layer_data[0]
             .channel_data

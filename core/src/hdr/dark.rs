@@ -37,6 +37,26 @@ pub struct MasterDark {
     pub noise_sigma: [f64; 3],
 }
 
+/// How a master combines its frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DarkStatistic {
+    /// Per-value median (up to `MEDIAN_MAX_FRAMES` frames).
+    Median,
+    /// Mean of the values within `CLIP_SIGMA` robust σ of the median.
+    ClippedMean,
+}
+
+impl DarkStatistic {
+    /// The statistic `MasterDark::from_frames` uses for `frames` frames.
+    pub fn for_frames(frames: usize) -> Self {
+        if frames <= MEDIAN_MAX_FRAMES {
+            Self::Median
+        } else {
+            Self::ClippedMean
+        }
+    }
+}
+
 /// A value whose dark signal stands out from its channel's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HotPixel {

@@ -49,47 +49,101 @@ impl DarkLibrary {
         &self.masters
     }
 
-    /// The master for a frame: among those of the same ISO within the temperature tolerance
-    /// (temperatures unknown on either side pass), one taken at `exposure_s` (closest in
-    /// temperature), else the shortest longer master scaled down, else the longest shorter one
-    /// scaled up (scaling up magnifies the master's noise).
+    /// The master for a frame, chosen by `DarkTolerance::select` among the masters here.
     pub fn select(
         &self,
         exposure_s: f64,
         iso: u32,
         temperature_c: Option<f64>,
     ) -> Result<DarkMatch<'_>, HdrError> {
+        let keys = self.masters.iter().map(DarkKey::of);
+        let chosen = self
+            .tolerance
+            .select(keys, exposure_s, iso, temperature_c)?;
+        let master = &self.masters[chosen.index];
+        Ok(match chosen.kind {
+            DarkMatchKind::Exact => DarkMatch::exact(master),
+            DarkMatchKind::Scaled => DarkMatch::scaled(master, exposure_s)?,
+        })
+    }
+}
+
+/// The settings a master dark was taken at, as far as choosing one goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DarkKey {
+    pub exposure_s: f64,
+    pub iso: u32,
+    pub temperature_c: Option<f64>,
+}
+
+impl DarkKey {
+    pub fn of(master: &MasterDark) -> Self {
+        Self {
+            exposure_s: master.exposure_s,
+            iso: master.iso,
+            temperature_c: master.temperature_c,
+        }
+    }
+}
+
+/// Which of a list of masters serves a frame, and how.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DarkChoice {
+    /// Position in the list given to `select`.
+    pub index: usize,
+    pub kind: DarkMatchKind,
+    /// Factor on the master's signal: the frame's exposure over the master's (1 when exact).
+    pub scale: f64,
+}
+
+impl DarkTolerance {
+    /// The master for a frame among `masters`: of those at the same ISO within the temperature
+    /// tolerance (temperatures unknown on either side pass), one taken at `exposure_s` (closest
+    /// in temperature), else the shortest longer master scaled down, else the longest shorter
+    /// one scaled up (scaling up magnifies the master's noise).
+    pub fn select(
+        &self,
+        masters: impl Iterator<Item = DarkKey>,
+        exposure_s: f64,
+        iso: u32,
+        temperature_c: Option<f64>,
+    ) -> Result<DarkChoice, HdrError> {
         check_parameter("exposure (s)", exposure_s, "a positive number", |v| v > 0.0)?;
-        let temperature_gap = |m: &MasterDark| match (m.temperature_c, temperature_c) {
+        let temperature_gap = |m: &DarkKey| match (m.temperature_c, temperature_c) {
             (Some(a), Some(b)) => (a - b).abs(),
             _ => 0.0,
         };
-        let candidates = self
-            .masters
-            .iter()
-            .filter(|m| m.iso == iso && temperature_gap(m) <= self.tolerance.temperature_c);
+        let candidates: Vec<(usize, DarkKey)> = masters
+            .enumerate()
+            .filter(|(_, m)| m.iso == iso && temperature_gap(m) <= self.temperature_c)
+            .collect();
         let exact = candidates
-            .clone()
-            .filter(|m| (m.exposure_s / exposure_s - 1.0).abs() <= self.tolerance.exposure_rel)
-            .min_by(|a, b| temperature_gap(a).total_cmp(&temperature_gap(b)));
-        if let Some(master) = exact {
-            return Ok(DarkMatch {
-                master,
-                scale: 1.0,
+            .iter()
+            .filter(|(_, m)| (m.exposure_s / exposure_s - 1.0).abs() <= self.exposure_rel)
+            .min_by(|a, b| temperature_gap(&a.1).total_cmp(&temperature_gap(&b.1)));
+        if let Some(&(index, _)) = exact {
+            return Ok(DarkChoice {
+                index,
                 kind: DarkMatchKind::Exact,
+                scale: 1.0,
             });
         }
         let longer = candidates
-            .clone()
-            .filter(|m| m.exposure_s > exposure_s)
-            .min_by(|a, b| a.exposure_s.total_cmp(&b.exposure_s));
+            .iter()
+            .filter(|(_, m)| m.exposure_s > exposure_s)
+            .min_by(|a, b| a.1.exposure_s.total_cmp(&b.1.exposure_s));
         let shorter = candidates
-            .filter(|m| m.exposure_s < exposure_s)
-            .max_by(|a, b| a.exposure_s.total_cmp(&b.exposure_s));
-        let master = longer
+            .iter()
+            .filter(|(_, m)| m.exposure_s < exposure_s)
+            .max_by(|a, b| a.1.exposure_s.total_cmp(&b.1.exposure_s));
+        let &(index, master) = longer
             .or(shorter)
             .ok_or(HdrError::NoDark { iso, temperature_c })?;
-        DarkMatch::scaled(master, exposure_s)
+        Ok(DarkChoice {
+            index,
+            kind: DarkMatchKind::Scaled,
+            scale: exposure_s / master.exposure_s,
+        })
     }
 }
 
@@ -147,6 +201,25 @@ mod tests {
         let m = library.select(30.0, 100, Some(25.0)).unwrap();
         assert_eq!(m.master.exposure_s, 16.0);
         assert!((m.scale - 30.0 / 16.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_choice_indexes_the_list_it_was_given() {
+        let keys = library()
+            .masters()
+            .iter()
+            .map(DarkKey::of)
+            .collect::<Vec<_>>();
+        let tolerance = library().tolerance;
+        let choice = tolerance
+            .select(keys.iter().copied(), 3.0, 100, Some(25.0))
+            .unwrap();
+        assert_eq!(
+            (choice.index, choice.kind, choice.scale),
+            (2, DarkMatchKind::Scaled, 0.75)
+        );
+        let choice = tolerance.select(keys.into_iter(), 16.0, 100, None).unwrap();
+        assert_eq!((choice.index, choice.kind), (3, DarkMatchKind::Exact));
     }
 
     #[test]

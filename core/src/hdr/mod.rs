@@ -4,6 +4,7 @@
 
 pub mod calibration;
 pub mod dark;
+pub mod dark_file;
 pub mod dark_library;
 pub mod error;
 pub mod frames;
