@@ -15,6 +15,7 @@ use tokio::task::JoinSet;
 
 use crate::actor::DeviceHandle;
 use crate::config::{Kinematics, RigConfig};
+use crate::darks::DarkPolicy;
 use crate::latch::EstopLatch;
 
 /// Longest the e-stop waits for each device; one that does not answer by then is reported,
@@ -49,6 +50,7 @@ pub struct Rig {
     kinematics: Kinematics,
     events: broadcast::Sender<Event>,
     latch: Arc<EstopLatch>,
+    dark_policy: DarkPolicy,
 }
 
 impl Rig {
@@ -78,6 +80,7 @@ impl Rig {
             kinematics: config.kinematics.clone(),
             events,
             latch,
+            dark_policy: config.darks,
         })
     }
 
@@ -114,6 +117,11 @@ impl Rig {
 
     pub fn latch(&self) -> &Arc<EstopLatch> {
         &self.latch
+    }
+
+    /// When stored master darks still stand for a frame (the configuration's `[darks]`).
+    pub fn dark_policy(&self) -> DarkPolicy {
+        self.dark_policy
     }
 
     /// The device with that id, or an error listing the ids there are.

@@ -33,7 +33,7 @@ pub enum StorageError {
     Record { path: String, message: String },
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StorageError + '_ {
+pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StorageError + '_ {
     move |error| StorageError::Io {
         path: path.display().to_string(),
         error,
@@ -60,6 +60,11 @@ impl Storage {
 
     pub fn root(&self) -> &Path {
         &self.root
+    }
+
+    /// Folder of camera `camera`'s dark library outside sessions: `darks/<camera>/`.
+    pub fn darks_folder(&self, camera: &str) -> PathBuf {
+        self.root.join("darks").join(camera)
     }
 
     /// A new, empty capture folder named after `started` (UTC), made unique with a suffix.
@@ -169,11 +174,8 @@ pub struct CaptureDir {
 impl CaptureDir {
     /// Store `bytes` as `name` durably and return its checksum record.
     pub fn write(&self, name: &str, bytes: &[u8]) -> Result<StoredFile, StorageError> {
-        let part = self.path.join(format!(".part-{name}"));
-        let mut file = File::create(&part).map_err(io(&part))?;
-        file.write_all(bytes).map_err(io(&part))?;
-        file.sync_all().map_err(io(&part))?;
-        self.commit(&part, name, bytes)
+        let (size, sha256) = write_durably(&self.path, name, bytes)?;
+        Ok(self.stored(name, size, sha256))
     }
 
     /// Store a linear image as an RGB f32 EXR file durably.
@@ -190,22 +192,13 @@ impl CaptureDir {
         })
     }
 
-    /// Store a file that `encode` writes to the path it is given, durably.
     fn write_with(
         &self,
         name: &str,
         encode: impl FnOnce(&Path) -> Result<(), String>,
     ) -> Result<StoredFile, StorageError> {
-        let part = self.path.join(format!(".part-{name}"));
-        encode(&part).map_err(|message| StorageError::Encode {
-            path: part.display().to_string(),
-            message,
-        })?;
-        File::open(&part)
-            .and_then(|f| f.sync_all())
-            .map_err(io(&part))?;
-        let bytes = fs::read(&part).map_err(io(&part))?;
-        self.commit(&part, name, &bytes)
+        let (size, sha256) = write_durably_with(&self.path, name, encode)?;
+        Ok(self.stored(name, size, sha256))
     }
 
     /// Store the record (pretty JSON) durably; it is written last, so its presence marks a complete capture.
@@ -218,17 +211,54 @@ impl CaptureDir {
         self.write(RECORD_FILE, &json).map(|_| ())
     }
 
-    fn commit(&self, part: &Path, name: &str, bytes: &[u8]) -> Result<StoredFile, StorageError> {
-        let path = self.path.join(name);
-        fs::rename(part, &path).map_err(io(&path))?;
-        sync_dir(&self.path)?;
-        Ok(StoredFile {
+    fn stored(&self, name: &str, bytes: u64, sha256: String) -> StoredFile {
+        StoredFile {
             name: name.to_string(),
-            bytes: bytes.len() as u64,
-            sha256: sha256_hex(bytes),
+            bytes,
+            sha256,
             url: format!("/api/v1/captures/{}/files/{name}", self.id),
-        })
+        }
     }
+}
+
+/// Write `bytes` to `dir/name` through a temporary name, fsync'd and renamed into place, the
+/// folder synced; returns the size and SHA-256.
+pub fn write_durably(dir: &Path, name: &str, bytes: &[u8]) -> Result<(u64, String), StorageError> {
+    let part = dir.join(format!(".part-{name}"));
+    let mut file = File::create(&part).map_err(io(&part))?;
+    file.write_all(bytes).map_err(io(&part))?;
+    file.sync_all().map_err(io(&part))?;
+    commit(dir, &part, name, bytes)
+}
+
+/// As `write_durably`, for a file that `encode` writes to the path it is given.
+pub fn write_durably_with(
+    dir: &Path,
+    name: &str,
+    encode: impl FnOnce(&Path) -> Result<(), String>,
+) -> Result<(u64, String), StorageError> {
+    let part = dir.join(format!(".part-{name}"));
+    encode(&part).map_err(|message| StorageError::Encode {
+        path: part.display().to_string(),
+        message,
+    })?;
+    File::open(&part)
+        .and_then(|f| f.sync_all())
+        .map_err(io(&part))?;
+    let bytes = fs::read(&part).map_err(io(&part))?;
+    commit(dir, &part, name, &bytes)
+}
+
+fn commit(
+    dir: &Path,
+    part: &Path,
+    name: &str,
+    bytes: &[u8],
+) -> Result<(u64, String), StorageError> {
+    let path = dir.join(name);
+    fs::rename(part, &path).map_err(io(&path))?;
+    sync_dir(dir)?;
+    Ok((bytes.len() as u64, sha256_hex(bytes)))
 }
 
 /// Lower-case hex SHA-256 of `bytes`.
@@ -289,7 +319,8 @@ pub fn rgb_image(width: u32, height: u32, values: &[f32]) -> LinearImage {
     }
 }
 
-fn valid_name(name: &str) -> bool {
+/// A file or folder name of letters, digits, `.`, `_` and `-`, not hidden, at most 128 long.
+pub fn valid_name(name: &str) -> bool {
     !name.is_empty()
         && !name.starts_with('.')
         && name.len() <= 128
@@ -298,14 +329,14 @@ fn valid_name(name: &str) -> bool {
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
 }
 
-fn sync_dir(path: &Path) -> Result<(), StorageError> {
+pub(crate) fn sync_dir(path: &Path) -> Result<(), StorageError> {
     File::open(path)
         .and_then(|d| d.sync_all())
         .map_err(io(path))
 }
 
 /// `YYYYMMDD-HHMMSS-mmm` in UTC.
-fn timestamp_id(time: SystemTime) -> String {
+pub(crate) fn timestamp_id(time: SystemTime) -> String {
     let since = time.duration_since(UNIX_EPOCH).unwrap_or_default();
     let secs = since.as_secs();
     let (days, rest) = (secs / 86_400, secs % 86_400);

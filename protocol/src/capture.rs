@@ -22,6 +22,9 @@ pub struct CaptureRequest {
     /// Dark frames per exposure time, taken with the lens capped.
     #[serde(default)]
     pub darks: u32,
+    /// What `darks` do with the camera's dark library (RAW frames only); `reuse` when absent.
+    #[serde(default)]
+    pub dark_library: crate::DarkLibraryMode,
     /// Merge the frames into a linear HDR image (`hdr.exr`).
     #[serde(default)]
     pub hdr: bool,
@@ -114,6 +117,9 @@ pub struct CaptureRecord {
     /// The camera's noise model at capture time, when it states one; offline merges use it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise: Option<crate::SensorNoiseModel>,
+    /// Master darks of the camera's dark library this capture reused or added.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dark_library: Option<crate::DarkLibraryRecord>,
     /// The bracket an automatic capture chose, and the metering that led to it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bracket: Option<BracketRecord>,
@@ -156,6 +162,9 @@ pub struct DarkUse {
     pub scale: f64,
     /// Dark frames the master was made from.
     pub dark_frames: usize,
+    /// Id of the master in the camera's dark library, when it came from there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub master: Option<String>,
 }
 
 /// How a capture's light frames were merged into `hdr.exr`.

@@ -28,12 +28,14 @@ pub enum Event {
     CaptureStarted {
         capture: String,
         camera: String,
+        /// Frames it takes at most: fewer where the dark library has the darks.
         frames: u32,
     },
     /// One frame of a capture is on disk.
     FrameStored {
         capture: String,
         index: u32,
+        /// Frames the capture takes, as far as known (exact once its darks are planned).
         of: u32,
     },
     /// A capture is complete and its record stored.

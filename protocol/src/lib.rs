@@ -2,6 +2,7 @@
 //! Serde and OpenAPI schemas only; no logic lives here.
 
 pub mod capture;
+pub mod dark;
 pub mod device;
 pub mod error;
 pub mod estop;
@@ -9,6 +10,7 @@ pub mod event;
 pub mod health;
 
 pub use capture::*;
+pub use dark::*;
 pub use device::*;
 pub use error::*;
 pub use estop::*;

@@ -49,17 +49,25 @@ impl DarkLibrary {
         &self.masters
     }
 
-    /// The master for a frame, chosen by `DarkTolerance::select` among the masters here.
+    /// Which master here serves a frame, by `DarkTolerance::select`.
+    pub fn choose(
+        &self,
+        exposure_s: f64,
+        iso: u32,
+        temperature_c: Option<f64>,
+    ) -> Result<DarkChoice, HdrError> {
+        let keys = self.masters.iter().map(DarkKey::of);
+        self.tolerance.select(keys, exposure_s, iso, temperature_c)
+    }
+
+    /// The master for a frame (see `choose`) as it applies to the frame.
     pub fn select(
         &self,
         exposure_s: f64,
         iso: u32,
         temperature_c: Option<f64>,
     ) -> Result<DarkMatch<'_>, HdrError> {
-        let keys = self.masters.iter().map(DarkKey::of);
-        let chosen = self
-            .tolerance
-            .select(keys, exposure_s, iso, temperature_c)?;
+        let chosen = self.choose(exposure_s, iso, temperature_c)?;
         let master = &self.masters[chosen.index];
         Ok(match chosen.kind {
             DarkMatchKind::Exact => DarkMatch::exact(master),

@@ -4,7 +4,7 @@
 //! in W m⁻² sr⁻¹ where the camera knows its radiometric scale. Shared by captures and
 //! `lumitexel hdr`.
 
-use lumitexel_core::hdr::dark::{DarkMatchKind as CoreMatchKind, MasterDark};
+use lumitexel_core::hdr::dark::{DarkMatch, DarkMatchKind as CoreMatchKind, MasterDark};
 use lumitexel_core::hdr::dark_library::{DarkLibrary, DarkTolerance};
 use lumitexel_core::hdr::merge::{
     DEFAULT_HIGH, DEFAULT_LOW, RawExposure, RawMergeOptions, merge_raw,
@@ -123,10 +123,73 @@ pub fn shots(frames: &[(u32, Frame)]) -> Vec<Shot<'_>> {
         .collect()
 }
 
-/// Merge `lights` (all RAW or all 8-bit), subtracting masters made from `darks` (RAW only).
+/// Master darks for a merge; `ids[i]` names `library.masters()[i]` in a dark library when it
+/// came from one.
+pub struct Masters {
+    pub library: DarkLibrary,
+    pub ids: Vec<Option<String>>,
+}
+
+impl Masters {
+    pub fn new() -> Self {
+        Self {
+            library: DarkLibrary::new(DARK_TOLERANCE).expect("the tolerance constants are valid"),
+            ids: Vec::new(),
+        }
+    }
+
+    pub fn insert(&mut self, master: MasterDark, id: Option<String>) {
+        self.library.insert(master);
+        self.ids.push(id);
+    }
+
+    /// Masters of dark frames (see `master_darks`); `None` without frames.
+    pub fn of_frames(darks: &[Shot<'_>]) -> Result<Option<Self>, HdrError> {
+        if darks.is_empty() {
+            return Ok(None);
+        }
+        let mut masters = Self::new();
+        for master in master_darks(darks)? {
+            masters.insert(master, None);
+        }
+        Ok(Some(masters))
+    }
+}
+
+impl Default for Masters {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// One master per group of dark frames of the same exposure, ISO and temperature (within
+/// `DARK_GROUP_C`).
+pub fn master_darks(darks: &[Shot<'_>]) -> Result<Vec<MasterDark>, HdrError> {
+    let mut groups: Vec<Vec<ExposureFrame<'_>>> = Vec::new();
+    for shot in darks {
+        let f = shot.frame;
+        let same = |g: &Vec<ExposureFrame<'_>>| {
+            let h = g[0];
+            (h.exposure_s / f.exposure_s - 1.0).abs() <= 1e-6
+                && h.iso == f.iso
+                && match (h.temperature_c, f.temperature_c) {
+                    (Some(a), Some(b)) => (a - b).abs() < DARK_GROUP_C,
+                    (None, None) => true,
+                    _ => false,
+                }
+        };
+        match groups.iter_mut().find(|g| same(g)) {
+            Some(g) => g.push(f),
+            None => groups.push(vec![f]),
+        }
+    }
+    groups.iter().map(|g| MasterDark::from_frames(g)).collect()
+}
+
+/// Merge `lights` (all RAW or all 8-bit), subtracting `masters` (RAW only).
 pub fn merge(
     lights: &[Shot<'_>],
-    darks: &[Shot<'_>],
+    masters: Option<&Masters>,
     noise: Option<&SensorNoiseModel>,
 ) -> Result<Merged, MergeError> {
     let first = lights.first().ok_or(HdrError::Empty)?;
@@ -142,14 +205,14 @@ pub fn merge(
         }
     }
     match first.frame.values {
-        FrameValues::U16(_) => merge_raw_shots(lights, darks, noise),
-        FrameValues::U8(_) => merge_bytes(lights, !darks.is_empty()),
+        FrameValues::U16(_) => merge_raw_shots(lights, masters, noise),
+        FrameValues::U8(_) => merge_bytes(lights, masters.is_some()),
     }
 }
 
 fn merge_raw_shots(
     lights: &[Shot<'_>],
-    darks: &[Shot<'_>],
+    masters: Option<&Masters>,
     model: Option<&SensorNoiseModel>,
 ) -> Result<Merged, MergeError> {
     let mut notes = Vec::new();
@@ -167,14 +230,20 @@ fn merge_raw_shots(
             DEFAULT_NOISE
         }
     };
-    let library = dark_library(darks)?;
     let mut exposures = Vec::with_capacity(lights.len());
     let mut uses = Vec::new();
     for shot in lights {
         let f = &shot.frame;
-        let dark = match &library {
-            Some(library) => match library.select(f.exposure_s, f.iso, f.temperature_c) {
-                Ok(m) => Some(m),
+        let dark = match masters {
+            Some(masters) => match masters.library.choose(f.exposure_s, f.iso, f.temperature_c) {
+                Ok(choice) => {
+                    let master = &masters.library.masters()[choice.index];
+                    let m = match choice.kind {
+                        CoreMatchKind::Exact => DarkMatch::exact(master),
+                        CoreMatchKind::Scaled => DarkMatch::scaled(master, f.exposure_s)?,
+                    };
+                    Some((choice.index, m))
+                }
                 Err(HdrError::NoDark { .. }) => {
                     notes.push(format!(
                         "light frame {}: no master dark at iso {} near its temperature; the model's mean dark current subtracted",
@@ -186,7 +255,7 @@ fn merge_raw_shots(
             },
             None => None,
         };
-        if let Some(m) = &dark {
+        if let (Some((index, m)), Some(masters)) = (&dark, masters) {
             uses.push(DarkUse {
                 frame: shot.index,
                 kind: match m.kind {
@@ -196,11 +265,15 @@ fn merge_raw_shots(
                 dark_exposure_s: m.master.exposure_s,
                 scale: m.scale,
                 dark_frames: m.master.frame_count,
+                master: masters.ids[*index].clone(),
             });
         }
-        exposures.push(RawExposure { frame: *f, dark });
+        exposures.push(RawExposure {
+            frame: *f,
+            dark: dark.map(|(_, m)| m),
+        });
     }
-    if library.is_none() {
+    if masters.is_none() {
         notes.push("no dark frames; the model's mean dark current subtracted".to_string());
     }
     let options = RawMergeOptions {
@@ -277,37 +350,6 @@ fn merge_bytes(lights: &[Shot<'_>], had_darks: bool) -> Result<Merged, MergeErro
     })
 }
 
-/// Master darks of the dark frames, grouped by exposure, ISO and temperature; `None` when
-/// there are none.
-fn dark_library(darks: &[Shot<'_>]) -> Result<Option<DarkLibrary>, HdrError> {
-    if darks.is_empty() {
-        return Ok(None);
-    }
-    let mut groups: Vec<Vec<ExposureFrame<'_>>> = Vec::new();
-    for shot in darks {
-        let f = shot.frame;
-        let same = |g: &Vec<ExposureFrame<'_>>| {
-            let h = g[0];
-            (h.exposure_s / f.exposure_s - 1.0).abs() <= 1e-6
-                && h.iso == f.iso
-                && match (h.temperature_c, f.temperature_c) {
-                    (Some(a), Some(b)) => (a - b).abs() < DARK_GROUP_C,
-                    (None, None) => true,
-                    _ => false,
-                }
-        };
-        match groups.iter_mut().find(|g| same(g)) {
-            Some(g) => g.push(f),
-            None => groups.push(vec![f]),
-        }
-    }
-    let mut library = DarkLibrary::new(DARK_TOLERANCE)?;
-    for group in groups {
-        library.insert(MasterDark::from_frames(&group)?);
-    }
-    Ok(Some(library))
-}
-
 /// Multiply radiance by `k` and variance by k².
 fn scale(hdr: &mut MergedHdr, k: f64) {
     let (k, k2) = (k as f32, (k * k) as f32);
@@ -369,7 +411,8 @@ mod tests {
             dark_current_e_s: 0.0,
             sensitivity_e_per_radiance_s: None,
         };
-        let merged = merge(&shots(&lights, 0), &shots(&darks, 3), Some(&model)).unwrap();
+        let masters = Masters::of_frames(&shots(&darks, 3)).unwrap();
+        let merged = merge(&shots(&lights, 0), masters.as_ref(), Some(&model)).unwrap();
         assert_eq!(merged.record.units, RadianceUnits::DnPerSIso100);
         let kinds: Vec<_> = merged
             .record
@@ -410,9 +453,9 @@ mod tests {
             dark_current_e_s: 0.0,
             sensitivity_e_per_radiance_s: None,
         };
-        let counts = merge(&shots(&lights, 0), &[], Some(&model)).unwrap();
+        let counts = merge(&shots(&lights, 0), None, Some(&model)).unwrap();
         model.sensitivity_e_per_radiance_s = Some(4.0);
-        let si = merge(&shots(&lights, 0), &[], Some(&model)).unwrap();
+        let si = merge(&shots(&lights, 0), None, Some(&model)).unwrap();
         assert_eq!(si.record.units, RadianceUnits::RadianceWM2Sr);
         let (a, b) = (
             counts.hdr.radiance.get(3, 2)[1],
@@ -429,7 +472,7 @@ mod tests {
     #[test]
     fn a_camera_without_noise_model_is_merged_with_the_default_and_says_so() {
         let lights = bracket(&[0.01, 0.1], PixelFormat::RawLinear, false);
-        let merged = merge(&shots(&lights, 0), &[], None).unwrap();
+        let merged = merge(&shots(&lights, 0), None, None).unwrap();
         assert!(
             merged
                 .record
@@ -443,14 +486,14 @@ mod tests {
     fn eight_bit_needs_three_exposures_and_formats_do_not_mix() {
         let bytes = bracket(&[0.01, 0.1], PixelFormat::Rgb8, false);
         assert_eq!(
-            merge(&shots(&bytes, 0), &[], None).err(),
+            merge(&shots(&bytes, 0), None, None).err(),
             Some(MergeError::TooFewExposures(2))
         );
         let raw = bracket(&[0.01], PixelFormat::RawLinear, false);
         let mut mixed = shots(&raw, 0);
         mixed.extend(shots(&bytes, 1));
         assert!(matches!(
-            merge(&mixed, &[], None),
+            merge(&mixed, None, None),
             Err(MergeError::MixedFormats { index: 1, .. })
         ));
     }

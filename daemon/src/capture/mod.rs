@@ -3,22 +3,26 @@
 //! still; optional HDR merge; the record last. The API and `lumitexel capture` both run this.
 
 pub mod bracket;
+pub mod darks;
 pub mod hdr;
 pub mod offline;
 pub mod plan;
 pub mod verify;
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame};
 use lumitexel_protocol::{
-    CameraStatus, CaptureRecord, CaptureRequest, DeviceKind, DeviceState, DeviceStatus, Event,
-    FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat, StoredFile,
+    CameraStatus, CaptureRecord, CaptureRequest, DarkLibraryRecord, DeviceKind, DeviceState,
+    DeviceStatus, Event, FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat,
+    StoredFile,
 };
 use tokio::sync::broadcast;
 
 use crate::actor::{self, DeviceHandle};
+use crate::darks::DarkPolicy;
 use crate::rig::{Rig, RigError};
 use crate::storage::{self, CaptureDir, Storage, StorageError};
 
@@ -59,11 +63,32 @@ pub enum CaptureError {
 }
 
 /// Check the request, then take, verify and store every frame; the record is written last.
+/// Darks go through the camera's dark library in the data directory (`darks/<camera>/`).
 pub async fn run(
     rig: Arc<Rig>,
     storage: Arc<Storage>,
     request: CaptureRequest,
 ) -> Result<CaptureRecord, CaptureError> {
+    let folder = storage.darks_folder(&request.camera);
+    run_with_library(rig, storage, request, folder).await
+}
+
+/// `run` with the camera's dark library in `library` (a session keeps its own).
+pub async fn run_with_library(
+    rig: Arc<Rig>,
+    storage: Arc<Storage>,
+    request: CaptureRequest,
+    library: PathBuf,
+) -> Result<CaptureRecord, CaptureError> {
+    let library = Library {
+        shown: library
+            .strip_prefix(storage.root())
+            .unwrap_or(&library)
+            .display()
+            .to_string(),
+        folder: library,
+        policy: rig.dark_policy(),
+    };
     let mut plan = plan(&rig, &request)?;
     let camera = plan.camera.clone();
     let _claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
@@ -98,7 +123,7 @@ pub async fn run(
     });
     tracing::info!(capture = %dir.id, camera = camera.id(), frames = plan.frame_count(), "capture started");
     camera.observe(DeviceState::Busy, None);
-    let result = take_all(&rig, &plan, &dir, &rig_state, estops).await;
+    let result = take_all(&rig, &plan, &dir, &rig_state, estops, &library).await;
     if camera.state() == DeviceState::Busy {
         camera.observe(DeviceState::Idle, None);
     }
@@ -114,6 +139,7 @@ pub async fn run(
         hdr,
         truth,
         merge,
+        dark_library,
     } = result.map_err(fail)?;
     let resolved = CaptureRequest {
         iso: Some(plan.iso),
@@ -133,6 +159,7 @@ pub async fn run(
         truth,
         merge,
         noise: plan.capabilities.noise,
+        dark_library,
         bracket,
         rig: rig_state,
     };
@@ -149,16 +176,33 @@ pub async fn run(
     Ok(record)
 }
 
-/// What `take_all` stored: frame records, and the merge when asked for.
+/// Where the camera's dark library lies, how the record names it, and when its masters stand.
+#[derive(Debug, Clone)]
+struct Library {
+    folder: PathBuf,
+    shown: String,
+    policy: DarkPolicy,
+}
+
+/// What `take_all` stored: frame records, the merge when asked for, the dark library's part.
 struct Taken {
     frames: Vec<FrameRecord>,
     hdr: Option<StoredFile>,
     truth: Option<StoredFile>,
     merge: Option<MergeRecord>,
+    dark_library: Option<DarkLibraryRecord>,
 }
 
 /// Frames kept for the merge, by index in the capture.
 type Kept = Vec<(u32, Frame)>;
+
+/// What `take_frames` took: records, frames kept for the merge, and the library's masters.
+struct Shots {
+    records: Vec<FrameRecord>,
+    lights: Kept,
+    darks: Kept,
+    library: Option<(DarkLibraryRecord, hdr::Masters)>,
+}
 
 /// Every frame, then the check that the rig stood as in `before`, then the HDR merge.
 async fn take_all(
@@ -167,8 +211,9 @@ async fn take_all(
     dir: &CaptureDir,
     before: &[lumitexel_protocol::RigDeviceState],
     estops: u64,
+    library: &Library,
 ) -> Result<Taken, CaptureError> {
-    let (frames, lights, darks) = take_frames(plan, dir, rig.events()).await?;
+    let shots = take_frames(plan, dir, rig.events(), library).await?;
     let after = rig.snapshot().await;
     let changes = verify::rig_changes(rig, before, &after, rig.latch().trips() != estops);
     if !changes.is_empty() {
@@ -177,72 +222,163 @@ async fn take_all(
             changes: changes.join("; "),
         });
     }
+    let Shots {
+        records: frames,
+        lights,
+        darks,
+        library,
+    } = shots;
+    let (dark_library, masters) = library.unzip();
     if !plan.hdr {
         return Ok(Taken {
             frames,
             hdr: None,
             truth: None,
             merge: None,
+            dark_library,
         });
     }
     let dir = dir.clone();
     let noise = plan.capabilities.noise;
     blocking(move || {
-        let (hdr, truth, merge) = merge(&dir, &lights, &darks, noise.as_ref())?;
+        let masters = match masters {
+            Some(m) => Some(m),
+            None => hdr::Masters::of_frames(&hdr::shots(&darks))
+                .map_err(|e| CaptureError::Hdr(e.into()))?,
+        };
+        let (hdr, truth, merge) = merge(&dir, &lights, masters.as_ref(), noise.as_ref())?;
         Ok(Taken {
             frames,
             hdr: Some(hdr),
             truth,
             merge: Some(merge),
+            dark_library,
         })
     })
     .await
 }
 
-/// Take and store the frames in order: lights, then darks; hands back the light and dark
-/// frames when they are to be merged.
+/// Take and store the frames in order: lights, then darks at the exposures the dark library
+/// does not cover (all of them without it); hands back the frames the merge needs and the
+/// library's masters.
 async fn take_frames(
     plan: &Plan,
     dir: &CaptureDir,
     events: &broadcast::Sender<Event>,
-) -> Result<(Vec<FrameRecord>, Kept, Kept), CaptureError> {
-    let of = plan.frame_count();
-    let mut records = Vec::with_capacity(of as usize);
-    let (mut lights, mut darks) = (Vec::new(), Vec::new());
-    let mut sequence = None;
-    let shots = plan
-        .exposures_s
-        .iter()
-        .map(|&e| (e, FrameRole::Light))
-        .chain(
-            plan.exposures_s
-                .iter()
-                .flat_map(|&e| (0..plan.darks).map(move |_| (e, FrameRole::Dark))),
-        );
-    for (index, (exposure_s, role)) in shots.enumerate() {
-        let index = index as u32;
-        let (frame, retakes) = take(plan, exposure_s, role, sequence).await?;
-        sequence = Some(frame.sequence);
-        let (record, frame) = blocking({
-            let dir = dir.clone();
-            move || store_frame(&dir, index, role, retakes, frame)
-        })
+    library: &Library,
+) -> Result<Shots, CaptureError> {
+    let mut shots = Shots {
+        records: Vec::with_capacity(plan.frame_count() as usize),
+        lights: Vec::new(),
+        darks: Vec::new(),
+        library: None,
+    };
+    let mut counter = Counter {
+        next: 0,
+        of: plan.frame_count(),
+        sequence: None,
+    };
+    let mut seen = Vec::new();
+    for &exposure_s in &plan.exposures_s {
+        let (index, frame) = shoot(
+            plan,
+            dir,
+            events,
+            &mut counter,
+            exposure_s,
+            FrameRole::Light,
+            &mut shots.records,
+        )
         .await?;
-        note_frame(&plan.camera, &record.settings);
-        let _ = events.send(Event::FrameStored {
-            capture: dir.id.clone(),
-            index,
-            of,
-        });
-        records.push(record);
+        if plan.uses_dark_library() {
+            seen.push(darks::Light::of(plan.camera.info(), index, &frame));
+        }
         if plan.hdr {
-            match role {
-                FrameRole::Light => lights.push((index, frame)),
-                FrameRole::Dark => darks.push((index, frame)),
+            shots.lights.push((index, frame));
+        }
+    }
+    let looked_up = if plan.uses_dark_library() {
+        let (folder, policy, mode, n) = (
+            library.folder.clone(),
+            library.policy,
+            plan.dark_library,
+            plan.darks,
+        );
+        Some(blocking(move || darks::plan(&folder, policy, mode, n, seen, unix_now())).await?)
+    } else {
+        None
+    };
+    let dark_exposures = looked_up
+        .as_ref()
+        .map_or_else(|| plan.exposures_s.clone(), |p| p.missing.clone());
+    counter.of = counter.next + dark_exposures.len() as u32 * plan.darks;
+    for exposure_s in dark_exposures {
+        for _ in 0..plan.darks {
+            let (index, frame) = shoot(
+                plan,
+                dir,
+                events,
+                &mut counter,
+                exposure_s,
+                FrameRole::Dark,
+                &mut shots.records,
+            )
+            .await?;
+            if plan.hdr || looked_up.is_some() {
+                shots.darks.push((index, frame));
             }
         }
     }
-    Ok((records, lights, darks))
+    if let Some(looked_up) = looked_up {
+        let darks = std::mem::take(&mut shots.darks);
+        let shown = library.shown.clone();
+        shots.library =
+            Some(blocking(move || darks::finish(looked_up, &darks, shown, unix_now())).await?);
+    }
+    Ok(shots)
+}
+
+/// Frame numbering of a capture: the next index, the total so far known, the last sequence.
+struct Counter {
+    next: u32,
+    of: u32,
+    sequence: Option<u64>,
+}
+
+/// Take, store and announce the next frame; its record goes to `records`.
+async fn shoot(
+    plan: &Plan,
+    dir: &CaptureDir,
+    events: &broadcast::Sender<Event>,
+    counter: &mut Counter,
+    exposure_s: f64,
+    role: FrameRole,
+    records: &mut Vec<FrameRecord>,
+) -> Result<(u32, Frame), CaptureError> {
+    let index = counter.next;
+    let (frame, retakes) = take(plan, exposure_s, role, counter.sequence).await?;
+    counter.sequence = Some(frame.sequence);
+    let (record, frame) = blocking({
+        let dir = dir.clone();
+        move || store_frame(&dir, index, role, retakes, frame)
+    })
+    .await?;
+    note_frame(&plan.camera, &record.settings);
+    let _ = events.send(Event::FrameStored {
+        capture: dir.id.clone(),
+        index,
+        of: counter.of,
+    });
+    records.push(record);
+    counter.next += 1;
+    Ok((index, frame))
+}
+
+fn unix_now() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_secs()
 }
 
 /// Write `hdr.exr` (with its variance layer), `response.json` for 8-bit brackets, and
@@ -250,11 +386,10 @@ async fn take_frames(
 fn merge(
     dir: &CaptureDir,
     lights: &[(u32, Frame)],
-    darks: &[(u32, Frame)],
+    masters: Option<&hdr::Masters>,
     noise: Option<&lumitexel_protocol::SensorNoiseModel>,
 ) -> Result<(StoredFile, Option<StoredFile>, MergeRecord), CaptureError> {
-    let merged =
-        hdr::merge(&hdr::shots(lights), &hdr::shots(darks), noise).map_err(CaptureError::Hdr)?;
+    let merged = hdr::merge(&hdr::shots(lights), masters, noise).map_err(CaptureError::Hdr)?;
     let mut record = merged.record;
     if record.saturated > 0 || record.unexposed > 0 {
         tracing::warn!(

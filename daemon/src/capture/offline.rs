@@ -95,8 +95,8 @@ pub fn merge_folder(
             path: dir.display().to_string(),
         });
     }
-    let darks = shots(FrameRole::Dark);
-    let merged = hdr::merge(&lights, &darks, record.noise.as_ref())?;
+    let masters = hdr::Masters::of_frames(&shots(FrameRole::Dark)).map_err(MergeError::from)?;
+    let merged = hdr::merge(&lights, masters.as_ref(), record.noise.as_ref())?;
     let out = out.map_or_else(|| dir.join("merged.exr"), Path::to_path_buf);
     merged
         .hdr

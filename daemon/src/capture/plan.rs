@@ -3,7 +3,9 @@
 
 use std::sync::Arc;
 
-use lumitexel_protocol::{CameraCapabilities, Capabilities, CaptureRequest, PixelFormat};
+use lumitexel_protocol::{
+    CameraCapabilities, Capabilities, CaptureRequest, DarkLibraryMode, PixelFormat,
+};
 
 use super::CaptureError;
 use super::bracket::{DEFAULT_EV_STEP, MAX_EV_STEP};
@@ -39,6 +41,7 @@ pub struct Plan {
     pub iso: u32,
     pub format: PixelFormat,
     pub darks: u32,
+    pub dark_library: DarkLibraryMode,
     pub hdr: bool,
     /// Exposures come from metering frames (`exposures_s` is filled in by the run).
     pub auto_bracket: bool,
@@ -47,8 +50,16 @@ pub struct Plan {
 }
 
 impl Plan {
+    /// Frames the capture takes at most (fewer where the dark library has the darks).
     pub fn frame_count(&self) -> u32 {
         (self.exposures_s.len() as u32) * (1 + self.darks)
+    }
+
+    /// Whether the camera's dark library serves this capture: darks asked, RAW frames, not `off`.
+    pub fn uses_dark_library(&self) -> bool {
+        self.darks > 0
+            && self.format == PixelFormat::RawLinear
+            && self.dark_library != DarkLibraryMode::Off
     }
 }
 
@@ -192,6 +203,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         iso,
         format,
         darks: request.darks,
+        dark_library: request.dark_library,
         hdr: request.hdr,
         auto_bracket: request.auto_bracket,
         ev_step,

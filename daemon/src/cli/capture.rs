@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use lumitexel_daemon::{Rig, Storage, config, motion};
 use lumitexel_protocol::{
-    AxisMotion, CaptureRequest, DeviceKind, DeviceStatus, Event, PixelFormat,
+    AxisMotion, CaptureRequest, DarkLibraryMode, DeviceKind, DeviceStatus, Event, PixelFormat,
 };
 use tokio::sync::broadcast;
 
@@ -24,6 +24,16 @@ pub enum Format {
     Raw,
     /// 8-bit values through the camera's response curve
     Rgb8,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DarkLibrary {
+    /// Use stored master darks that match; take and store the missing ones
+    Reuse,
+    /// Take every dark again and replace the stored masters
+    Refresh,
+    /// Take the darks for this capture only
+    Off,
 }
 
 #[derive(Debug, clap::Args)]
@@ -57,6 +67,9 @@ pub struct Args {
     /// Dark frames per exposure
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub darks: u32,
+    /// What --darks do with the camera's dark library in DIR/darks/<camera>/ (RAW frames)
+    #[arg(long, value_name = "reuse|refresh|off", default_value = "reuse")]
+    pub dark_library: DarkLibrary,
     /// Pixel format of the frames (default: the camera's own, RAW where offered)
     #[arg(long, value_name = "raw|rgb8")]
     pub format: Option<Format>,
@@ -103,6 +116,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             auto_bracket: args.auto_bracket,
             iso: args.iso,
             darks: args.darks,
+            dark_library: match args.dark_library {
+                DarkLibrary::Reuse => DarkLibraryMode::Reuse,
+                DarkLibrary::Refresh => DarkLibraryMode::Refresh,
+                DarkLibrary::Off => DarkLibraryMode::Off,
+            },
             hdr: args.hdr,
             format: args.format.map(|f| match f {
                 Format::Raw => PixelFormat::RawLinear,
@@ -173,7 +191,10 @@ async fn show_progress(mut events: broadcast::Receiver<Event>) {
                 bar.set_length(u64::from(frames));
                 bar.set_message(capture);
             }
-            Ok(Event::FrameStored { index, .. }) => bar.set_position(u64::from(index) + 1),
+            Ok(Event::FrameStored { index, of, .. }) => {
+                bar.set_length(u64::from(of));
+                bar.set_position(u64::from(index) + 1);
+            }
             Ok(Event::CaptureDone { .. }) | Ok(Event::CaptureFailed { .. }) => {
                 bar.finish_and_clear();
                 return;

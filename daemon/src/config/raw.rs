@@ -18,6 +18,20 @@ pub struct RawConfig {
     pub devices: BTreeMap<String, toml::Table>,
     #[serde(default)]
     pub kinematics: RawKinematics,
+    #[serde(default)]
+    pub darks: RawDarks,
+}
+
+/// `[darks]`: when a master dark of a camera's dark library still stands for a frame.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawDarks {
+    /// Oldest a master may be, hours.
+    pub max_age_h: Option<f64>,
+    /// Largest sensor temperature difference between a master and a frame, °C.
+    pub temperature_tolerance_c: Option<f64>,
+    /// Largest relative exposure difference of an exact match (0.01 = 1 %).
+    pub exposure_tolerance: Option<f64>,
 }
 
 /// `[rig]`: a name people recognise in listings and records.

@@ -6,7 +6,8 @@ use lumitexel_drivers::DeviceSpec;
 use lumitexel_protocol::DeviceKind;
 
 use super::ConfigError;
-use super::raw::{RawConfig, RawKinematics};
+use super::raw::{RawConfig, RawDarks, RawKinematics};
+use crate::darks::{DEFAULT_POLICY, DarkPolicy};
 
 /// Answer time allowed to axes and lamps per command unless `timeout_s` says otherwise.
 pub const DEFAULT_AXIS_TIMEOUT: Duration = Duration::from_secs(10);
@@ -22,6 +23,8 @@ pub struct RigConfig {
     /// Devices in id order.
     pub devices: Vec<DeviceConfig>,
     pub kinematics: Kinematics,
+    /// When stored master darks still stand for a frame (`[darks]`).
+    pub darks: DarkPolicy,
 }
 
 /// One device: what the registry opens, and how long its actor waits for an answer.
@@ -118,12 +121,50 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
         });
     }
     let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;
+    let darks = darks(&raw.darks).map_err(|(k, m)| invalid(k, m))?;
     Ok(RigConfig {
         name: raw.rig.name,
         simulation: raw.simulation.unwrap_or_default(),
         devices,
         kinematics,
+        darks,
     })
+}
+
+/// The dark library's policy: the defaults, with what `[darks]` sets.
+fn darks(raw: &RawDarks) -> Result<DarkPolicy, (String, String)> {
+    let check = |key: &str, value: Option<f64>, ok: fn(f64) -> bool, expected: &str| match value {
+        Some(v) if !(v.is_finite() && ok(v)) => {
+            Err((format!("darks.{key}"), format!("{v}: expected {expected}")))
+        }
+        other => Ok(other),
+    };
+    let mut policy = DEFAULT_POLICY;
+    if let Some(h) = check(
+        "max_age_h",
+        raw.max_age_h,
+        |v| v > 0.0 && v < 1e6,
+        "a positive number of hours",
+    )? {
+        policy.max_age = Duration::from_secs_f64(h * 3600.0);
+    }
+    if let Some(t) = check(
+        "temperature_tolerance_c",
+        raw.temperature_tolerance_c,
+        |v| v >= 0.0,
+        "zero or more °C",
+    )? {
+        policy.tolerance.temperature_c = t;
+    }
+    if let Some(e) = check(
+        "exposure_tolerance",
+        raw.exposure_tolerance,
+        |v| (0.0..0.5).contains(&v),
+        "a fraction in [0, 0.5)",
+    )? {
+        policy.tolerance.exposure_rel = e;
+    }
+    Ok(policy)
 }
 
 fn take_string(table: &mut toml::Table, key: &str) -> Result<Option<String>, String> {
