@@ -169,11 +169,29 @@ impl DarkStore {
             iso: m.iso,
             temperature_c: m.temperature_c,
         });
-        let choice = self
-            .policy
-            .tolerance
-            .select(keys, exposure_s, settings.iso, temperature_c)
-            .ok()?;
+        let choice = match self.policy.tolerance.select(
+            keys,
+            exposure_s,
+            settings.iso,
+            temperature_c,
+        ) {
+            Ok(choice) => choice,
+            Err(_) => {
+                if let (Some(t), false) = (temperature_c, usable.is_empty()) {
+                    let note = format!(
+                        "no master at iso {} within {} °C of the frames' {t} °C (masters at {})",
+                        settings.iso,
+                        self.policy.tolerance.temperature_c,
+                        describe_temperatures(&usable)
+                    );
+                    if !self.notes.contains(&note) {
+                        tracing::info!(folder = %self.folder.display(), "{note}");
+                        self.notes.push(note);
+                    }
+                }
+                return None;
+            }
+        };
         let reusable = choice.kind == DarkMatchKind::Exact || choice.scale < 1.0;
         reusable.then(|| (usable[choice.index].clone(), choice))
     }
@@ -397,6 +415,20 @@ impl DarkStore {
     }
 }
 
+/// "24.9 °C, 31 °C" for the masters' temperatures ("unknown" where one reports none).
+fn describe_temperatures(masters: &[&DarkMaster]) -> String {
+    let mut seen: Vec<String> = Vec::new();
+    for m in masters {
+        let t = m
+            .temperature_c
+            .map_or_else(|| "unknown".to_string(), |t| format!("{t} °C"));
+        if !seen.contains(&t) {
+            seen.push(t);
+        }
+    }
+    seen.join(", ")
+}
+
 /// The masters of an index file, or why it cannot be trusted.
 fn parse_index(bytes: &[u8]) -> Result<Vec<DarkMaster>, String> {
     let index: IndexFile<'_> = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
@@ -428,4 +460,185 @@ fn check_entry(master: &DarkMaster) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const NOW: u64 = 1_700_000_000;
+
+    fn settings() -> DarkSettings {
+        DarkSettings {
+            camera_model: "model".into(),
+            camera_driver: "sim".into(),
+            width: 4,
+            height: 2,
+            format: PixelFormat::RawLinear,
+            bit_depth: 14,
+            iso: 100,
+            black_level: 256.0,
+            white_level: 16383.0,
+        }
+    }
+
+    fn master(exposure_s: f64, temperature_c: f64, level: f32) -> MasterDark {
+        MasterDark {
+            width: 4,
+            height: 2,
+            exposure_s,
+            iso: 100,
+            temperature_c: Some(temperature_c),
+            frame_count: 4,
+            signal: (0..24).map(|i| level + i as f32 * 0.25).collect(),
+            variance: vec![0.5; 24],
+            noise_sigma: [1.0, 1.1, 1.2],
+        }
+    }
+
+    fn store(dir: &Path) -> DarkStore {
+        DarkStore::open(dir, DEFAULT_POLICY).unwrap()
+    }
+
+    /// The id and kind of the master found for a frame at `exposure_s`, 25 °C, 4 frames.
+    fn found(
+        store: &mut DarkStore,
+        settings: &DarkSettings,
+        exposure_s: f64,
+        now: u64,
+    ) -> Option<(String, DarkMatchKind, f64)> {
+        store
+            .find(settings, exposure_s, Some(25.0), 4, now)
+            .map(|(m, c)| (m.id, c.kind, c.scale))
+    }
+
+    #[test]
+    fn a_stored_master_is_found_again_and_loads_as_it_was() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut library = store(dir.path());
+        let one = library
+            .add(&master(1.0, 25.0, 10.0), &settings(), NOW)
+            .unwrap();
+        let four = library
+            .add(&master(4.0, 25.5, 40.0), &settings(), NOW)
+            .unwrap();
+        assert_eq!(one.id, "1s-iso100-20231114-221320-000");
+        assert_eq!(one.statistic, DarkStatistic::Median);
+        let mut reopened = store(dir.path());
+        assert_eq!(reopened.masters(), [one.clone(), four.clone()]);
+        assert!(reopened.take_notes().is_empty());
+        let s = settings();
+        assert_eq!(
+            found(&mut reopened, &s, 1.005, NOW),
+            Some((one.id.clone(), DarkMatchKind::Exact, 1.0))
+        );
+        // Shorter than a master: the longer one scaled down; longer than every master: none.
+        assert_eq!(
+            found(&mut reopened, &s, 2.0, NOW),
+            Some((four.id.clone(), DarkMatchKind::Scaled, 0.5))
+        );
+        assert_eq!(found(&mut reopened, &s, 8.0, NOW), None);
+        assert_eq!(reopened.load(&four), Some(master(4.0, 25.5, 40.0)));
+    }
+
+    #[test]
+    fn masters_of_other_settings_or_too_old_are_not_used_and_are_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut library = store(dir.path());
+        let first = library
+            .add(&master(1.0, 25.0, 10.0), &settings(), NOW)
+            .unwrap();
+        let later = NOW + 60;
+        for (change, why) in [
+            (
+                DarkSettings {
+                    camera_model: "other".into(),
+                    ..settings()
+                },
+                "taken with model (sim)",
+            ),
+            (
+                DarkSettings {
+                    width: 8,
+                    ..settings()
+                },
+                "4×2, the frames are 8×2",
+            ),
+            (
+                DarkSettings {
+                    black_level: 512.0,
+                    ..settings()
+                },
+                "levels 256–16383",
+            ),
+        ] {
+            assert_eq!(found(&mut library, &change, 1.0, later), None, "{why}");
+            let notes = library.take_notes();
+            assert!(notes.iter().any(|n| n.contains(why)), "{why}: {notes:?}");
+        }
+        let iso = DarkSettings {
+            iso: 200,
+            ..settings()
+        };
+        assert_eq!(found(&mut library, &iso, 1.0, later), None);
+        let hot = library.find(&settings(), 1.0, Some(28.5), 4, later);
+        assert!(hot.is_none(), "3.5 °C warmer than the master");
+        assert!(
+            library.take_notes().iter().any(|n| n
+                == "no master at iso 100 within 3 °C of the frames' 28.5 °C (masters at 25 °C)"),
+        );
+        assert!(
+            library
+                .find(&settings(), 1.0, Some(27.5), 4, later)
+                .is_some()
+        );
+        assert!(
+            library
+                .find(&settings(), 1.0, Some(25.0), 9, later)
+                .is_none(),
+            "fewer frames than asked"
+        );
+        let old = NOW + DEFAULT_POLICY.max_age.as_secs() + 1;
+        assert_eq!(found(&mut library, &settings(), 1.0, old), None);
+        assert!(library.take_notes().iter().any(|n| n.contains("old")));
+        // A new master at the same exposure and ISO replaces the old one and its file.
+        let second = library
+            .add(&master(1.0, 30.0, 12.0), &settings(), later)
+            .unwrap();
+        assert_eq!(store(dir.path()).masters(), [second]);
+        assert!(!dir.path().join(&first.file).exists());
+    }
+
+    #[test]
+    fn a_damaged_index_or_file_is_noted_and_passed_over() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut library = store(dir.path());
+        let entry = library
+            .add(&master(1.0, 25.0, 10.0), &settings(), NOW)
+            .unwrap();
+        let index = dir.path().join(INDEX_FILE);
+        let text = fs::read_to_string(&index).unwrap();
+        // An edited setting no longer matches the index's checksum.
+        fs::write(&index, text.replace("\"iso\": 100", "\"iso\": 200")).unwrap();
+        let mut edited = store(dir.path());
+        assert!(edited.masters().is_empty());
+        let notes = edited.take_notes();
+        assert!(
+            notes[0].contains("index ignored") && notes[0].contains("the file was changed"),
+            "{notes:?}"
+        );
+        fs::write(&index, "{ not json").unwrap();
+        assert!(store(dir.path()).masters().is_empty());
+        // A damaged master file fails its checksum and leaves the library.
+        fs::write(&index, &text).unwrap();
+        let mut library = store(dir.path());
+        let file = dir.path().join(&entry.file);
+        let mut bytes = fs::read(&file).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 0xff;
+        fs::write(&file, bytes).unwrap();
+        assert_eq!(library.load(&entry), None);
+        assert!(library.masters().is_empty());
+        assert!(library.take_notes()[0].contains("SHA-256"));
+    }
 }

@@ -617,7 +617,8 @@ async fn blocking<T: Send + 'static>(
 #[cfg(test)]
 mod tests {
     use axum::http::StatusCode;
-    use lumitexel_protocol::{CaptureRecord, Event};
+    use lumitexel_core::linear_image::LinearImage;
+    use lumitexel_protocol::{CaptureRecord, DarkMatchKind, DarkOrigin, Event, FrameRole};
 
     use crate::api::AppState;
     use crate::api::test_support::*;
@@ -671,6 +672,138 @@ mod tests {
             2,
             "the failed capture is not listed"
         );
+    }
+
+    /// (origin, master id) of each master a capture's library record lists.
+    fn library_masters(record: &CaptureRecord) -> Vec<(DarkOrigin, String)> {
+        let library = record.dark_library.as_ref().expect("a dark library record");
+        library
+            .masters
+            .iter()
+            .map(|m| (m.origin, m.master.id.clone()))
+            .collect()
+    }
+
+    fn dark_frames(record: &CaptureRecord) -> usize {
+        record
+            .frames
+            .iter()
+            .filter(|f| f.role == FrameRole::Dark)
+            .count()
+    }
+
+    #[tokio::test]
+    async fn darks_are_taken_once_per_setting_and_then_reused_from_the_library() {
+        let (state, _world, dir) = fake::state(None);
+        let body = r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "darks": 2, "hdr": true}"#;
+        let first = capture(&state, body).await;
+        assert_eq!(dark_frames(&first), 4);
+        let taken = library_masters(&first);
+        assert!(
+            taken.iter().all(|(o, _)| *o == DarkOrigin::Taken),
+            "{taken:?}"
+        );
+        let second = capture(&state, body).await;
+        assert_eq!(second.frames.len(), 2, "no dark frames the second time");
+        let reused: Vec<_> = taken
+            .iter()
+            .map(|(_, id)| (DarkOrigin::Reused, id.clone()))
+            .collect();
+        assert_eq!(library_masters(&second), reused);
+        let library = second.dark_library.as_ref().unwrap();
+        assert_eq!(library.folder, "darks/camera");
+        let uses: Vec<_> = library
+            .uses
+            .iter()
+            .map(|u| (u.frame, u.master.clone(), u.kind))
+            .collect();
+        assert_eq!(
+            uses,
+            [
+                (0, taken[0].1.clone(), DarkMatchKind::Exact),
+                (1, taken[1].1.clone(), DarkMatchKind::Exact)
+            ]
+        );
+        // The merge subtracted the same masters, and gives the same radiance as with fresh darks.
+        let merged: Vec<_> = second
+            .merge
+            .as_ref()
+            .unwrap()
+            .darks
+            .iter()
+            .map(|d| d.master.clone().unwrap())
+            .collect();
+        assert_eq!(merged, [taken[0].1.clone(), taken[1].1.clone()]);
+        let read = |r: &CaptureRecord| {
+            LinearImage::read_exr(&dir.path().join("captures").join(&r.id).join("hdr.exr")).unwrap()
+        };
+        assert_eq!(read(&first), read(&second));
+        // A shorter exposure takes the longer master scaled down.
+        let shorter = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.05], "darks": 2}"#,
+        )
+        .await;
+        let uses = &shorter.dark_library.as_ref().unwrap().uses;
+        assert_eq!(
+            (shorter.frames.len(), uses[0].kind, uses[0].scale),
+            (1, DarkMatchKind::Scaled, 0.5)
+        );
+        assert_eq!(uses[0].master, taken[1].1);
+        // Another ISO needs darks of its own; `off` takes them without the library.
+        let iso = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.1], "darks": 2, "iso": 200}"#,
+        )
+        .await;
+        assert_eq!(dark_frames(&iso), 2);
+        assert_eq!(library_masters(&iso)[0].0, DarkOrigin::Taken);
+        let off = capture(&state, r#"{"camera": "camera", "exposures_s": [0.1], "darks": 2, "dark_library": "off", "hdr": true}"#).await;
+        assert_eq!((dark_frames(&off), off.dark_library.is_none()), (2, true));
+        // `refresh` takes them again and replaces the stored master.
+        let refresh = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.1], "darks": 2, "dark_library": "refresh"}"#,
+        )
+        .await;
+        assert_eq!(dark_frames(&refresh), 2);
+        let stored = crate::darks::DarkStore::open(
+            &dir.path().join("darks/camera"),
+            crate::darks::DEFAULT_POLICY,
+        )
+        .unwrap();
+        let mut ids: Vec<String> = stored.masters().iter().map(|m| m.id.clone()).collect();
+        ids.sort();
+        let mut expected = vec![
+            taken[0].1.clone(),
+            library_masters(&iso)[0].1.clone(),
+            library_masters(&refresh)[0].1.clone(),
+        ];
+        expected.sort();
+        assert_eq!(ids, expected, "the 0.1 s iso 100 master was replaced");
+    }
+
+    #[tokio::test]
+    async fn a_tampered_dark_index_is_ignored_with_a_note_and_the_darks_taken_again() {
+        let (state, _world, dir) = fake::state(None);
+        let body = r#"{"camera": "camera", "exposures_s": [0.01], "darks": 1, "hdr": true}"#;
+        capture(&state, body).await;
+        let index = dir.path().join("darks/camera/index.json");
+        let text = std::fs::read_to_string(&index).unwrap();
+        std::fs::write(
+            &index,
+            text.replace("\"frame_count\": 1", "\"frame_count\": 16"),
+        )
+        .unwrap();
+        let again = capture(&state, body).await;
+        assert_eq!(dark_frames(&again), 1);
+        let notes = &again.dark_library.as_ref().unwrap().notes;
+        assert!(
+            notes.iter().any(|n| n.contains("index ignored")),
+            "{notes:?}"
+        );
+        assert_eq!(library_masters(&again)[0].0, DarkOrigin::Taken);
+        assert!(again.merge.unwrap().darks[0].master.is_some());
     }
 
     #[tokio::test]
