@@ -72,6 +72,18 @@ impl TestDaemon {
     }
 
     pub fn start_with_token(rig: toml::Table, token: Option<&str>) -> Self {
+        Self::start_in(rig, token, tempfile::tempdir().expect("temp dir"))
+    }
+
+    /// Stop this daemon and start one serving `rig` (a new world) on the same data directory,
+    /// as after a restart with another configuration.
+    pub fn restart(mut self, rig: toml::Table) -> Self {
+        let data = std::mem::replace(&mut self.data, tempfile::tempdir().expect("temp dir"));
+        drop(self);
+        Self::start_in(rig, None, data)
+    }
+
+    fn start_in(rig: toml::Table, token: Option<&str>, data: tempfile::TempDir) -> Self {
         let text = toml::to_string(&rig).expect("rig serialises");
         let parsed = config::parse(&text, "test rig").expect("test rig is valid");
         let world = World::from_config(&parsed.simulation)
@@ -79,7 +91,6 @@ impl TestDaemon {
             .shared();
         let mut registry = Registry::with_builtin_drivers();
         registry.add(Box::new(SimFactory::new(world.clone())));
-        let data = tempfile::tempdir().expect("temp dir");
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()

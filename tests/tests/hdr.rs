@@ -310,30 +310,15 @@ fn the_response_recovered_from_an_eight_bit_bracket_is_the_simulators_within_two
     assert!(worst_value <= 0.02, "response values off by {worst_value}");
 }
 
-#[test]
-fn dark_frames_remove_the_hot_pixels_of_long_exposures_to_within_three_sigma() {
-    let daemon = daemon();
-    lamp(&daemon, 0.0005);
-    let record = capture(
-        &daemon,
-        json!({"camera": "camera", "exposures_s": [7.5, 30.0], "darks": 4, "hdr": true}),
-    );
-    let darks = &record["merge"]["darks"];
-    assert_eq!(darks.as_array().unwrap().len(), 2, "{darks}");
-    assert!(
-        darks
-            .as_array()
-            .unwrap()
-            .iter()
-            .all(|d| d["kind"] == "exact")
-    );
-    let truth = values(&daemon.read_exr(&record, "truth.exr"));
-    let merged = values(&daemon.read_exr(&record, "hdr.exr"));
-    let variance = read_variance(&daemon, &record);
-    let sensor = daemon.sensor();
+/// Over every hot pixel's channels: how many, and the worst |merged − truth| in units of the
+/// merge's own σ.
+fn hot_pixel_deviation(daemon: &TestDaemon, record: &Value) -> (usize, f64) {
+    let truth = values(&daemon.read_exr(record, "truth.exr"));
+    let merged = values(&daemon.read_exr(record, "hdr.exr"));
+    let variance = read_variance(daemon, record);
     let mut worst = 0.0f64;
     let mut checked = 0;
-    for hot in sensor.hot_pixels() {
+    for hot in daemon.sensor().hot_pixels() {
         for c in 0..3 {
             let i = ((hot.y * WIDTH + hot.x) * 3) as usize + c;
             let sigma = variance[i].sqrt();
@@ -342,9 +327,144 @@ fn dark_frames_remove_the_hot_pixels_of_long_exposures_to_within_three_sigma() {
             checked += 1;
         }
     }
+    (checked, worst)
+}
+
+/// Kinds of the master darks the merge subtracted, by light frame.
+fn merge_dark_kinds(record: &Value) -> Vec<String> {
+    record["merge"]["darks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["kind"].as_str().unwrap().to_string())
+        .collect()
+}
+
+fn dark_frame_count(record: &Value) -> usize {
+    record["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["role"] == "dark")
+        .count()
+}
+
+/// (origin, id) of the library masters a capture lists.
+fn library_masters(record: &Value) -> Vec<(String, String)> {
+    record["dark_library"]["masters"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no dark library in {}", record["dark_library"]))
+        .iter()
+        .map(|m| {
+            (
+                m["origin"].as_str().unwrap().to_string(),
+                m["master"]["id"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn dark_frames_remove_the_hot_pixels_of_long_exposures_to_within_three_sigma() {
+    let daemon = daemon();
+    lamp(&daemon, 0.0005);
+    let record = capture(
+        &daemon,
+        json!({"camera": "camera", "exposures_s": [7.5, 30.0], "darks": 4, "hdr": true}),
+    );
+    assert_eq!(merge_dark_kinds(&record), ["exact", "exact"]);
+    let (checked, worst) = hot_pixel_deviation(&daemon, &record);
     eprintln!("{checked} hot values, worst deviation {worst} σ");
     assert!(checked >= 30, "only {checked} hot values");
     assert!(worst <= 3.0, "a hot value deviates by {worst} σ");
+}
+
+#[test]
+fn darks_reused_from_the_library_take_no_frames_and_still_remove_the_hot_pixels() {
+    let daemon = daemon();
+    lamp(&daemon, 0.0005);
+    let body = json!({"camera": "camera", "exposures_s": [7.5, 30.0], "darks": 4, "hdr": true});
+    let first = capture(&daemon, body.clone());
+    assert_eq!(dark_frame_count(&first), 8);
+    let taken = library_masters(&first);
+    assert!(
+        taken.iter().all(|(origin, _)| origin == "taken"),
+        "{taken:?}"
+    );
+    let second = capture(&daemon, body);
+    assert_eq!(
+        second["frames"].as_array().unwrap().len(),
+        2,
+        "only the lights"
+    );
+    let reused: Vec<(String, String)> = taken
+        .iter()
+        .map(|(_, id)| ("reused".to_string(), id.clone()))
+        .collect();
+    assert_eq!(library_masters(&second), reused);
+    let subtracted: Vec<&str> = second["merge"]["darks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["master"].as_str().unwrap())
+        .collect();
+    assert_eq!(subtracted, [taken[0].1.as_str(), taken[1].1.as_str()]);
+    assert_eq!(merge_dark_kinds(&second), ["exact", "exact"]);
+    let folder = daemon
+        .data_dir()
+        .join(second["dark_library"]["folder"].as_str().unwrap());
+    assert!(folder.join(format!("{}.exr", taken[1].1)).is_file());
+    let (checked, worst) = hot_pixel_deviation(&daemon, &second);
+    eprintln!("reused darks: {checked} hot values, worst deviation {worst} σ");
+    assert!(checked >= 30, "only {checked} hot values");
+    assert!(worst <= 3.0, "a hot value deviates by {worst} σ");
+}
+
+#[test]
+fn another_iso_or_a_warmer_sensor_needs_new_darks() {
+    let daemon = daemon();
+    let body = |iso: u32| json!({"camera": "camera", "exposures_s": [2.0], "darks": 2, "iso": iso});
+    let first = capture(&daemon, body(100));
+    assert_eq!(library_masters(&first)[0].0, "taken");
+    assert_eq!(dark_frame_count(&capture(&daemon, body(100))), 0);
+    let iso = capture(&daemon, body(400));
+    assert_eq!(dark_frame_count(&iso), 2);
+    assert_eq!(library_masters(&iso)[0].0, "taken");
+    // 2 °C warmer is within the 3 °C tolerance; 10 °C warmer is not.
+    let mut rig = small_rig(WIDTH, HEIGHT);
+    let warmer = |rig: &mut toml::Table, t: f64| {
+        rig["devices"]["camera"]
+            .as_table_mut()
+            .unwrap()
+            .insert("temperature_c".into(), t.into());
+    };
+    warmer(&mut rig, 27.0);
+    let daemon = daemon.restart(rig.clone());
+    let near = capture(&daemon, body(100));
+    assert_eq!(dark_frame_count(&near), 0);
+    assert_eq!(
+        library_masters(&near),
+        [("reused".to_string(), library_masters(&first)[0].1.clone())]
+    );
+    warmer(&mut rig, 35.0);
+    let daemon = daemon.restart(rig);
+    let warm = capture(&daemon, body(100));
+    assert_eq!(dark_frame_count(&warm), 2);
+    let library = &warm["dark_library"];
+    assert_eq!(library["masters"][0]["origin"], "taken");
+    assert_eq!(library["masters"][0]["master"]["temperature_c"], 35.0);
+    let notes: Vec<&str> = library["notes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.contains("within 3 °C of the frames' 35 °C")),
+        "{notes:?}"
+    );
 }
 
 #[test]
