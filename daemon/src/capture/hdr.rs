@@ -10,7 +10,7 @@ use lumitexel_core::hdr::merge::{
     DEFAULT_HIGH, DEFAULT_LOW, RawExposure, RawMergeOptions, merge_raw,
 };
 use lumitexel_core::hdr::merge_curve::{CurveMergeOptions, DEFAULT_LOW_BYTES, merge_curve};
-use lumitexel_core::hdr::merged::MergedHdr;
+use lumitexel_core::hdr::merged::{MergedHdr, SATURATED, UNEXPOSED};
 use lumitexel_core::hdr::noise::SensorNoise;
 use lumitexel_core::hdr::response::ResponseCurve;
 use lumitexel_core::hdr::response::debevec::{DebevecOptions, debevec_malik};
@@ -18,6 +18,7 @@ use lumitexel_core::hdr::response::samples::SampleOptions;
 use lumitexel_core::hdr::{ExposureFrame, FrameValues, HdrError};
 use lumitexel_drivers::{Frame, FrameData};
 use lumitexel_protocol::{DarkMatchKind, DarkUse, MergeRecord, RadianceUnits, SensorNoiseModel};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Different exposures an 8-bit bracket needs for its response to be recovered from it.
@@ -350,6 +351,34 @@ fn merge_bytes(lights: &[Shot<'_>], had_darks: bool) -> Result<Merged, MergeErro
     })
 }
 
+/// Channel values saturated or too dark in every frame, counted only at pixels that see the
+/// object: where `truth` (known radiance, simulated cameras) is positive, else where some
+/// channel was measured, since a black background no frame lifts above the noise is no object.
+pub fn object_fallbacks(hdr: &MergedHdr, truth: Option<&[f32]>) -> (usize, usize) {
+    let all_unexposed = UNEXPOSED * 0b111;
+    let count = |flags: u8, sees: bool| {
+        if !sees {
+            return (0, 0);
+        }
+        let of = |bit: u8| (0..3).filter(|c| flags & (bit << c) != 0).count();
+        (of(SATURATED), of(UNEXPOSED))
+    };
+    let sum = |a: (usize, usize), b: (usize, usize)| (a.0 + b.0, a.1 + b.1);
+    match truth {
+        Some(truth) if truth.len() == hdr.flags.len() * 3 => hdr
+            .flags
+            .par_iter()
+            .zip(truth.par_chunks_exact(3))
+            .map(|(&f, t)| count(f, t.iter().any(|&v| v > 0.0)))
+            .reduce(|| (0, 0), sum),
+        _ => hdr
+            .flags
+            .par_iter()
+            .map(|&f| count(f, f & all_unexposed != all_unexposed))
+            .reduce(|| (0, 0), sum),
+    }
+}
+
 /// Multiply radiance by `k` and variance by k².
 fn scale(hdr: &mut MergedHdr, k: f64) {
     let (k, k2) = (k as f32, (k * k) as f32);
@@ -480,6 +509,30 @@ mod tests {
                 .iter()
                 .any(|n| n.contains("no noise model"))
         );
+    }
+
+    #[test]
+    fn only_pixels_that_see_the_object_count_as_unmeasured() {
+        use lumitexel_core::linear_image::LinearImage;
+        // A background pixel no frame measured, one with red saturated and blue too dark, one
+        // with green too dark.
+        let hdr = MergedHdr {
+            radiance: LinearImage::new(3, 1),
+            variance: LinearImage::new(3, 1),
+            flags: vec![
+                UNEXPOSED * 0b111,
+                SATURATED | UNEXPOSED << 2,
+                UNEXPOSED << 1,
+            ],
+            saturated: 1,
+            unexposed: 5,
+        };
+        assert_eq!(object_fallbacks(&hdr, None), (1, 2));
+        let truth = [0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(object_fallbacks(&hdr, Some(&truth)), (1, 1));
+        // A dim object pixel no frame measured still counts when the truth shows it.
+        let truth = [1e-6, 0.0, 0.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(object_fallbacks(&hdr, Some(&truth)), (1, 4));
     }
 
     #[test]

@@ -391,12 +391,16 @@ fn merge(
 ) -> Result<(StoredFile, Option<StoredFile>, MergeRecord), CaptureError> {
     let merged = hdr::merge(&hdr::shots(lights), masters, noise).map_err(CaptureError::Hdr)?;
     let mut record = merged.record;
-    if record.saturated > 0 || record.unexposed > 0 {
+    let truth = lights
+        .first()
+        .and_then(|(_, f)| f.reference_radiance.as_deref());
+    let (saturated, unexposed) = hdr::object_fallbacks(&merged.hdr, truth);
+    if saturated > 0 || unexposed > 0 {
         tracing::warn!(
             capture = %dir.id,
-            saturated = record.saturated,
-            unexposed = record.unexposed,
-            "some channels were saturated or too dark in every frame of the bracket"
+            saturated,
+            unexposed,
+            "some channels of the object were saturated or too dark in every frame of the bracket"
         );
     }
     let stored = dir.write_merged("hdr.exr", &merged.hdr)?;
