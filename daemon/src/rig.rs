@@ -70,8 +70,12 @@ impl Rig {
                     id: id.clone(),
                     source,
                 })?;
-            let handle = DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
-                .map_err(|source| RigError::Thread { id, source })?;
+            let mut handle =
+                DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
+                    .map_err(|source| RigError::Thread { id, source })?;
+            if let Some(noise) = device.noise {
+                handle.set_camera_noise(noise);
+            }
             devices.push(Arc::new(handle));
         }
         Ok(Self {

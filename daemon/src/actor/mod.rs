@@ -11,6 +11,7 @@ use lumitexel_drivers::{
 };
 use lumitexel_protocol::{
     AxisStatus, Capabilities, DeviceDescription, DeviceKind, DeviceState, DeviceStatus, Event,
+    SensorNoiseModel,
 };
 use tokio::sync::{OwnedMutexGuard, broadcast, oneshot};
 
@@ -124,6 +125,13 @@ impl DeviceHandle {
 
     pub fn capabilities(&self) -> &Capabilities {
         &self.capabilities
+    }
+
+    /// State `noise` as a camera's noise model, in place of its driver's (configuration).
+    pub fn set_camera_noise(&mut self, noise: SensorNoiseModel) {
+        if let Capabilities::Camera(camera) = &mut self.capabilities {
+            camera.noise = Some(noise);
+        }
     }
 
     /// The per-command timeout (for cameras, the margin beyond the exposure).

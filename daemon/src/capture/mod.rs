@@ -811,6 +811,47 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn a_configured_noise_model_is_the_cameras_and_weights_the_merge() {
+        let body = r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "hdr": true}"#;
+        let (state, _world, _dir) = fake::state(None);
+        let plain = capture(&state, body).await;
+        assert_eq!(plain.noise, None);
+        let defaulted = |r: &CaptureRecord| {
+            r.merge
+                .as_ref()
+                .unwrap()
+                .notes
+                .iter()
+                .any(|n| n.contains("no noise model"))
+        };
+        assert!(defaulted(&plain));
+        let rig = fake::FAKE_RIG_TOML.replacen(
+            "timeout_s = 0.5\n",
+            "timeout_s = 0.5\nnoise = { electrons_per_dn_iso100 = 2.0, read_noise_e = 1.5 }\n",
+            1,
+        );
+        let (state, _world, _dir) = fake::state_of(&rig, None);
+        let record = capture(&state, body).await;
+        let noise = record.noise.expect("the configured model");
+        assert_eq!(
+            (noise.electrons_per_dn_iso100, noise.read_noise_e),
+            (2.0, 1.5)
+        );
+        assert!(!defaulted(&record));
+        let (_, devices) = get(&state, "/api/v1/devices").await;
+        let camera = devices
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|d| d["id"] == "camera")
+            .unwrap();
+        assert_eq!(
+            camera["capabilities"]["noise"]["read_noise_e"], 1.5,
+            "{camera}"
+        );
+    }
+
+    #[tokio::test]
     async fn a_corrupted_eight_bit_frame_is_caught_too() {
         let (state, _dir) = fake::sim_state();
         capture(

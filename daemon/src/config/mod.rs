@@ -137,6 +137,65 @@ mod tests {
     }
 
     #[test]
+    fn a_cameras_noise_table_becomes_its_noise_model() {
+        let camera = "[devices.cam]\nkind = \"camera\"\ndriver = \"x\"\n[devices.cam.noise]\n";
+        let rig = parse(
+            &format!("{camera}electrons_per_dn_iso100 = 2.5\nread_noise_e = 3\n"),
+            "t",
+        )
+        .unwrap();
+        let noise = rig.devices[0].noise.unwrap();
+        assert_eq!(
+            (
+                noise.electrons_per_dn_iso100,
+                noise.read_noise_e,
+                noise.dark_current_e_s
+            ),
+            (2.5, 3.0, 0.0)
+        );
+        assert!(
+            rig.devices[0].spec.options.is_empty(),
+            "not a driver option"
+        );
+        check_error(
+            &format!("{camera}electrons_per_dn_iso100 = 0\nread_noise_e = 3\n"),
+            &[
+                "devices.cam.noise",
+                "electrons_per_dn_iso100 = 0: expected a positive number",
+            ],
+        );
+        check_error(
+            &format!("{camera}electrons_per_dn_iso100 = 1\nread_noise = 3\n"),
+            &["devices.cam.noise", "read_noise"],
+        );
+        check_error(
+            "[devices.a]\nkind = \"axis\"\ndriver = \"x\"\n[devices.a.noise]\nread_noise_e = 1\n",
+            &["devices.a.noise", "this is a axis"],
+        );
+    }
+
+    #[test]
+    fn the_darks_table_sets_the_dark_library_policy() {
+        let device = "[devices.cam]\nkind = \"camera\"\ndriver = \"x\"\n";
+        let rig = parse(
+            &format!("{device}[darks]\nmax_age_h = 2\ntemperature_tolerance_c = 1.5\n"),
+            "t",
+        )
+        .unwrap();
+        assert_eq!(rig.darks.max_age, Duration::from_secs(7200));
+        assert_eq!(rig.darks.tolerance.temperature_c, 1.5);
+        assert_eq!(
+            parse(device, "t").unwrap().darks,
+            crate::darks::DEFAULT_POLICY
+        );
+        check_error(
+            &format!("{device}[darks]\nmax_age_h = -1\n"),
+            &["darks.max_age_h", "-1"],
+        );
+        check_error(&format!("{device}[darks]\nmax_age = 1\n"), &["max_age"]);
+    }
+
+    #[test]
     fn errors_name_the_key() {
         check_error(
             "[devics.camera]\nkind = \"camera\"\n",

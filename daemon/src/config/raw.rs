@@ -63,3 +63,19 @@ pub struct RawKinematics {
 pub fn parse(text: &str) -> Result<RawConfig, toml::de::Error> {
     toml::from_str(text)
 }
+
+/// `[devices.<camera>.noise]`: the sensor's noise model where the driver states none (or a
+/// better one, from a calibration); the HDR merge weights frames by it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNoise {
+    /// Gain, electrons per DN at ISO 100.
+    pub electrons_per_dn_iso100: f64,
+    /// Read noise, electrons RMS.
+    pub read_noise_e: f64,
+    /// Mean dark current of ordinary pixels, e⁻/s.
+    #[serde(default)]
+    pub dark_current_e_s: f64,
+    /// Electrons per (W m⁻² sr⁻¹ · s) per pixel and channel, from a radiometric calibration.
+    pub sensitivity_e_per_radiance_s: Option<f64>,
+}

@@ -3,10 +3,10 @@
 use std::time::Duration;
 
 use lumitexel_drivers::DeviceSpec;
-use lumitexel_protocol::DeviceKind;
+use lumitexel_protocol::{DeviceKind, SensorNoiseModel};
 
 use super::ConfigError;
-use super::raw::{RawConfig, RawDarks, RawKinematics};
+use super::raw::{RawConfig, RawDarks, RawKinematics, RawNoise};
 use crate::darks::{DEFAULT_POLICY, DarkPolicy};
 
 /// Answer time allowed to axes and lamps per command unless `timeout_s` says otherwise.
@@ -33,6 +33,8 @@ pub struct DeviceConfig {
     pub spec: DeviceSpec,
     /// For cameras, the margin added to the exposure time of a capture.
     pub timeout: Duration,
+    /// A camera's noise model from `[devices.<id>.noise]`, replacing the driver's.
+    pub noise: Option<SensorNoiseModel>,
 }
 
 /// Axis device ids by the joint they move; sessions use them to place camera and lamp.
@@ -110,6 +112,16 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
                 )
             })?,
         };
+        let noise = match table.remove("noise") {
+            None => None,
+            Some(_) if kind != DeviceKind::Camera => {
+                return Err(invalid(
+                    format!("{key}.noise"),
+                    format!("a noise model describes a camera's sensor, this is a {kind}"),
+                ));
+            }
+            Some(value) => Some(noise(value).map_err(|m| invalid(format!("{key}.noise"), m))?),
+        };
         devices.push(DeviceConfig {
             spec: DeviceSpec {
                 id,
@@ -118,6 +130,7 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
                 options: table,
             },
             timeout,
+            noise,
         });
     }
     let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;
@@ -128,6 +141,45 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
         devices,
         kinematics,
         darks,
+    })
+}
+
+/// A camera's `noise` table, checked.
+fn noise(value: toml::Value) -> Result<SensorNoiseModel, String> {
+    let raw: RawNoise = value
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_string())?;
+    let check = |name: &str, v: f64, ok: bool, expected: &str| {
+        if v.is_finite() && ok {
+            Ok(())
+        } else {
+            Err(format!("{name} = {v}: expected {expected}"))
+        }
+    };
+    let gain = raw.electrons_per_dn_iso100;
+    check(
+        "electrons_per_dn_iso100",
+        gain,
+        gain > 0.0,
+        "a positive number",
+    )?;
+    let read = raw.read_noise_e;
+    check("read_noise_e", read, read >= 0.0, "zero or more")?;
+    let dark = raw.dark_current_e_s;
+    check("dark_current_e_s", dark, dark >= 0.0, "zero or more")?;
+    if let Some(s) = raw.sensitivity_e_per_radiance_s {
+        check(
+            "sensitivity_e_per_radiance_s",
+            s,
+            s > 0.0,
+            "a positive number",
+        )?;
+    }
+    Ok(SensorNoiseModel {
+        electrons_per_dn_iso100: raw.electrons_per_dn_iso100,
+        read_noise_e: raw.read_noise_e,
+        dark_current_e_s: raw.dark_current_e_s,
+        sensitivity_e_per_radiance_s: raw.sensitivity_e_per_radiance_s,
     })
 }
 
