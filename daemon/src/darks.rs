@@ -403,7 +403,7 @@ impl DarkStore {
         let index = IndexFile {
             version: INDEX_VERSION,
             masters_sha256: sha256_hex(raw.get().as_bytes()),
-            masters: &*raw,
+            masters: &raw,
         };
         let json = serde_json::to_vec_pretty(&index).map_err(encode)?;
         storage::write_durably(&self.folder, INDEX_FILE, &json).map(|_| ())
