@@ -788,6 +788,33 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn an_offline_merge_subtracts_the_library_masters_the_capture_used() {
+        let (state, _world, dir) = fake::state(None);
+        let body = r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "darks": 2, "hdr": true}"#;
+        capture(&state, body).await;
+        let reused = capture(&state, body).await;
+        let folder = dir.path().join("captures").join(&reused.id);
+        let (out, merge) = super::offline::merge_folder(&folder, None).unwrap();
+        assert_eq!(merge.darks, reused.merge.as_ref().unwrap().darks);
+        let read = |name: &str| LinearImage::read_exr(&folder.join(name)).unwrap();
+        assert_eq!(
+            read(out.file_name().unwrap().to_str().unwrap()),
+            read("hdr.exr")
+        );
+        std::fs::remove_dir_all(dir.path().join("darks")).unwrap();
+        let (_, merge) = super::offline::merge_folder(&folder, None).unwrap();
+        assert!(merge.darks.is_empty());
+        assert!(
+            merge
+                .notes
+                .iter()
+                .any(|n| n.contains("not found beside the capture")),
+            "{:?}",
+            merge.notes
+        );
+    }
+
+    #[tokio::test]
     async fn a_tampered_dark_index_is_ignored_with_a_note_and_the_darks_taken_again() {
         let (state, _world, dir) = fake::state(None);
         let body = r#"{"camera": "camera", "exposures_s": [0.01], "darks": 1, "hdr": true}"#;

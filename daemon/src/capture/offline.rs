@@ -1,12 +1,16 @@
 //! Merging a stored capture folder again, without the rig: light and dark frames decoded from
-//! their PNGs, with the exposure times, ISO and levels their records hold (`lumitexel hdr`).
+//! their PNGs, with the exposure times, ISO and levels their records hold, and the dark library
+//! masters the capture used (`lumitexel hdr`).
 
 use std::path::{Path, PathBuf};
 
 use lumitexel_core::hdr::{ExposureFrame, FrameValues};
-use lumitexel_protocol::{CaptureRecord, FrameRecord, FrameRole, MergeRecord, PixelFormat};
+use lumitexel_protocol::{
+    CaptureRecord, DarkLibraryRecord, FrameRecord, FrameRole, MergeRecord, PixelFormat,
+};
 
 use super::hdr::{self, MergeError, Shot};
+use crate::darks::{DEFAULT_POLICY, DarkStore, INDEX_FILE};
 use crate::storage::RECORD_FILE;
 
 /// Why a folder cannot be merged.
@@ -95,8 +99,16 @@ pub fn merge_folder(
             path: dir.display().to_string(),
         });
     }
-    let masters = hdr::Masters::of_frames(&shots(FrameRole::Dark)).map_err(MergeError::from)?;
-    let merged = hdr::merge(&lights, masters.as_ref(), record.noise.as_ref())?;
+    let (library, notes) = match &record.dark_library {
+        Some(used) => library_masters(dir, used),
+        None => (None, Vec::new()),
+    };
+    let masters = match library {
+        Some(masters) => Some(masters),
+        None => hdr::Masters::of_frames(&shots(FrameRole::Dark)).map_err(MergeError::from)?,
+    };
+    let mut merged = hdr::merge(&lights, masters.as_ref(), record.noise.as_ref())?;
+    merged.record.notes.extend(notes);
     let out = out.map_or_else(|| dir.join("merged.exr"), Path::to_path_buf);
     merged
         .hdr
@@ -106,6 +118,50 @@ pub fn merge_folder(
             message: e.to_string(),
         })?;
     Ok((out, merged.record))
+}
+
+/// The dark library masters a capture used, from the library beside it (`<data>/<folder>`,
+/// the capture being `<data>/captures/<id>`), each matching the checksum the record holds;
+/// `None` and why when any is missing, and the capture's own dark frames serve instead.
+fn library_masters(dir: &Path, used: &DarkLibraryRecord) -> (Option<hdr::Masters>, Vec<String>) {
+    let folder = dir
+        .parent()
+        .and_then(Path::parent)
+        .map(|data| data.join(&used.folder))
+        .filter(|f| f.join(INDEX_FILE).is_file());
+    let Some(folder) = folder else {
+        return (
+            None,
+            vec![format!(
+                "dark library `{}` not found beside the capture; its own dark frames subtracted",
+                used.folder
+            )],
+        );
+    };
+    let mut store = match DarkStore::open(&folder, DEFAULT_POLICY) {
+        Ok(store) => store,
+        Err(e) => return (None, vec![e.to_string()]),
+    };
+    let mut masters = hdr::Masters::new();
+    for wanted in &used.masters {
+        let entry = store
+            .masters()
+            .iter()
+            .find(|m| m.id == wanted.master.id && m.sha256 == wanted.master.sha256)
+            .cloned();
+        match entry.and_then(|e| store.load(&e)) {
+            Some(master) => masters.insert(master, Some(wanted.master.id.clone())),
+            None => {
+                let mut notes = store.take_notes();
+                notes.push(format!(
+                    "master dark `{}` is no longer in `{}`; the capture's own dark frames subtracted",
+                    wanted.master.id, used.folder
+                ));
+                return (None, notes);
+            }
+        }
+    }
+    (Some(masters), store.take_notes())
 }
 
 /// A frame's PNG as the values the camera delivered, checked against its record's format.
