@@ -15,6 +15,7 @@ use tokio::task::JoinSet;
 
 use crate::actor::DeviceHandle;
 use crate::config::{Kinematics, RigConfig};
+use crate::darks::DarkPolicy;
 use crate::latch::EstopLatch;
 
 /// Longest the e-stop waits for each device; one that does not answer by then is reported,
@@ -49,6 +50,7 @@ pub struct Rig {
     kinematics: Kinematics,
     events: broadcast::Sender<Event>,
     latch: Arc<EstopLatch>,
+    dark_policy: DarkPolicy,
 }
 
 impl Rig {
@@ -68,8 +70,12 @@ impl Rig {
                     id: id.clone(),
                     source,
                 })?;
-            let handle = DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
-                .map_err(|source| RigError::Thread { id, source })?;
+            let mut handle =
+                DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
+                    .map_err(|source| RigError::Thread { id, source })?;
+            if let Some(noise) = device.noise {
+                handle.set_camera_noise(noise);
+            }
             devices.push(Arc::new(handle));
         }
         Ok(Self {
@@ -78,6 +84,7 @@ impl Rig {
             kinematics: config.kinematics.clone(),
             events,
             latch,
+            dark_policy: config.darks,
         })
     }
 
@@ -114,6 +121,11 @@ impl Rig {
 
     pub fn latch(&self) -> &Arc<EstopLatch> {
         &self.latch
+    }
+
+    /// When stored master darks still stand for a frame (the configuration's `[darks]`).
+    pub fn dark_policy(&self) -> DarkPolicy {
+        self.dark_policy
     }
 
     /// The device with that id, or an error listing the ids there are.

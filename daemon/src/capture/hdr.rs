@@ -4,13 +4,13 @@
 //! in W m⁻² sr⁻¹ where the camera knows its radiometric scale. Shared by captures and
 //! `lumitexel hdr`.
 
-use lumitexel_core::hdr::dark::{DarkMatchKind as CoreMatchKind, MasterDark};
+use lumitexel_core::hdr::dark::{DarkMatch, DarkMatchKind as CoreMatchKind, MasterDark};
 use lumitexel_core::hdr::dark_library::{DarkLibrary, DarkTolerance};
 use lumitexel_core::hdr::merge::{
     DEFAULT_HIGH, DEFAULT_LOW, RawExposure, RawMergeOptions, merge_raw,
 };
 use lumitexel_core::hdr::merge_curve::{CurveMergeOptions, DEFAULT_LOW_BYTES, merge_curve};
-use lumitexel_core::hdr::merged::MergedHdr;
+use lumitexel_core::hdr::merged::{MergedHdr, SATURATED, UNEXPOSED};
 use lumitexel_core::hdr::noise::SensorNoise;
 use lumitexel_core::hdr::response::ResponseCurve;
 use lumitexel_core::hdr::response::debevec::{DebevecOptions, debevec_malik};
@@ -18,6 +18,7 @@ use lumitexel_core::hdr::response::samples::SampleOptions;
 use lumitexel_core::hdr::{ExposureFrame, FrameValues, HdrError};
 use lumitexel_drivers::{Frame, FrameData};
 use lumitexel_protocol::{DarkMatchKind, DarkUse, MergeRecord, RadianceUnits, SensorNoiseModel};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Different exposures an 8-bit bracket needs for its response to be recovered from it.
@@ -123,10 +124,73 @@ pub fn shots(frames: &[(u32, Frame)]) -> Vec<Shot<'_>> {
         .collect()
 }
 
-/// Merge `lights` (all RAW or all 8-bit), subtracting masters made from `darks` (RAW only).
+/// Master darks for a merge; `ids[i]` names `library.masters()[i]` in a dark library when it
+/// came from one.
+pub struct Masters {
+    pub library: DarkLibrary,
+    pub ids: Vec<Option<String>>,
+}
+
+impl Masters {
+    pub fn new() -> Self {
+        Self {
+            library: DarkLibrary::new(DARK_TOLERANCE).expect("the tolerance constants are valid"),
+            ids: Vec::new(),
+        }
+    }
+
+    pub fn insert(&mut self, master: MasterDark, id: Option<String>) {
+        self.library.insert(master);
+        self.ids.push(id);
+    }
+
+    /// Masters of dark frames (see `master_darks`); `None` without frames.
+    pub fn of_frames(darks: &[Shot<'_>]) -> Result<Option<Self>, HdrError> {
+        if darks.is_empty() {
+            return Ok(None);
+        }
+        let mut masters = Self::new();
+        for master in master_darks(darks)? {
+            masters.insert(master, None);
+        }
+        Ok(Some(masters))
+    }
+}
+
+impl Default for Masters {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// One master per group of dark frames of the same exposure, ISO and temperature (within
+/// `DARK_GROUP_C`).
+pub fn master_darks(darks: &[Shot<'_>]) -> Result<Vec<MasterDark>, HdrError> {
+    let mut groups: Vec<Vec<ExposureFrame<'_>>> = Vec::new();
+    for shot in darks {
+        let f = shot.frame;
+        let same = |g: &Vec<ExposureFrame<'_>>| {
+            let h = g[0];
+            (h.exposure_s / f.exposure_s - 1.0).abs() <= 1e-6
+                && h.iso == f.iso
+                && match (h.temperature_c, f.temperature_c) {
+                    (Some(a), Some(b)) => (a - b).abs() < DARK_GROUP_C,
+                    (None, None) => true,
+                    _ => false,
+                }
+        };
+        match groups.iter_mut().find(|g| same(g)) {
+            Some(g) => g.push(f),
+            None => groups.push(vec![f]),
+        }
+    }
+    groups.iter().map(|g| MasterDark::from_frames(g)).collect()
+}
+
+/// Merge `lights` (all RAW or all 8-bit), subtracting `masters` (RAW only).
 pub fn merge(
     lights: &[Shot<'_>],
-    darks: &[Shot<'_>],
+    masters: Option<&Masters>,
     noise: Option<&SensorNoiseModel>,
 ) -> Result<Merged, MergeError> {
     let first = lights.first().ok_or(HdrError::Empty)?;
@@ -142,14 +206,14 @@ pub fn merge(
         }
     }
     match first.frame.values {
-        FrameValues::U16(_) => merge_raw_shots(lights, darks, noise),
-        FrameValues::U8(_) => merge_bytes(lights, !darks.is_empty()),
+        FrameValues::U16(_) => merge_raw_shots(lights, masters, noise),
+        FrameValues::U8(_) => merge_bytes(lights, masters.is_some()),
     }
 }
 
 fn merge_raw_shots(
     lights: &[Shot<'_>],
-    darks: &[Shot<'_>],
+    masters: Option<&Masters>,
     model: Option<&SensorNoiseModel>,
 ) -> Result<Merged, MergeError> {
     let mut notes = Vec::new();
@@ -167,14 +231,20 @@ fn merge_raw_shots(
             DEFAULT_NOISE
         }
     };
-    let library = dark_library(darks)?;
     let mut exposures = Vec::with_capacity(lights.len());
     let mut uses = Vec::new();
     for shot in lights {
         let f = &shot.frame;
-        let dark = match &library {
-            Some(library) => match library.select(f.exposure_s, f.iso, f.temperature_c) {
-                Ok(m) => Some(m),
+        let dark = match masters {
+            Some(masters) => match masters.library.choose(f.exposure_s, f.iso, f.temperature_c) {
+                Ok(choice) => {
+                    let master = &masters.library.masters()[choice.index];
+                    let m = match choice.kind {
+                        CoreMatchKind::Exact => DarkMatch::exact(master),
+                        CoreMatchKind::Scaled => DarkMatch::scaled(master, f.exposure_s)?,
+                    };
+                    Some((choice.index, m))
+                }
                 Err(HdrError::NoDark { .. }) => {
                     notes.push(format!(
                         "light frame {}: no master dark at iso {} near its temperature; the model's mean dark current subtracted",
@@ -186,7 +256,7 @@ fn merge_raw_shots(
             },
             None => None,
         };
-        if let Some(m) = &dark {
+        if let (Some((index, m)), Some(masters)) = (&dark, masters) {
             uses.push(DarkUse {
                 frame: shot.index,
                 kind: match m.kind {
@@ -196,11 +266,15 @@ fn merge_raw_shots(
                 dark_exposure_s: m.master.exposure_s,
                 scale: m.scale,
                 dark_frames: m.master.frame_count,
+                master: masters.ids[*index].clone(),
             });
         }
-        exposures.push(RawExposure { frame: *f, dark });
+        exposures.push(RawExposure {
+            frame: *f,
+            dark: dark.map(|(_, m)| m),
+        });
     }
-    if library.is_none() {
+    if masters.is_none() {
         notes.push("no dark frames; the model's mean dark current subtracted".to_string());
     }
     let options = RawMergeOptions {
@@ -277,35 +351,32 @@ fn merge_bytes(lights: &[Shot<'_>], had_darks: bool) -> Result<Merged, MergeErro
     })
 }
 
-/// Master darks of the dark frames, grouped by exposure, ISO and temperature; `None` when
-/// there are none.
-fn dark_library(darks: &[Shot<'_>]) -> Result<Option<DarkLibrary>, HdrError> {
-    if darks.is_empty() {
-        return Ok(None);
-    }
-    let mut groups: Vec<Vec<ExposureFrame<'_>>> = Vec::new();
-    for shot in darks {
-        let f = shot.frame;
-        let same = |g: &Vec<ExposureFrame<'_>>| {
-            let h = g[0];
-            (h.exposure_s / f.exposure_s - 1.0).abs() <= 1e-6
-                && h.iso == f.iso
-                && match (h.temperature_c, f.temperature_c) {
-                    (Some(a), Some(b)) => (a - b).abs() < DARK_GROUP_C,
-                    (None, None) => true,
-                    _ => false,
-                }
-        };
-        match groups.iter_mut().find(|g| same(g)) {
-            Some(g) => g.push(f),
-            None => groups.push(vec![f]),
+/// Channel values saturated or too dark in every frame, counted only at pixels that see the
+/// object: where `truth` (known radiance, simulated cameras) is positive, else where some
+/// channel was measured, since a black background no frame lifts above the noise is no object.
+pub fn object_fallbacks(hdr: &MergedHdr, truth: Option<&[f32]>) -> (usize, usize) {
+    let all_unexposed = UNEXPOSED * 0b111;
+    let count = |flags: u8, sees: bool| {
+        if !sees {
+            return (0, 0);
         }
+        let of = |bit: u8| (0..3).filter(|c| flags & (bit << c) != 0).count();
+        (of(SATURATED), of(UNEXPOSED))
+    };
+    let sum = |a: (usize, usize), b: (usize, usize)| (a.0 + b.0, a.1 + b.1);
+    match truth {
+        Some(truth) if truth.len() == hdr.flags.len() * 3 => hdr
+            .flags
+            .par_iter()
+            .zip(truth.par_chunks_exact(3))
+            .map(|(&f, t)| count(f, t.iter().any(|&v| v > 0.0)))
+            .reduce(|| (0, 0), sum),
+        _ => hdr
+            .flags
+            .par_iter()
+            .map(|&f| count(f, f & all_unexposed != all_unexposed))
+            .reduce(|| (0, 0), sum),
     }
-    let mut library = DarkLibrary::new(DARK_TOLERANCE)?;
-    for group in groups {
-        library.insert(MasterDark::from_frames(&group)?);
-    }
-    Ok(Some(library))
 }
 
 /// Multiply radiance by `k` and variance by k².
@@ -369,7 +440,8 @@ mod tests {
             dark_current_e_s: 0.0,
             sensitivity_e_per_radiance_s: None,
         };
-        let merged = merge(&shots(&lights, 0), &shots(&darks, 3), Some(&model)).unwrap();
+        let masters = Masters::of_frames(&shots(&darks, 3)).unwrap();
+        let merged = merge(&shots(&lights, 0), masters.as_ref(), Some(&model)).unwrap();
         assert_eq!(merged.record.units, RadianceUnits::DnPerSIso100);
         let kinds: Vec<_> = merged
             .record
@@ -410,9 +482,9 @@ mod tests {
             dark_current_e_s: 0.0,
             sensitivity_e_per_radiance_s: None,
         };
-        let counts = merge(&shots(&lights, 0), &[], Some(&model)).unwrap();
+        let counts = merge(&shots(&lights, 0), None, Some(&model)).unwrap();
         model.sensitivity_e_per_radiance_s = Some(4.0);
-        let si = merge(&shots(&lights, 0), &[], Some(&model)).unwrap();
+        let si = merge(&shots(&lights, 0), None, Some(&model)).unwrap();
         assert_eq!(si.record.units, RadianceUnits::RadianceWM2Sr);
         let (a, b) = (
             counts.hdr.radiance.get(3, 2)[1],
@@ -429,7 +501,7 @@ mod tests {
     #[test]
     fn a_camera_without_noise_model_is_merged_with_the_default_and_says_so() {
         let lights = bracket(&[0.01, 0.1], PixelFormat::RawLinear, false);
-        let merged = merge(&shots(&lights, 0), &[], None).unwrap();
+        let merged = merge(&shots(&lights, 0), None, None).unwrap();
         assert!(
             merged
                 .record
@@ -440,17 +512,41 @@ mod tests {
     }
 
     #[test]
+    fn only_pixels_that_see_the_object_count_as_unmeasured() {
+        use lumitexel_core::linear_image::LinearImage;
+        // A background pixel no frame measured, one with red saturated and blue too dark, one
+        // with green too dark.
+        let hdr = MergedHdr {
+            radiance: LinearImage::new(3, 1),
+            variance: LinearImage::new(3, 1),
+            flags: vec![
+                UNEXPOSED * 0b111,
+                SATURATED | UNEXPOSED << 2,
+                UNEXPOSED << 1,
+            ],
+            saturated: 1,
+            unexposed: 5,
+        };
+        assert_eq!(object_fallbacks(&hdr, None), (1, 2));
+        let truth = [0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(object_fallbacks(&hdr, Some(&truth)), (1, 1));
+        // A dim object pixel no frame measured still counts when the truth shows it.
+        let truth = [1e-6, 0.0, 0.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(object_fallbacks(&hdr, Some(&truth)), (1, 4));
+    }
+
+    #[test]
     fn eight_bit_needs_three_exposures_and_formats_do_not_mix() {
         let bytes = bracket(&[0.01, 0.1], PixelFormat::Rgb8, false);
         assert_eq!(
-            merge(&shots(&bytes, 0), &[], None).err(),
+            merge(&shots(&bytes, 0), None, None).err(),
             Some(MergeError::TooFewExposures(2))
         );
         let raw = bracket(&[0.01], PixelFormat::RawLinear, false);
         let mut mixed = shots(&raw, 0);
         mixed.extend(shots(&bytes, 1));
         assert!(matches!(
-            merge(&mixed, &[], None),
+            merge(&mixed, None, None),
             Err(MergeError::MixedFormats { index: 1, .. })
         ));
     }

@@ -3,22 +3,26 @@
 //! still; optional HDR merge; the record last. The API and `lumitexel capture` both run this.
 
 pub mod bracket;
+pub mod darks;
 pub mod hdr;
 pub mod offline;
 pub mod plan;
 pub mod verify;
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame};
 use lumitexel_protocol::{
-    CameraStatus, CaptureRecord, CaptureRequest, DeviceKind, DeviceState, DeviceStatus, Event,
-    FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat, StoredFile,
+    CameraStatus, CaptureRecord, CaptureRequest, DarkLibraryRecord, DeviceKind, DeviceState,
+    DeviceStatus, Event, FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat,
+    StoredFile,
 };
 use tokio::sync::broadcast;
 
 use crate::actor::{self, DeviceHandle};
+use crate::darks::DarkPolicy;
 use crate::rig::{Rig, RigError};
 use crate::storage::{self, CaptureDir, Storage, StorageError};
 
@@ -59,11 +63,32 @@ pub enum CaptureError {
 }
 
 /// Check the request, then take, verify and store every frame; the record is written last.
+/// Darks go through the camera's dark library in the data directory (`darks/<camera>/`).
 pub async fn run(
     rig: Arc<Rig>,
     storage: Arc<Storage>,
     request: CaptureRequest,
 ) -> Result<CaptureRecord, CaptureError> {
+    let folder = storage.darks_folder(&request.camera);
+    run_with_library(rig, storage, request, folder).await
+}
+
+/// `run` with the camera's dark library in `library` (a session keeps its own).
+pub async fn run_with_library(
+    rig: Arc<Rig>,
+    storage: Arc<Storage>,
+    request: CaptureRequest,
+    library: PathBuf,
+) -> Result<CaptureRecord, CaptureError> {
+    let library = Library {
+        shown: library
+            .strip_prefix(storage.root())
+            .unwrap_or(&library)
+            .display()
+            .to_string(),
+        folder: library,
+        policy: rig.dark_policy(),
+    };
     let mut plan = plan(&rig, &request)?;
     let camera = plan.camera.clone();
     let _claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
@@ -98,7 +123,7 @@ pub async fn run(
     });
     tracing::info!(capture = %dir.id, camera = camera.id(), frames = plan.frame_count(), "capture started");
     camera.observe(DeviceState::Busy, None);
-    let result = take_all(&rig, &plan, &dir, &rig_state, estops).await;
+    let result = take_all(&rig, &plan, &dir, &rig_state, estops, &library).await;
     if camera.state() == DeviceState::Busy {
         camera.observe(DeviceState::Idle, None);
     }
@@ -114,6 +139,7 @@ pub async fn run(
         hdr,
         truth,
         merge,
+        dark_library,
     } = result.map_err(fail)?;
     let resolved = CaptureRequest {
         iso: Some(plan.iso),
@@ -133,6 +159,7 @@ pub async fn run(
         truth,
         merge,
         noise: plan.capabilities.noise,
+        dark_library,
         bracket,
         rig: rig_state,
     };
@@ -149,16 +176,33 @@ pub async fn run(
     Ok(record)
 }
 
-/// What `take_all` stored: frame records, and the merge when asked for.
+/// Where the camera's dark library lies, how the record names it, and when its masters stand.
+#[derive(Debug, Clone)]
+struct Library {
+    folder: PathBuf,
+    shown: String,
+    policy: DarkPolicy,
+}
+
+/// What `take_all` stored: frame records, the merge when asked for, the dark library's part.
 struct Taken {
     frames: Vec<FrameRecord>,
     hdr: Option<StoredFile>,
     truth: Option<StoredFile>,
     merge: Option<MergeRecord>,
+    dark_library: Option<DarkLibraryRecord>,
 }
 
 /// Frames kept for the merge, by index in the capture.
 type Kept = Vec<(u32, Frame)>;
+
+/// What `take_frames` took: records, frames kept for the merge, and the library's masters.
+struct Shots {
+    records: Vec<FrameRecord>,
+    lights: Kept,
+    darks: Kept,
+    library: Option<(DarkLibraryRecord, hdr::Masters)>,
+}
 
 /// Every frame, then the check that the rig stood as in `before`, then the HDR merge.
 async fn take_all(
@@ -167,8 +211,9 @@ async fn take_all(
     dir: &CaptureDir,
     before: &[lumitexel_protocol::RigDeviceState],
     estops: u64,
+    library: &Library,
 ) -> Result<Taken, CaptureError> {
-    let (frames, lights, darks) = take_frames(plan, dir, rig.events()).await?;
+    let shots = take_frames(plan, dir, rig.events(), library).await?;
     let after = rig.snapshot().await;
     let changes = verify::rig_changes(rig, before, &after, rig.latch().trips() != estops);
     if !changes.is_empty() {
@@ -177,72 +222,163 @@ async fn take_all(
             changes: changes.join("; "),
         });
     }
+    let Shots {
+        records: frames,
+        lights,
+        darks,
+        library,
+    } = shots;
+    let (dark_library, masters) = library.unzip();
     if !plan.hdr {
         return Ok(Taken {
             frames,
             hdr: None,
             truth: None,
             merge: None,
+            dark_library,
         });
     }
     let dir = dir.clone();
     let noise = plan.capabilities.noise;
     blocking(move || {
-        let (hdr, truth, merge) = merge(&dir, &lights, &darks, noise.as_ref())?;
+        let masters = match masters {
+            Some(m) => Some(m),
+            None => hdr::Masters::of_frames(&hdr::shots(&darks))
+                .map_err(|e| CaptureError::Hdr(e.into()))?,
+        };
+        let (hdr, truth, merge) = merge(&dir, &lights, masters.as_ref(), noise.as_ref())?;
         Ok(Taken {
             frames,
             hdr: Some(hdr),
             truth,
             merge: Some(merge),
+            dark_library,
         })
     })
     .await
 }
 
-/// Take and store the frames in order: lights, then darks; hands back the light and dark
-/// frames when they are to be merged.
+/// Take and store the frames in order: lights, then darks at the exposures the dark library
+/// does not cover (all of them without it); hands back the frames the merge needs and the
+/// library's masters.
 async fn take_frames(
     plan: &Plan,
     dir: &CaptureDir,
     events: &broadcast::Sender<Event>,
-) -> Result<(Vec<FrameRecord>, Kept, Kept), CaptureError> {
-    let of = plan.frame_count();
-    let mut records = Vec::with_capacity(of as usize);
-    let (mut lights, mut darks) = (Vec::new(), Vec::new());
-    let mut sequence = None;
-    let shots = plan
-        .exposures_s
-        .iter()
-        .map(|&e| (e, FrameRole::Light))
-        .chain(
-            plan.exposures_s
-                .iter()
-                .flat_map(|&e| (0..plan.darks).map(move |_| (e, FrameRole::Dark))),
-        );
-    for (index, (exposure_s, role)) in shots.enumerate() {
-        let index = index as u32;
-        let (frame, retakes) = take(plan, exposure_s, role, sequence).await?;
-        sequence = Some(frame.sequence);
-        let (record, frame) = blocking({
-            let dir = dir.clone();
-            move || store_frame(&dir, index, role, retakes, frame)
-        })
+    library: &Library,
+) -> Result<Shots, CaptureError> {
+    let mut shots = Shots {
+        records: Vec::with_capacity(plan.frame_count() as usize),
+        lights: Vec::new(),
+        darks: Vec::new(),
+        library: None,
+    };
+    let mut counter = Counter {
+        next: 0,
+        of: plan.frame_count(),
+        sequence: None,
+    };
+    let mut seen = Vec::new();
+    for &exposure_s in &plan.exposures_s {
+        let (index, frame) = shoot(
+            plan,
+            dir,
+            events,
+            &mut counter,
+            exposure_s,
+            FrameRole::Light,
+            &mut shots.records,
+        )
         .await?;
-        note_frame(&plan.camera, &record.settings);
-        let _ = events.send(Event::FrameStored {
-            capture: dir.id.clone(),
-            index,
-            of,
-        });
-        records.push(record);
+        if plan.uses_dark_library() {
+            seen.push(darks::Light::of(plan.camera.info(), index, &frame));
+        }
         if plan.hdr {
-            match role {
-                FrameRole::Light => lights.push((index, frame)),
-                FrameRole::Dark => darks.push((index, frame)),
+            shots.lights.push((index, frame));
+        }
+    }
+    let looked_up = if plan.uses_dark_library() {
+        let (folder, policy, mode, n) = (
+            library.folder.clone(),
+            library.policy,
+            plan.dark_library,
+            plan.darks,
+        );
+        Some(blocking(move || darks::plan(&folder, policy, mode, n, seen, unix_now())).await?)
+    } else {
+        None
+    };
+    let dark_exposures = looked_up
+        .as_ref()
+        .map_or_else(|| plan.exposures_s.clone(), |p| p.missing.clone());
+    counter.of = counter.next + dark_exposures.len() as u32 * plan.darks;
+    for exposure_s in dark_exposures {
+        for _ in 0..plan.darks {
+            let (index, frame) = shoot(
+                plan,
+                dir,
+                events,
+                &mut counter,
+                exposure_s,
+                FrameRole::Dark,
+                &mut shots.records,
+            )
+            .await?;
+            if plan.hdr || looked_up.is_some() {
+                shots.darks.push((index, frame));
             }
         }
     }
-    Ok((records, lights, darks))
+    if let Some(looked_up) = looked_up {
+        let darks = std::mem::take(&mut shots.darks);
+        let shown = library.shown.clone();
+        shots.library =
+            Some(blocking(move || darks::finish(looked_up, &darks, shown, unix_now())).await?);
+    }
+    Ok(shots)
+}
+
+/// Frame numbering of a capture: the next index, the total so far known, the last sequence.
+struct Counter {
+    next: u32,
+    of: u32,
+    sequence: Option<u64>,
+}
+
+/// Take, store and announce the next frame; its record goes to `records`.
+async fn shoot(
+    plan: &Plan,
+    dir: &CaptureDir,
+    events: &broadcast::Sender<Event>,
+    counter: &mut Counter,
+    exposure_s: f64,
+    role: FrameRole,
+    records: &mut Vec<FrameRecord>,
+) -> Result<(u32, Frame), CaptureError> {
+    let index = counter.next;
+    let (frame, retakes) = take(plan, exposure_s, role, counter.sequence).await?;
+    counter.sequence = Some(frame.sequence);
+    let (record, frame) = blocking({
+        let dir = dir.clone();
+        move || store_frame(&dir, index, role, retakes, frame)
+    })
+    .await?;
+    note_frame(&plan.camera, &record.settings);
+    let _ = events.send(Event::FrameStored {
+        capture: dir.id.clone(),
+        index,
+        of: counter.of,
+    });
+    records.push(record);
+    counter.next += 1;
+    Ok((index, frame))
+}
+
+fn unix_now() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_secs()
 }
 
 /// Write `hdr.exr` (with its variance layer), `response.json` for 8-bit brackets, and
@@ -250,18 +386,21 @@ async fn take_frames(
 fn merge(
     dir: &CaptureDir,
     lights: &[(u32, Frame)],
-    darks: &[(u32, Frame)],
+    masters: Option<&hdr::Masters>,
     noise: Option<&lumitexel_protocol::SensorNoiseModel>,
 ) -> Result<(StoredFile, Option<StoredFile>, MergeRecord), CaptureError> {
-    let merged =
-        hdr::merge(&hdr::shots(lights), &hdr::shots(darks), noise).map_err(CaptureError::Hdr)?;
+    let merged = hdr::merge(&hdr::shots(lights), masters, noise).map_err(CaptureError::Hdr)?;
     let mut record = merged.record;
-    if record.saturated > 0 || record.unexposed > 0 {
+    let truth = lights
+        .first()
+        .and_then(|(_, f)| f.reference_radiance.as_deref());
+    let (saturated, unexposed) = hdr::object_fallbacks(&merged.hdr, truth);
+    if saturated > 0 || unexposed > 0 {
         tracing::warn!(
             capture = %dir.id,
-            saturated = record.saturated,
-            unexposed = record.unexposed,
-            "some channels were saturated or too dark in every frame of the bracket"
+            saturated,
+            unexposed,
+            "some channels of the object were saturated or too dark in every frame of the bracket"
         );
     }
     let stored = dir.write_merged("hdr.exr", &merged.hdr)?;
@@ -482,7 +621,8 @@ async fn blocking<T: Send + 'static>(
 #[cfg(test)]
 mod tests {
     use axum::http::StatusCode;
-    use lumitexel_protocol::{CaptureRecord, Event};
+    use lumitexel_core::linear_image::LinearImage;
+    use lumitexel_protocol::{CaptureRecord, DarkMatchKind, DarkOrigin, Event, FrameRole};
 
     use crate::api::AppState;
     use crate::api::test_support::*;
@@ -535,6 +675,206 @@ mod tests {
             listed.as_array().unwrap().len(),
             2,
             "the failed capture is not listed"
+        );
+    }
+
+    /// (origin, master id) of each master a capture's library record lists.
+    fn library_masters(record: &CaptureRecord) -> Vec<(DarkOrigin, String)> {
+        let library = record.dark_library.as_ref().expect("a dark library record");
+        library
+            .masters
+            .iter()
+            .map(|m| (m.origin, m.master.id.clone()))
+            .collect()
+    }
+
+    fn dark_frames(record: &CaptureRecord) -> usize {
+        record
+            .frames
+            .iter()
+            .filter(|f| f.role == FrameRole::Dark)
+            .count()
+    }
+
+    #[tokio::test]
+    async fn darks_are_taken_once_per_setting_and_then_reused_from_the_library() {
+        let (state, _world, dir) = fake::state(None);
+        let body = r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "darks": 2, "hdr": true}"#;
+        let first = capture(&state, body).await;
+        assert_eq!(dark_frames(&first), 4);
+        let taken = library_masters(&first);
+        assert!(
+            taken.iter().all(|(o, _)| *o == DarkOrigin::Taken),
+            "{taken:?}"
+        );
+        let second = capture(&state, body).await;
+        assert_eq!(second.frames.len(), 2, "no dark frames the second time");
+        let reused: Vec<_> = taken
+            .iter()
+            .map(|(_, id)| (DarkOrigin::Reused, id.clone()))
+            .collect();
+        assert_eq!(library_masters(&second), reused);
+        let library = second.dark_library.as_ref().unwrap();
+        assert_eq!(library.folder, "darks/camera");
+        let uses: Vec<_> = library
+            .uses
+            .iter()
+            .map(|u| (u.frame, u.master.clone(), u.kind))
+            .collect();
+        assert_eq!(
+            uses,
+            [
+                (0, taken[0].1.clone(), DarkMatchKind::Exact),
+                (1, taken[1].1.clone(), DarkMatchKind::Exact)
+            ]
+        );
+        // The merge subtracted the same masters, and gives the same radiance as with fresh darks.
+        let merged: Vec<_> = second
+            .merge
+            .as_ref()
+            .unwrap()
+            .darks
+            .iter()
+            .map(|d| d.master.clone().unwrap())
+            .collect();
+        assert_eq!(merged, [taken[0].1.clone(), taken[1].1.clone()]);
+        let read = |r: &CaptureRecord| {
+            LinearImage::read_exr(&dir.path().join("captures").join(&r.id).join("hdr.exr")).unwrap()
+        };
+        assert_eq!(read(&first), read(&second));
+        // A shorter exposure takes the longer master scaled down.
+        let shorter = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.05], "darks": 2}"#,
+        )
+        .await;
+        let uses = &shorter.dark_library.as_ref().unwrap().uses;
+        assert_eq!(
+            (shorter.frames.len(), uses[0].kind, uses[0].scale),
+            (1, DarkMatchKind::Scaled, 0.5)
+        );
+        assert_eq!(uses[0].master, taken[1].1);
+        // Another ISO needs darks of its own; `off` takes them without the library.
+        let iso = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.1], "darks": 2, "iso": 200}"#,
+        )
+        .await;
+        assert_eq!(dark_frames(&iso), 2);
+        assert_eq!(library_masters(&iso)[0].0, DarkOrigin::Taken);
+        let off = capture(&state, r#"{"camera": "camera", "exposures_s": [0.1], "darks": 2, "dark_library": "off", "hdr": true}"#).await;
+        assert_eq!((dark_frames(&off), off.dark_library.is_none()), (2, true));
+        // `refresh` takes them again and replaces the stored master.
+        let refresh = capture(
+            &state,
+            r#"{"camera": "camera", "exposures_s": [0.1], "darks": 2, "dark_library": "refresh"}"#,
+        )
+        .await;
+        assert_eq!(dark_frames(&refresh), 2);
+        let stored = crate::darks::DarkStore::open(
+            &dir.path().join("darks/camera"),
+            crate::darks::DEFAULT_POLICY,
+        )
+        .unwrap();
+        let mut ids: Vec<String> = stored.masters().iter().map(|m| m.id.clone()).collect();
+        ids.sort();
+        let mut expected = vec![
+            taken[0].1.clone(),
+            library_masters(&iso)[0].1.clone(),
+            library_masters(&refresh)[0].1.clone(),
+        ];
+        expected.sort();
+        assert_eq!(ids, expected, "the 0.1 s iso 100 master was replaced");
+    }
+
+    #[tokio::test]
+    async fn an_offline_merge_subtracts_the_library_masters_the_capture_used() {
+        let (state, _world, dir) = fake::state(None);
+        let body = r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "darks": 2, "hdr": true}"#;
+        capture(&state, body).await;
+        let reused = capture(&state, body).await;
+        let folder = dir.path().join("captures").join(&reused.id);
+        let (out, merge) = super::offline::merge_folder(&folder, None).unwrap();
+        assert_eq!(merge.darks, reused.merge.as_ref().unwrap().darks);
+        let read = |name: &str| LinearImage::read_exr(&folder.join(name)).unwrap();
+        assert_eq!(
+            read(out.file_name().unwrap().to_str().unwrap()),
+            read("hdr.exr")
+        );
+        std::fs::remove_dir_all(dir.path().join("darks")).unwrap();
+        let (_, merge) = super::offline::merge_folder(&folder, None).unwrap();
+        assert!(merge.darks.is_empty());
+        assert!(
+            merge
+                .notes
+                .iter()
+                .any(|n| n.contains("not found beside the capture")),
+            "{:?}",
+            merge.notes
+        );
+    }
+
+    #[tokio::test]
+    async fn a_tampered_dark_index_is_ignored_with_a_note_and_the_darks_taken_again() {
+        let (state, _world, dir) = fake::state(None);
+        let body = r#"{"camera": "camera", "exposures_s": [0.01], "darks": 1, "hdr": true}"#;
+        capture(&state, body).await;
+        let index = dir.path().join("darks/camera/index.json");
+        let text = std::fs::read_to_string(&index).unwrap();
+        std::fs::write(
+            &index,
+            text.replace("\"frame_count\": 1", "\"frame_count\": 16"),
+        )
+        .unwrap();
+        let again = capture(&state, body).await;
+        assert_eq!(dark_frames(&again), 1);
+        let notes = &again.dark_library.as_ref().unwrap().notes;
+        assert!(
+            notes.iter().any(|n| n.contains("index ignored")),
+            "{notes:?}"
+        );
+        assert_eq!(library_masters(&again)[0].0, DarkOrigin::Taken);
+        assert!(again.merge.unwrap().darks[0].master.is_some());
+    }
+
+    #[tokio::test]
+    async fn a_configured_noise_model_is_the_cameras_and_weights_the_merge() {
+        let body = r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "hdr": true}"#;
+        let (state, _world, _dir) = fake::state(None);
+        let plain = capture(&state, body).await;
+        assert_eq!(plain.noise, None);
+        let defaulted = |r: &CaptureRecord| {
+            r.merge
+                .as_ref()
+                .unwrap()
+                .notes
+                .iter()
+                .any(|n| n.contains("no noise model"))
+        };
+        assert!(defaulted(&plain));
+        let rig = fake::FAKE_RIG_TOML.replacen(
+            "timeout_s = 0.5\n",
+            "timeout_s = 0.5\nnoise = { electrons_per_dn_iso100 = 2.0, read_noise_e = 1.5 }\n",
+            1,
+        );
+        let (state, _world, _dir) = fake::state_of(&rig, None);
+        let record = capture(&state, body).await;
+        let noise = record.noise.expect("the configured model");
+        assert_eq!(
+            (noise.electrons_per_dn_iso100, noise.read_noise_e),
+            (2.0, 1.5)
+        );
+        assert!(!defaulted(&record));
+        let (_, devices) = get(&state, "/api/v1/devices").await;
+        let camera = devices
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|d| d["id"] == "camera")
+            .unwrap();
+        assert_eq!(
+            camera["capabilities"]["noise"]["read_noise_e"], 1.5,
+            "{camera}"
         );
     }
 

@@ -18,6 +18,20 @@ pub struct RawConfig {
     pub devices: BTreeMap<String, toml::Table>,
     #[serde(default)]
     pub kinematics: RawKinematics,
+    #[serde(default)]
+    pub darks: RawDarks,
+}
+
+/// `[darks]`: when a master dark of a camera's dark library still stands for a frame.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawDarks {
+    /// Oldest a master may be, hours.
+    pub max_age_h: Option<f64>,
+    /// Largest sensor temperature difference between a master and a frame, °C.
+    pub temperature_tolerance_c: Option<f64>,
+    /// Largest relative exposure difference of an exact match (0.01 = 1 %).
+    pub exposure_tolerance: Option<f64>,
 }
 
 /// `[rig]`: a name people recognise in listings and records.
@@ -48,4 +62,20 @@ pub struct RawKinematics {
 /// Parse the TOML text; the error is toml's own, which names the line and the key.
 pub fn parse(text: &str) -> Result<RawConfig, toml::de::Error> {
     toml::from_str(text)
+}
+
+/// `[devices.<camera>.noise]`: the sensor's noise model where the driver states none (or a
+/// better one, from a calibration); the HDR merge weights frames by it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawNoise {
+    /// Gain, electrons per DN at ISO 100.
+    pub electrons_per_dn_iso100: f64,
+    /// Read noise, electrons RMS.
+    pub read_noise_e: f64,
+    /// Mean dark current of ordinary pixels, e⁻/s.
+    #[serde(default)]
+    pub dark_current_e_s: f64,
+    /// Electrons per (W m⁻² sr⁻¹ · s) per pixel and channel, from a radiometric calibration.
+    pub sensitivity_e_per_radiance_s: Option<f64>,
 }

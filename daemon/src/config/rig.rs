@@ -3,10 +3,11 @@
 use std::time::Duration;
 
 use lumitexel_drivers::DeviceSpec;
-use lumitexel_protocol::DeviceKind;
+use lumitexel_protocol::{DeviceKind, SensorNoiseModel};
 
 use super::ConfigError;
-use super::raw::{RawConfig, RawKinematics};
+use super::raw::{RawConfig, RawDarks, RawKinematics, RawNoise};
+use crate::darks::{DEFAULT_POLICY, DarkPolicy};
 
 /// Answer time allowed to axes and lamps per command unless `timeout_s` says otherwise.
 pub const DEFAULT_AXIS_TIMEOUT: Duration = Duration::from_secs(10);
@@ -22,6 +23,8 @@ pub struct RigConfig {
     /// Devices in id order.
     pub devices: Vec<DeviceConfig>,
     pub kinematics: Kinematics,
+    /// When stored master darks still stand for a frame (`[darks]`).
+    pub darks: DarkPolicy,
 }
 
 /// One device: what the registry opens, and how long its actor waits for an answer.
@@ -30,6 +33,8 @@ pub struct DeviceConfig {
     pub spec: DeviceSpec,
     /// For cameras, the margin added to the exposure time of a capture.
     pub timeout: Duration,
+    /// A camera's noise model from `[devices.<id>.noise]`, replacing the driver's.
+    pub noise: Option<SensorNoiseModel>,
 }
 
 /// Axis device ids by the joint they move; sessions use them to place camera and lamp.
@@ -107,6 +112,16 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
                 )
             })?,
         };
+        let noise = match table.remove("noise") {
+            None => None,
+            Some(_) if kind != DeviceKind::Camera => {
+                return Err(invalid(
+                    format!("{key}.noise"),
+                    format!("a noise model describes a camera's sensor, this is a {kind}"),
+                ));
+            }
+            Some(value) => Some(noise(value).map_err(|m| invalid(format!("{key}.noise"), m))?),
+        };
         devices.push(DeviceConfig {
             spec: DeviceSpec {
                 id,
@@ -115,15 +130,93 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
                 options: table,
             },
             timeout,
+            noise,
         });
     }
     let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;
+    let darks = darks(&raw.darks).map_err(|(k, m)| invalid(k, m))?;
     Ok(RigConfig {
         name: raw.rig.name,
         simulation: raw.simulation.unwrap_or_default(),
         devices,
         kinematics,
+        darks,
     })
+}
+
+/// A camera's `noise` table, checked.
+fn noise(value: toml::Value) -> Result<SensorNoiseModel, String> {
+    let raw: RawNoise = value
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_string())?;
+    let check = |name: &str, v: f64, ok: bool, expected: &str| {
+        if v.is_finite() && ok {
+            Ok(())
+        } else {
+            Err(format!("{name} = {v}: expected {expected}"))
+        }
+    };
+    let gain = raw.electrons_per_dn_iso100;
+    check(
+        "electrons_per_dn_iso100",
+        gain,
+        gain > 0.0,
+        "a positive number",
+    )?;
+    let read = raw.read_noise_e;
+    check("read_noise_e", read, read >= 0.0, "zero or more")?;
+    let dark = raw.dark_current_e_s;
+    check("dark_current_e_s", dark, dark >= 0.0, "zero or more")?;
+    if let Some(s) = raw.sensitivity_e_per_radiance_s {
+        check(
+            "sensitivity_e_per_radiance_s",
+            s,
+            s > 0.0,
+            "a positive number",
+        )?;
+    }
+    Ok(SensorNoiseModel {
+        electrons_per_dn_iso100: raw.electrons_per_dn_iso100,
+        read_noise_e: raw.read_noise_e,
+        dark_current_e_s: raw.dark_current_e_s,
+        sensitivity_e_per_radiance_s: raw.sensitivity_e_per_radiance_s,
+    })
+}
+
+/// The dark library's policy: the defaults, with what `[darks]` sets.
+fn darks(raw: &RawDarks) -> Result<DarkPolicy, (String, String)> {
+    let check = |key: &str, value: Option<f64>, ok: fn(f64) -> bool, expected: &str| match value {
+        Some(v) if !(v.is_finite() && ok(v)) => {
+            Err((format!("darks.{key}"), format!("{v}: expected {expected}")))
+        }
+        other => Ok(other),
+    };
+    let mut policy = DEFAULT_POLICY;
+    if let Some(h) = check(
+        "max_age_h",
+        raw.max_age_h,
+        |v| v > 0.0 && v < 1e6,
+        "a positive number of hours",
+    )? {
+        policy.max_age = Duration::from_secs_f64(h * 3600.0);
+    }
+    if let Some(t) = check(
+        "temperature_tolerance_c",
+        raw.temperature_tolerance_c,
+        |v| v >= 0.0,
+        "zero or more °C",
+    )? {
+        policy.tolerance.temperature_c = t;
+    }
+    if let Some(e) = check(
+        "exposure_tolerance",
+        raw.exposure_tolerance,
+        |v| (0.0..0.5).contains(&v),
+        "a fraction in [0, 0.5)",
+    )? {
+        policy.tolerance.exposure_rel = e;
+    }
+    Ok(policy)
 }
 
 fn take_string(table: &mut toml::Table, key: &str) -> Result<Option<String>, String> {
