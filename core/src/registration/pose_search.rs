@@ -85,6 +85,14 @@ const TRUSTED_RESIDUAL_PX: f64 = 0.6;
 const RESIDUAL_FALLOFF_PX: f64 = 0.4;
 /// Vertex-clustering cell of the coarse levels' meshes, in pixels of the level.
 const LOD_CELL_PX: f64 = 1.0;
+/// Pixels the least-squares region extends beyond both silhouettes, for the perturbed poses.
+const LEAST_SQUARES_MARGIN_PX: usize = 3;
+/// Damping increases tried per least-squares iteration before giving up.
+const LEAST_SQUARES_TRIES: usize = 5;
+/// Least-squares iterations at each finer level.
+const LEAST_SQUARES_ITERATIONS: usize = 6;
+/// Relative gain below which the least squares have converged.
+const LEAST_SQUARES_TOLERANCE: f64 = 1e-4;
 /// First step of the field-of-view search and the step it stops at, relative to the field of view.
 const FOV_SEARCH_START: f64 = 0.02;
 const FOV_SEARCH_END: f64 = 1e-3;
@@ -283,6 +291,96 @@ impl Problem<'_> {
                 (best, value) = (next, next_value);
             }
             if same {
+                break;
+            }
+        }
+        (best, value, evaluations)
+    }
+
+    /// Levenberg–Marquardt on the blurred difference image (the residual vector of the blurred
+    /// measure), its Jacobian by central differences of steps that move the outline by half a
+    /// pixel: far fewer evaluations than the simplex for the last sub-pixel.
+    fn least_squares(
+        &self,
+        level: usize,
+        pose: &Pose,
+        iterations: usize,
+        scratch: &mut Scratch,
+    ) -> (Pose, f64, usize) {
+        let intrinsics = self.level_intrinsics(level, pose.fov_x);
+        let target = &self.levels[level].target;
+        let mut best = *pose;
+        let mut value = self.objective(level, &best, scratch);
+        let mut evaluations = 1;
+        let mut damping = 1e-3;
+        for _ in 0..iterations {
+            let distance = best.t.norm();
+            let radius_px = intrinsics.fx * self.mesh.radius / distance;
+            let h_rotation = 0.5 / radius_px;
+            let h_lateral = 0.5 / intrinsics.fx;
+            let steps = [h_rotation, h_rotation, h_rotation, h_lateral, h_lateral, h_rotation];
+            self.rasterise(level, &best, scratch);
+            let region = target.region(&scratch.coverage, LEAST_SQUARES_MARGIN_PX);
+            target.blurred_difference(&scratch.coverage, &region, &mut scratch.similarity);
+            let residual = scratch.similarity.blurred.clone();
+            let mut jacobian: Vec<Vec<f32>> = Vec::with_capacity(6);
+            for (i, &h) in steps.iter().enumerate() {
+                let mut column = Vec::new();
+                for sign in [1.0, -1.0] {
+                    let mut x = DVector::zeros(6);
+                    x[i] = sign * h;
+                    self.rasterise(level, &best.perturbed(&x), scratch);
+                    target.blurred_difference(&scratch.coverage, &region, &mut scratch.similarity);
+                    if sign > 0.0 {
+                        column = scratch.similarity.blurred.clone();
+                    } else {
+                        let scale = (0.5 / h) as f32;
+                        column
+                            .iter_mut()
+                            .zip(&scratch.similarity.blurred)
+                            .for_each(|(c, &m)| *c = (*c - m) * scale);
+                    }
+                }
+                jacobian.push(column);
+            }
+            evaluations += 12;
+            let normal = nalgebra::Matrix6::from_fn(|a, b| {
+                jacobian[a]
+                    .iter()
+                    .zip(&jacobian[b])
+                    .map(|(&p, &q)| f64::from(p) * f64::from(q))
+                    .sum::<f64>()
+            });
+            let gradient = nalgebra::Vector6::from_fn(|a, _| {
+                jacobian[a]
+                    .iter()
+                    .zip(&residual)
+                    .map(|(&p, &r)| f64::from(p) * f64::from(r))
+                    .sum::<f64>()
+            });
+            let mut accepted = false;
+            for _ in 0..LEAST_SQUARES_TRIES {
+                let mut damped = normal;
+                for d in 0..6 {
+                    damped[(d, d)] += damping * normal[(d, d)].max(1e-12);
+                }
+                let Some(step) = damped.cholesky().map(|c| c.solve(&(-gradient))) else {
+                    damping *= 10.0;
+                    continue;
+                };
+                let trial = best.perturbed(&DVector::from_iterator(6, step.iter().copied()));
+                let trial_value = self.objective(level, &trial, scratch);
+                evaluations += 1;
+                if trial_value < value {
+                    let gain = (value - trial_value) / value.max(1e-12);
+                    (best, value) = (trial, trial_value);
+                    damping = (damping / 3.0).max(1e-6);
+                    accepted = gain > LEAST_SQUARES_TOLERANCE;
+                    break;
+                }
+                damping *= 4.0;
+            }
+            if !accepted {
                 break;
             }
         }
@@ -523,26 +621,11 @@ pub fn register(
             (pose, StartKind::Commanded, used)
         }
     };
-    // Twice at each finer level (seed section 5.5.2), steps shrinking with the pixel size.
-    let fine_steps = |level: usize| {
-        let factor = problem.levels[level].factor;
-        Steps {
-            rotation: 0.004 * factor,
-            translation: 0.003 * factor,
-        }
-    };
+    // Each finer level by least squares on the blurred difference, which converges in a few
+    // iterations where the seed ran the simplex twice per level.
     for level in 1..=finest {
-        let (refined, _, used) = problem.refine_until_repeated(
-            level,
-            &pose,
-            fine_steps(level),
-            Budget {
-                run_evaluations: 100,
-                runs: 2,
-            },
-            &mut rng,
-            &mut scratch,
-        );
+        let (refined, _, used) =
+            problem.least_squares(level, &pose, LEAST_SQUARES_ITERATIONS, &mut scratch);
         pose = refined;
         evaluations += used;
     }
@@ -551,17 +634,8 @@ pub fn register(
         let level = finest.saturating_sub(1);
         let value = problem.objective(level, &pose, &mut scratch);
         let (fitted, _, used) = problem.search_fov(level, &pose, value, &mut rng, &mut scratch);
-        let (polished, _, polish) = problem.refine_until_repeated(
-            finest,
-            &fitted,
-            fine_steps(finest),
-            Budget {
-                run_evaluations: 100,
-                runs: 2,
-            },
-            &mut rng,
-            &mut scratch,
-        );
+        let (polished, _, polish) =
+            problem.least_squares(finest, &fitted, LEAST_SQUARES_ITERATIONS, &mut scratch);
         pose = polished;
         evaluations += used + polish;
     }

@@ -28,6 +28,8 @@ pub struct Score {
 pub struct SimilarityScratch {
     difference: Vec<f32>,
     horizontal: Vec<f32>,
+    /// The last blurred difference, over the region it was computed on.
+    pub blurred: Vec<f32>,
 }
 
 impl Target {
@@ -70,69 +72,81 @@ impl Target {
         self.silhouette.height
     }
 
+    /// The box outside which both silhouettes, blurred, are zero: the union of their boxes grown
+    /// by the kernel and `margin` pixels, clipped to the image.
+    pub fn region(&self, model: &Coverage, margin: usize) -> Region {
+        let (w, h) = (self.width() as usize, self.height() as usize);
+        let grow = self.kernel.len() / 2 + margin;
+        let (mut bx0, mut by0, mut bx1, mut by1) = self.bounds;
+        if model.bounds.2 > model.bounds.0 {
+            bx0 = bx0.min(model.bounds.0);
+            by0 = by0.min(model.bounds.1);
+            bx1 = bx1.max(model.bounds.2);
+            by1 = by1.max(model.bounds.3);
+        }
+        Region {
+            x0: (bx0 as usize).saturating_sub(grow),
+            y0: (by0 as usize).saturating_sub(grow),
+            x1: (bx1 as usize + grow).min(w),
+            y1: (by1 as usize + grow).min(h),
+        }
+    }
+
     /// Compare a rendered silhouette of this size with the photo's.
     pub fn compare(&self, model: &Coverage, scratch: &mut SimilarityScratch) -> Score {
-        let (w, h) = (self.width() as usize, self.height() as usize);
-        debug_assert_eq!(model.values.len(), w * h);
+        let region = self.region(model, 0);
+        let xor = self.blurred_difference(model, &region, scratch);
+        let blurred = scratch.blurred.iter().map(|&v| f64::from(v * v)).sum();
+        Score { xor, blurred }
+    }
+
+    /// blur(model − photo) over `region` into `scratch.blurred` (row-major, region-sized);
+    /// returns Σ |model − photo| there, the XOR area.
+    pub fn blurred_difference(
+        &self,
+        model: &Coverage,
+        region: &Region,
+        scratch: &mut SimilarityScratch,
+    ) -> f64 {
+        let w = self.width() as usize;
+        debug_assert_eq!(model.values.len(), w * self.height() as usize);
         let radius = self.kernel.len() / 2;
-        // Outside the union of both boxes, grown by the kernel, both images are zero.
-        let x0 = (self.bounds.0.min(model.bounds.0) as usize).saturating_sub(radius);
-        let y0 = (self.bounds.1.min(model.bounds.1) as usize).saturating_sub(radius);
-        let x1 = (self.bounds.2.max(model.bounds.2) as usize + radius).min(w);
-        let y1 = (self.bounds.3.max(model.bounds.3) as usize + radius).min(h);
-        if x0 >= x1 || y0 >= y1 {
-            return Score {
-                xor: 0.0,
-                blurred: 0.0,
-            };
-        }
-        let (rw, rh) = (x1 - x0, y1 - y0);
+        let (x0, y0, x1, y1) = (region.x0, region.y0, region.x1, region.y1);
+        let (rw, rh) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
         scratch.difference.clear();
         scratch.difference.resize(rw * rh, 0.0);
+        scratch.horizontal.clear();
+        scratch.horizontal.resize(rw * rh, 0.0);
+        scratch.blurred.clear();
+        scratch.blurred.resize(rw * rh, 0.0);
+        if rw == 0 || rh == 0 {
+            return 0.0;
+        }
         let mut xor = 0.0f64;
         for y in y0..y1 {
             let photo = &self.silhouette.coverage[y * w + x0..y * w + x1];
             let rendered = &model.values[y * w + x0..y * w + x1];
             let out = &mut scratch.difference[(y - y0) * rw..(y - y0 + 1) * rw];
-            let mut row_xor = 0.0f32;
-            match &self.silhouette.ignore {
-                None => {
-                    for ((o, &p), &m) in out.iter_mut().zip(photo).zip(rendered) {
-                        *o = m - p;
-                        row_xor += o.abs();
-                    }
-                }
-                Some(ignore) => {
-                    let ignore = &ignore[y * w + x0..y * w + x1];
-                    for (((o, &p), &m), &skip) in
-                        out.iter_mut().zip(photo).zip(rendered).zip(ignore)
-                    {
-                        *o = if skip { 0.0 } else { m - p };
-                        row_xor += o.abs();
-                    }
-                }
+            let ignore = self.silhouette.ignore.as_ref().map(|m| &m[y * w + x0..y * w + x1]);
+            for (i, (o, (&p, &m))) in out.iter_mut().zip(photo.iter().zip(rendered)).enumerate() {
+                *o = if ignore.is_some_and(|skip| skip[i]) { 0.0 } else { m - p };
             }
-            xor += f64::from(row_xor);
+            xor += f64::from(out.iter().map(|v| v.abs()).sum::<f32>());
         }
-        // blur(model) − blur(photo) = blur(model − photo): blur the difference once.
-        scratch.horizontal.clear();
-        scratch.horizontal.resize(rw * rh, 0.0);
+        // blur(model) − blur(photo) = blur(model − photo): blur the difference once, skipping
+        // the zeros that most of the region holds.
         for (src, dst) in scratch
             .difference
             .chunks(rw)
             .zip(scratch.horizontal.chunks_mut(rw))
         {
-            if src.iter().all(|&v| v == 0.0) {
-                continue;
-            }
             for (x, &v) in src.iter().enumerate() {
                 if v == 0.0 {
                     continue;
                 }
                 let lo = x.saturating_sub(radius);
                 let hi = (x + radius + 1).min(rw);
-                let k0 = lo + radius - x;
-                for (d, &k) in dst[lo..hi].iter_mut().zip(&self.kernel[k0..]) {
+                for (d, &k) in dst[lo..hi].iter_mut().zip(&self.kernel[lo + radius - x..]) {
                     *d += v * k;
                 }
             }
@@ -142,26 +156,28 @@ impl Target {
             .chunks(rw)
             .map(|row| row.iter().any(|&v| v != 0.0))
             .collect();
-        let mut blurred = 0.0f64;
-        let mut accumulated = vec![0.0f32; rw];
-        for y in 0..rh {
+        for (y, out) in scratch.blurred.chunks_mut(rw).enumerate() {
             let lo = y.saturating_sub(radius);
             let hi = (y + radius + 1).min(rh);
-            if !nonzero[lo..hi].iter().any(|&n| n) {
-                continue;
-            }
-            accumulated.fill(0.0);
             for (yy, &k) in (lo..hi).zip(&self.kernel[lo + radius - y..]) {
                 if !nonzero[yy] {
                     continue;
                 }
                 let row = &scratch.horizontal[yy * rw..(yy + 1) * rw];
-                for (a, &v) in accumulated.iter_mut().zip(row) {
+                for (a, &v) in out.iter_mut().zip(row) {
                     *a += v * k;
                 }
             }
-            blurred += f64::from(accumulated.iter().map(|v| v * v).sum::<f32>());
         }
-        Score { xor, blurred }
+        xor
     }
+}
+
+/// A pixel box (x0, y0) to (x1, y1), exclusive ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Region {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
 }
