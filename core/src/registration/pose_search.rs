@@ -103,6 +103,15 @@ const FOV_SEARCH_RANGE: f64 = 0.05;
 const FOV_SIGNIFICANT_GAIN: f64 = 0.01;
 /// Confidence cap when the photo's silhouette touches the image border.
 const CUT_OFF_CONFIDENCE: f64 = 0.25;
+/// Further starts tried, in order of their coarse fit, while the fit stays untrusted.
+const FALLBACK_STARTS: usize = 12;
+
+/// A start pose of the automatic search; `refined` once it had its full coarse refinement.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    pose: Pose,
+    refined: bool,
+}
 
 /// Rotation about the object's centre of gravity, its position in camera coordinates, field of view.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -318,7 +327,9 @@ impl Problem<'_> {
             let radius_px = intrinsics.fx * self.mesh.radius / distance;
             let h_rotation = 0.5 / radius_px;
             let h_lateral = 0.5 / intrinsics.fx;
-            let steps = [h_rotation, h_rotation, h_rotation, h_lateral, h_lateral, h_rotation];
+            let steps = [
+                h_rotation, h_rotation, h_rotation, h_lateral, h_lateral, h_rotation,
+            ];
             self.rasterise(level, &best, scratch);
             let region = target.region(&scratch.coverage, LEAST_SQUARES_MARGIN_PX);
             target.blurred_difference(&scratch.coverage, &region, &mut scratch.similarity);
@@ -425,7 +436,46 @@ impl Problem<'_> {
     }
 
     /// The seed's 3×4×4 orientations, each placed, refined briefly at the coarse level.
-    fn automatic_start(&self, fov_x: f64, keep: usize, seed: u64) -> (Vec<(Pose, f64)>, usize) {
+    /// The finer levels by least squares (the seed ran the simplex twice per level; this
+    /// converges in a few iterations), the field of view if asked, and the final outline
+    /// residual in full-resolution pixels: XOR area / `outline`.
+    fn finish(
+        &self,
+        start: &Pose,
+        outline: f64,
+        fit_fov: bool,
+        rng: &mut Pcg64,
+        scratch: &mut Scratch,
+    ) -> (Pose, f64, usize) {
+        let finest = self.levels.len() - 1;
+        let mut pose = *start;
+        let mut evaluations = 0;
+        for level in 1..=finest {
+            let (refined, _, used) =
+                self.least_squares(level, &pose, LEAST_SQUARES_ITERATIONS, scratch);
+            pose = refined;
+            evaluations += used;
+        }
+        if fit_fov {
+            // The search re-fits the pose at every step: one level below the finest keeps it cheap.
+            let level = finest.saturating_sub(1);
+            let value = self.objective(level, &pose, scratch);
+            let (fitted, _, used) = self.search_fov(level, &pose, value, rng, scratch);
+            let (polished, _, polish) =
+                self.least_squares(finest, &fitted, LEAST_SQUARES_ITERATIONS, scratch);
+            pose = polished;
+            evaluations += used + polish;
+        }
+        self.rasterise(finest, &pose, scratch);
+        let score = self.levels[finest]
+            .target
+            .compare(&scratch.coverage, &mut scratch.similarity);
+        (pose, score.xor / outline, evaluations)
+    }
+
+    /// The 48 orientations placed and briefly refined at the coarse level; the best `keep`
+    /// refined until their minimum repeats. Returns those in order, then the rest unrefined.
+    fn automatic_start(&self, fov_x: f64, keep: usize, seed: u64) -> (Vec<Candidate>, usize) {
         let orientations: Vec<Rotation3<f64>> = (0..3)
             .flat_map(|i| (0..4).flat_map(move |j| (0..4).map(move |k| (i, j, k))))
             .map(|(i, j, k)| {
@@ -450,30 +500,52 @@ impl Problem<'_> {
             .collect();
         let evaluations = results.iter().map(|r| r.2).sum::<usize>() + 3 * results.len();
         results.sort_by(|a, b| a.1.total_cmp(&b.1));
-        results.truncate(keep.max(1));
+        let rest: Vec<Candidate> = results
+            .split_off(keep.max(1).min(results.len()))
+            .into_iter()
+            .map(|(pose, _, _)| Candidate {
+                pose,
+                refined: false,
+            })
+            .collect();
         let refined: Vec<(Pose, f64, usize)> = results
             .par_iter()
             .enumerate()
             .map_init(Scratch::default, |scratch, (index, (pose, _, _))| {
                 let mut rng = Pcg64::seed_from_u64(seed ^ ((index as u64 + 101) * 0x9e37_79b9));
-                self.refine_until_repeated(
-                    0,
-                    pose,
-                    steps,
-                    Budget {
-                        run_evaluations: 150,
-                        runs: 3,
-                    },
-                    &mut rng,
-                    scratch,
-                )
+                self.refine_candidate(pose, &mut rng, scratch)
             })
             .collect();
         let evaluations = evaluations + refined.iter().map(|r| r.2).sum::<usize>();
-        let mut candidates: Vec<(Pose, f64)> =
-            refined.into_iter().map(|(p, v, _)| (p, v)).collect();
-        candidates.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let mut refined: Vec<(Pose, f64)> = refined.into_iter().map(|(p, v, _)| (p, v)).collect();
+        refined.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let candidates = refined
+            .into_iter()
+            .map(|(pose, _)| Candidate {
+                pose,
+                refined: true,
+            })
+            .chain(rest)
+            .collect();
         (candidates, evaluations)
+    }
+
+    /// A coarse-level refinement as the best orientations of the automatic start get.
+    fn refine_candidate(
+        &self,
+        pose: &Pose,
+        rng: &mut Pcg64,
+        scratch: &mut Scratch,
+    ) -> (Pose, f64, usize) {
+        let steps = Steps {
+            rotation: 0.35,
+            translation: 0.03,
+        };
+        let budget = Budget {
+            run_evaluations: 150,
+            runs: 3,
+        };
+        self.refine_until_repeated(0, pose, steps, budget, rng, scratch)
     }
 
     /// Seed section 5.5.3: step the field of view, scale the translation so that the object keeps
@@ -579,16 +651,24 @@ pub fn register(
         levels,
         supersampling: options.supersampling.max(1),
     };
-    let finest = problem.levels.len() - 1;
     let mut rng = Pcg64::seed_from_u64(options.seed);
     let mut scratch = Scratch::default();
     let mut warnings = Vec::new();
 
-    let (mut pose, kind, mut evaluations) = match start {
+    let (first, kind, mut evaluations, mut fallbacks) = match start {
         Start::Automatic => {
             let (candidates, evaluations) =
                 problem.automatic_start(intrinsics.fov_x(), options.keep_best, options.seed);
-            (candidates[0].0, StartKind::Automatic, evaluations)
+            let mut candidates = candidates.into_iter();
+            let first = candidates.next().ok_or_else(|| {
+                RegistrationError::Mesh("no start orientation could be placed".into())
+            })?;
+            (
+                first.pose,
+                StartKind::Automatic,
+                evaluations,
+                candidates.collect(),
+            )
         }
         Start::Commanded(camera) => {
             if (camera.intrinsics.width, camera.intrinsics.height)
@@ -618,34 +698,38 @@ pub fn register(
                 &mut rng,
                 &mut scratch,
             );
-            (pose, StartKind::Commanded, used)
+            (pose, StartKind::Commanded, used, Vec::new())
         }
     };
-    // Each finer level by least squares on the blurred difference, which converges in a few
-    // iterations where the seed ran the simplex twice per level.
-    for level in 1..=finest {
-        let (refined, _, used) =
-            problem.least_squares(level, &pose, LEAST_SQUARES_ITERATIONS, &mut scratch);
-        pose = refined;
-        evaluations += used;
-    }
-    if options.fit_fov {
-        // The search re-fits the pose at every step: one level below the finest keeps it cheap.
-        let level = finest.saturating_sub(1);
-        let value = problem.objective(level, &pose, &mut scratch);
-        let (fitted, _, used) = problem.search_fov(level, &pose, value, &mut rng, &mut scratch);
-        let (polished, _, polish) =
-            problem.least_squares(finest, &fitted, LEAST_SQUARES_ITERATIONS, &mut scratch);
-        pose = polished;
-        evaluations += used + polish;
-    }
-
-    problem.rasterise(finest, &pose, &mut scratch);
-    let score = problem.levels[finest]
-        .target
-        .compare(&scratch.coverage, &mut scratch.similarity);
     let outline = silhouette.outline_length().max(1) as f64;
-    let residual_px = score.xor / outline;
+    let (mut pose, mut residual_px, used) =
+        problem.finish(&first, outline, options.fit_fov, &mut rng, &mut scratch);
+    evaluations += used;
+    // An untrusted fit sat in a wrong basin: try the other refined orientations, and after a
+    // commanded start the automatic one, keeping the closest outline.
+    if residual_px > TRUSTED_RESIDUAL_PX && kind == StartKind::Commanded {
+        let (candidates, used) =
+            problem.automatic_start(intrinsics.fov_x(), options.keep_best, options.seed);
+        evaluations += used;
+        fallbacks = candidates;
+    }
+    for candidate in fallbacks.into_iter().take(FALLBACK_STARTS) {
+        if residual_px <= TRUSTED_RESIDUAL_PX {
+            break;
+        }
+        let mut start = candidate.pose;
+        if !candidate.refined {
+            let used;
+            (start, _, used) = problem.refine_candidate(&start, &mut rng, &mut scratch);
+            evaluations += used;
+        }
+        let (refined, residual, used) =
+            problem.finish(&start, outline, options.fit_fov, &mut rng, &mut scratch);
+        evaluations += used;
+        if residual < residual_px {
+            (pose, residual_px) = (refined, residual);
+        }
+    }
     let mut confidence =
         (-((residual_px - TRUSTED_RESIDUAL_PX).max(0.0) / RESIDUAL_FALLOFF_PX)).exp();
     if residual_px > TRUSTED_RESIDUAL_PX {

@@ -51,6 +51,7 @@ impl Silhouette {
         let mut object: Vec<bool> = values.iter().map(|&v| v > threshold).collect();
         let (w, h) = (image.width as usize, image.height as usize);
         remove_specks(&mut object, w, h);
+        grow_into_dim_rim(&mut object, &values, w, h);
         let coverage = object.iter().map(|&o| if o { 1.0 } else { 0.0 }).collect();
         Self::checked(image.width, image.height, coverage)
     }
@@ -215,6 +216,52 @@ fn remove_specks(object: &mut [bool], width: usize, height: usize) {
     }
 }
 
+/// Background noise levels above the background's median at which a pixel touching the object
+/// joins it: dim rims (grazing light) lie between this and the peak threshold.
+const RIM_NOISE_SIGMAS: f32 = 2.0;
+/// Rings of rim pixels the object may grow by.
+const RIM_GROWTH_PX: usize = 2;
+
+/// Hysteresis: pixels 4-adjacent to the object and brighter than the background by
+/// `RIM_NOISE_SIGMAS` join it, up to `RIM_GROWTH_PX` rings. The peak threshold alone cuts off
+/// rims lit at grazing angles and so shrinks the silhouette where the object is dark.
+fn grow_into_dim_rim(object: &mut [bool], values: &[f32], width: usize, height: usize) {
+    let mut background: Vec<f32> = values
+        .iter()
+        .zip(object.iter())
+        .filter(|&(v, &o)| !o && v.is_finite())
+        .map(|(&v, _)| v)
+        .collect();
+    if background.is_empty() {
+        return;
+    }
+    let median = median_of(&mut background);
+    let mut deviations: Vec<f32> = background.iter().map(|v| (v - median).abs()).collect();
+    let sigma = 1.4826 * median_of(&mut deviations);
+    let floor = median + RIM_NOISE_SIGMAS * sigma;
+    for _ in 0..RIM_GROWTH_PX {
+        let joining: Vec<usize> = (0..object.len())
+            .filter(|&i| !object[i] && values[i] > floor)
+            .filter(|&i| {
+                let (x, y) = (i % width, i / width);
+                (x > 0 && object[i - 1])
+                    || (x + 1 < width && object[i + 1])
+                    || (y > 0 && object[i - width])
+                    || (y + 1 < height && object[i + width])
+            })
+            .collect();
+        if joining.is_empty() {
+            break;
+        }
+        joining.into_iter().for_each(|i| object[i] = true);
+    }
+}
+
+fn median_of(values: &mut [f32]) -> f32 {
+    let middle = values.len() / 2;
+    *values.select_nth_unstable_by(middle, f32::total_cmp).1
+}
+
 /// A 4-connected region of equal pixels.
 struct Component {
     pixels: Vec<usize>,
@@ -330,6 +377,45 @@ mod tests {
             }
         }
         image
+    }
+
+    /// A disc whose outer 1.5-pixel ring is lit at grazing angles: darker than the peak
+    /// threshold, brighter than the background's noise. Without the rim growth the disc
+    /// shrinks by its rim.
+    #[test]
+    fn a_dim_rim_joins_the_silhouette() {
+        let (width, height, radius) = (120u32, 80u32, 25.0);
+        let mut image = disc_image(width, height, radius, 0.002, 1.0);
+        let (cx, cy) = (f64::from(width) / 2.0, f64::from(height) / 2.0);
+        let mut rim = 0usize;
+        for y in 0..height {
+            for x in 0..width {
+                let d = ((f64::from(x) - cx).powi(2) + (f64::from(y) - cy).powi(2)).sqrt();
+                if d < radius && d >= radius - 1.5 {
+                    image.set(x, y, [0.0032; 3]);
+                    rim += 1;
+                }
+            }
+        }
+        let values: Vec<f32> = image.pixels.iter().map(luminance).collect();
+        let peak_threshold = threshold_after_first_peak(&values).unwrap();
+        assert!(
+            peak_threshold > 0.0032,
+            "the rim must be below {peak_threshold}"
+        );
+        let silhouette = Silhouette::segment(&image).unwrap();
+        let disc = (0..height)
+            .flat_map(|y| (0..width).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                ((f64::from(x) - cx).powi(2) + (f64::from(y) - cy).powi(2)).sqrt() < radius
+            })
+            .count();
+        assert!(rim > 150, "{rim}");
+        assert!(
+            (silhouette.area() - disc as f64).abs() <= 0.02 * rim as f64,
+            "area {} of a disc of {disc} pixels with a rim of {rim}",
+            silhouette.area()
+        );
     }
 
     #[test]

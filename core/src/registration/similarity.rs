@@ -127,9 +127,17 @@ impl Target {
             let photo = &self.silhouette.coverage[y * w + x0..y * w + x1];
             let rendered = &model.values[y * w + x0..y * w + x1];
             let out = &mut scratch.difference[(y - y0) * rw..(y - y0 + 1) * rw];
-            let ignore = self.silhouette.ignore.as_ref().map(|m| &m[y * w + x0..y * w + x1]);
+            let ignore = self
+                .silhouette
+                .ignore
+                .as_ref()
+                .map(|m| &m[y * w + x0..y * w + x1]);
             for (i, (o, (&p, &m))) in out.iter_mut().zip(photo.iter().zip(rendered)).enumerate() {
-                *o = if ignore.is_some_and(|skip| skip[i]) { 0.0 } else { m - p };
+                *o = if ignore.is_some_and(|skip| skip[i]) {
+                    0.0
+                } else {
+                    m - p
+                };
             }
             xor += f64::from(out.iter().map(|v| v.abs()).sum::<f32>());
         }

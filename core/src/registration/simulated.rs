@@ -82,9 +82,14 @@ impl ViewRange {
     }
 }
 
-/// A photo of `object` through `camera` on black felt, lit by a ring flash and `lamp`, with
-/// Gaussian noise of `noise` times the median object radiance. Pixels are sampled at their
-/// centres, as the simulated camera does by default (`supersampling = 1`).
+/// Noise floor of a simulated HDR measurement, relative to the median object radiance: a bracket
+/// measures dark pixels in its long exposures, so dim rims stay far above the floor.
+pub const HDR_NOISE_FLOOR: f64 = 1e-3;
+
+/// An HDR photo of `object` through `camera` on black felt, lit by a ring flash and `lamp`.
+/// Gaussian noise of variance α·L + floor², with α set so the relative noise at the median object
+/// radiance is `noise` and the floor `HDR_NOISE_FLOOR` of that median. Pixels are sampled at
+/// their centres, as the simulated camera does by default (`supersampling = 1`).
 pub fn silhouette_photo(
     object: &BuiltinObject,
     camera: &Camera,
@@ -129,12 +134,14 @@ pub fn silhouette_photo(
     }
     let middle = lit.len() / 2;
     let median = f64::from(*lit.select_nth_unstable_by(middle, f32::total_cmp).1);
-    let Ok(normal) = Normal::new(0.0, noise * median) else {
-        return image;
-    };
+    let floor = HDR_NOISE_FLOOR * median;
+    let shot = ((noise * median).powi(2) - floor * floor).max(0.0) / median;
     for pixel in &mut image.pixels {
         for c in pixel.iter_mut() {
-            *c += normal.sample(rng) as f32;
+            let sigma = (shot * f64::from(c.max(0.0)) + floor * floor).sqrt();
+            if let Ok(normal) = Normal::new(0.0, sigma) {
+                *c += normal.sample(rng) as f32;
+            }
         }
     }
     image
@@ -162,6 +169,60 @@ impl PoseErrors {
             translation_rel: (t_est - t_true).norm() / t_true.norm(),
             fov_rel: (estimated.intrinsics.fov_x() - truth.intrinsics.fov_x()).abs()
                 / truth.intrinsics.fov_x(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_pcg::Pcg64;
+
+    use super::*;
+    use crate::objects;
+    use crate::registration::{Coverage, RasterScratch, SilhouetteMesh};
+
+    /// Under the ring flash every pixel whose centre sees the object is lit, also at grazing
+    /// rims where the interpolated, detail-mapped shading normal turns away from the camera.
+    #[test]
+    fn every_visible_pixel_of_the_figurine_is_lit_under_the_ring_flash() {
+        let object = objects::builtin("figurine").unwrap();
+        let mesh = SilhouetteMesh::new(&object.mesh);
+        let mut rng = Pcg64::seed_from_u64(3);
+        for _ in 0..3 {
+            let camera =
+                ViewRange::standard().random_camera(&mesh.centre_of_gravity, mesh.radius, &mut rng);
+            let lamp = camera.position() + Vector3::new(0.0, 0.0, 5.0);
+            let photo = silhouette_photo(&object, &camera, &lamp, 0.0, &mut rng);
+            let rotation = camera.world_to_camera.rotation;
+            let pose = Isometry3::from_parts(
+                (camera.world_to_camera.translation.vector
+                    + rotation * mesh.centre_of_gravity.coords)
+                    .into(),
+                rotation,
+            );
+            let mut hits = Coverage::default();
+            mesh.rasterise(
+                &pose,
+                &camera.intrinsics,
+                1,
+                &mut RasterScratch::default(),
+                &mut hits,
+            );
+            let seen: Vec<f32> = hits
+                .values
+                .iter()
+                .zip(&photo.pixels)
+                .filter(|(h, _)| **h > 0.5)
+                .map(|(_, p)| p[1])
+                .collect();
+            let black = seen.iter().filter(|&&v| v <= 0.0).count();
+            assert!(seen.len() > 20_000, "{}", seen.len());
+            assert!(
+                black * 5000 < seen.len(),
+                "{black} of {} visible pixels are black",
+                seen.len()
+            );
         }
     }
 }

@@ -17,9 +17,14 @@ impl Tracer<'_> {
     ) -> [f64; 3] {
         let rotation = object.object_to_world.rotation;
         let brdf = object.brdf.brdf_at(point);
-        let normal = rotation * object.brdf.normal_at(point);
         let position = object.object_to_world * point.position;
         let geometric = rotation * point.geometric_normal;
+        let shading = rotation * object.brdf.normal_at(point);
+        let normal = if shading.dot(to_viewer) > 0.0 {
+            shading
+        } else {
+            geometric
+        };
         self.direct(&position, &geometric, &normal, to_viewer, |l| {
             brdf.eval_world(l, to_viewer, &normal)
         })
