@@ -77,45 +77,58 @@ pub fn merge_curve(
             (1.0 / (slope * slope * noise2)) as f32
         })
     });
+    // Per frame, channel and byte: the estimate x/t has variance 1/(precision · t²); its
+    // weight and weight · estimate, both 0 where the byte does not count.
+    let terms: Vec<[[[f32; 2]; 256]; 3]> = plans
+        .iter()
+        .map(|p| {
+            std::array::from_fn(|c| {
+                std::array::from_fn(|z| {
+                    if z > usize::from(p.lo) && z < usize::from(p.hi) {
+                        let w = precision[c][z] * p.factor * p.factor;
+                        [w, w * linear[c][z] / p.factor]
+                    } else {
+                        [0.0, 0.0]
+                    }
+                })
+            })
+        })
+        .collect();
     let n = width as usize * 3;
     Ok(merge_rows(
         width,
         height,
-        || (),
-        |_, y, radiance, variance, flags| {
+        || Vec::with_capacity(plans.len()),
+        |rows: &mut Vec<&[u8]>, y, radiance, variance, flags| {
             let start = y * n;
+            rows.clear();
+            rows.extend(plans.iter().map(|p| &p.values[start..start + n]));
             let mut counts = (0, 0);
             for (j, (r, v)) in radiance.iter_mut().zip(variance.iter_mut()).enumerate() {
-                let (i, c) = (start + j, j % 3);
+                let c = j % 3;
                 let (mut w_sum, mut we_sum) = (0.0f32, 0.0f32);
-                for p in &plans {
-                    let z = p.values[i];
-                    if z > p.lo && z < p.hi {
-                        // Estimate x/t with variance 1/(precision · t²).
-                        let w = precision[c][usize::from(z)] * p.factor * p.factor;
-                        w_sum += w;
-                        we_sum += w * linear[c][usize::from(z)] / p.factor;
-                    }
+                for (row, t) in rows.iter().zip(&terms) {
+                    let [w, we] = t[c][usize::from(row[j])];
+                    w_sum += w;
+                    we_sum += we;
                 }
                 if w_sum > 0.0 {
                     *r = we_sum / w_sum;
                     *v = 1.0 / w_sum;
                     continue;
                 }
-                let estimate = |p: &Plan<'_>| {
-                    let z = usize::from(p.values[i]);
-                    (
-                        linear[c][z] / p.factor,
-                        1.0 / (precision[c][z] * p.factor * p.factor),
-                    )
+                let estimate = |k: usize| {
+                    let z = usize::from(rows[k][j]);
+                    let t = plans[k].factor;
+                    (linear[c][z] / t, 1.0 / (precision[c][z] * t * t))
                 };
                 let (value, value_variance, fallback) =
-                    match plans.iter().rposition(|p| p.values[i] < p.hi) {
+                    match (0..plans.len()).rposition(|k| rows[k][j] < plans[k].hi) {
                         Some(k) => {
-                            let (x, var) = estimate(&plans[k]);
+                            let (x, var) = estimate(k);
                             (x, var, Fallback::Unexposed)
                         }
-                        None => (estimate(&plans[0]).0, f32::INFINITY, Fallback::Saturated),
+                        None => (estimate(0).0, f32::INFINITY, Fallback::Saturated),
                     };
                 *r = value;
                 *v = value_variance;
