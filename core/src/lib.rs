@@ -1,5 +1,6 @@
 //! All computation of lumitexel: geometry and ray casting, the camera model, BRDF models,
-//! the renderer, built-in objects with ground truth, and image files.
+//! the renderer, light calibration from mirror spheres, built-in objects with ground truth, and
+//! image files.
 //! Pure and synchronous: no device I/O, no tokio.
 
 pub mod brdf;
@@ -7,6 +8,7 @@ pub mod camera;
 pub mod export;
 pub mod geometry;
 pub mod hdr;
+pub mod light;
 pub mod linear_image;
 pub mod objects;
 pub mod render;

@@ -1,0 +1,261 @@
+//! The lamp from its highlights (seed section 6.3): each highlight's camera ray is reflected off
+//! its sphere, the lamp is the point nearest all six reflected rays, refined so the highlights
+//! it predicts land where they were seen.
+
+use nalgebra::{DVector, Isometry3, Matrix3, Point2, Point3, SymmetricEigen, Vector3};
+
+use crate::camera::Intrinsics;
+use crate::geometry::Ray;
+use crate::light::mirror::{reflect, specular_point};
+use crate::light::solve::levenberg_marquardt;
+use crate::light::{BAR_SPHERES, BarFit, LightError, Shot};
+
+/// Reprojection error (RMS over one image's highlights) at which confidence falls to e^-½, px.
+const CONFIDENCE_RMS_PX: f64 = 0.25;
+/// Smallest eigenvalue of Σ(I − w·wᵀ) below which the reflected rays count as parallel.
+const MIN_SPREAD: f64 = 1e-9;
+
+/// Where the lamp is and how well its rays agree.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LampFit {
+    pub position_camera: Point3<f64>,
+    /// In world coordinates, where the camera's pose was given.
+    pub position_world: Option<Point3<f64>>,
+    /// Root mean square distance of the six reflected rays from the position, m.
+    pub residual_m: f64,
+    /// Root mean square distance of the predicted highlights from the measured ones, px.
+    pub reprojection_rms_px: f64,
+    /// exp(−½·(r / 0.25 px)²), r the larger reprojection RMS of the bar's and the lamp's fit:
+    /// near 1 for a consistent fit, near 0 for a bad one.
+    pub confidence: f64,
+}
+
+/// Locate the lamp from its highlights on the spheres of `bar` (in the bar's order).
+pub fn locate_lamp(
+    intrinsics: &Intrinsics,
+    bar: &BarFit,
+    highlights: &[Point2<f64>],
+    world_to_camera: Option<&Isometry3<f64>>,
+) -> Result<LampFit, LightError> {
+    let centres = bar.centres();
+    if highlights.len() != BAR_SPHERES {
+        return Err(LightError::TooFewHighlights {
+            shot: Shot::Lamp,
+            found: highlights.len(),
+        });
+    }
+    let origin = Point3::origin();
+    let rays = highlights
+        .iter()
+        .zip(&centres)
+        .enumerate()
+        .map(|(sphere, (pixel, centre))| {
+            reflect(
+                &Ray::new(origin, intrinsics.unproject(pixel)),
+                centre,
+                bar.radius,
+            )
+            .map(|r| Ray::new(r.point, r.direction))
+            .ok_or(LightError::OffSphere {
+                shot: Shot::Lamp,
+                sphere,
+                u: pixel.x,
+                v: pixel.y,
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let closest = nearest_to_rays(&rays)?;
+    let residuals = |p: &DVector<f64>| {
+        let lamp = Point3::new(p[0], p[1], p[2]);
+        let mut r = DVector::zeros(2 * BAR_SPHERES);
+        for (i, (measured, centre)) in highlights.iter().zip(&centres).enumerate() {
+            let predicted =
+                intrinsics.project(&specular_point(centre, bar.radius, &origin, &lamp)?)?;
+            r[2 * i] = predicted.x - measured.x;
+            r[2 * i + 1] = predicted.y - measured.y;
+        }
+        Some(r)
+    };
+    let distance = closest.coords.norm();
+    let fit = levenberg_marquardt(
+        DVector::from_column_slice(closest.coords.as_slice()),
+        &DVector::from_element(3, distance),
+        residuals,
+    )
+    .ok_or(LightError::Degenerate {
+        what: "lamp",
+        reason: "the reflected rays meet inside a sphere",
+    })?;
+    let position = Point3::new(fit.parameters[0], fit.parameters[1], fit.parameters[2]);
+    let reprojection_rms_px = (fit.residuals.norm_squared() / BAR_SPHERES as f64).sqrt();
+    let worse = bar.reprojection_rms_px.max(reprojection_rms_px);
+    Ok(LampFit {
+        position_camera: position,
+        position_world: world_to_camera.map(|pose| pose.inverse_transform_point(&position)),
+        residual_m: ray_rms(&rays, &position),
+        reprojection_rms_px,
+        confidence: (-0.5 * (worse / CONFIDENCE_RMS_PX).powi(2)).exp(),
+    })
+}
+
+/// The point nearest to all rays (as lines) in least squares: Σ(I − w·wᵀ)(x − o) = 0.
+pub fn nearest_to_rays(rays: &[Ray]) -> Result<Point3<f64>, LightError> {
+    let (mut a, mut b) = (Matrix3::zeros(), Vector3::zeros());
+    for ray in rays {
+        let w = ray.direction.normalize();
+        let projector = Matrix3::identity() - w * w.transpose();
+        a += projector;
+        b += projector * ray.origin.coords;
+    }
+    let spread = SymmetricEigen::new(a).eigenvalues.min();
+    let degenerate = LightError::Degenerate {
+        what: "lamp",
+        reason: "the reflected rays are parallel",
+    };
+    if rays.len() < 2 || spread < MIN_SPREAD {
+        return Err(degenerate);
+    }
+    a.try_inverse()
+        .map(|inverse| Point3::from(inverse * b))
+        .ok_or(degenerate)
+}
+
+/// Root mean square distance of the rays (as lines) from `point`.
+fn ray_rms(rays: &[Ray], point: &Point3<f64>) -> f64 {
+    let sum: f64 = rays
+        .iter()
+        .map(|r| {
+            (point - r.origin)
+                .cross(&r.direction.normalize())
+                .norm_squared()
+        })
+        .sum();
+    (sum / rays.len().max(1) as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    use super::*;
+    use crate::light::bar::tests::camera_and_bar;
+
+    /// The highlights of a lamp at `lamp` (camera coordinates), exactly.
+    fn highlights(intrinsics: &Intrinsics, bar: &BarFit, lamp: &Point3<f64>) -> Vec<Point2<f64>> {
+        bar.centres()
+            .iter()
+            .map(|c| {
+                let x = specular_point(c, bar.radius, &Point3::origin(), lamp).unwrap();
+                intrinsics.project(&x).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn exact_highlights_give_the_lamp_back_in_camera_and_world_coordinates() {
+        let (intrinsics, bar) = camera_and_bar();
+        let pose = Isometry3::from_parts(
+            Translation3::new(0.1, -0.2, 0.9),
+            UnitQuaternion::from_euler_angles(0.3, -0.5, 1.2),
+        );
+        for lamp in [
+            Point3::new(0.9, -0.6, 0.2),
+            Point3::new(-0.7, -1.1, -0.4),
+            Point3::new(0.1, 0.3, -0.8),
+        ] {
+            let fit = locate_lamp(
+                &intrinsics,
+                &bar,
+                &highlights(&intrinsics, &bar, &lamp),
+                Some(&pose),
+            )
+            .unwrap();
+            assert!(
+                (fit.position_camera - lamp).norm() < 1e-7,
+                "{} vs {lamp}",
+                fit.position_camera
+            );
+            let world = pose.inverse_transform_point(&lamp);
+            assert!((fit.position_world.unwrap() - world).norm() < 1e-7);
+            assert!(
+                fit.residual_m < 1e-6 && fit.reprojection_rms_px < 1e-6,
+                "{fit:?}"
+            );
+            assert!(fit.confidence > 0.999_999);
+        }
+        let fit = locate_lamp(
+            &intrinsics,
+            &bar,
+            &highlights(&intrinsics, &bar, &Point3::new(0.5, -0.5, 0.0)),
+            None,
+        )
+        .unwrap();
+        assert_eq!(fit.position_world, None);
+    }
+
+    #[test]
+    fn a_misplaced_highlight_gives_a_bad_fit_and_low_confidence() {
+        let (intrinsics, bar) = camera_and_bar();
+        let lamp = Point3::new(0.9, -0.6, 0.2);
+        let mut pixels = highlights(&intrinsics, &bar, &lamp);
+        pixels[4].y += 2.0;
+        let fit = locate_lamp(&intrinsics, &bar, &pixels, None).unwrap();
+        assert!(
+            fit.reprojection_rms_px > 0.3 && fit.residual_m > 1e-3,
+            "{fit:?}"
+        );
+        assert!(fit.confidence < 0.05, "{fit:?}");
+        // So does a poor bar fit, with perfect lamp highlights.
+        let poor = BarFit {
+            reprojection_rms_px: 1.0,
+            ..bar.clone()
+        };
+        let fit = locate_lamp(
+            &intrinsics,
+            &poor,
+            &highlights(&intrinsics, &bar, &lamp),
+            None,
+        )
+        .unwrap();
+        assert!(fit.confidence < 0.05, "{fit:?}");
+    }
+
+    #[test]
+    fn highlights_off_the_spheres_and_parallel_rays_are_refused() {
+        let (intrinsics, bar) = camera_and_bar();
+        let mut pixels = highlights(&intrinsics, &bar, &Point3::new(0.9, -0.6, 0.2));
+        pixels[2].x += 100.0;
+        assert!(matches!(
+            locate_lamp(&intrinsics, &bar, &pixels, None).unwrap_err(),
+            LightError::OffSphere { sphere: 2, .. }
+        ));
+        assert!(matches!(
+            locate_lamp(&intrinsics, &bar, &pixels[..5], None).unwrap_err(),
+            LightError::TooFewHighlights {
+                shot: Shot::Lamp,
+                found: 5
+            }
+        ));
+        let parallel: Vec<Ray> = (0..6)
+            .map(|i| {
+                Ray::new(
+                    Point3::new(f64::from(i), 0.0, 0.0),
+                    Vector3::new(0.0, 1.0, 1.0),
+                )
+            })
+            .collect();
+        assert!(matches!(
+            nearest_to_rays(&parallel).unwrap_err(),
+            LightError::Degenerate { .. }
+        ));
+        let through = Point3::new(0.3, -0.2, 1.5);
+        let rays: Vec<Ray> = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.2], [0.3, -0.4, 1.0]]
+            .into_iter()
+            .map(|d| {
+                let d = Vector3::from(d);
+                Ray::new(through - d * 2.0, d)
+            })
+            .collect();
+        assert!((nearest_to_rays(&rays).unwrap() - through).norm() < 1e-12);
+    }
+}
