@@ -72,6 +72,47 @@ impl LinearImage {
         Ok(image.layer_data.channel_data.pixels)
     }
 
+    /// Read a PNG: 16-bit channels as linear values in [0, 1] (camera frames), 8-bit channels
+    /// as sRGB-encoded (previews); alpha is dropped, grey becomes three equal channels.
+    pub fn read_png(path: &Path) -> Result<Self, ImageError> {
+        let decoded =
+            image::open(path).map_err(|e| file_error(path, format!("cannot read PNG: {e}")))?;
+        let (width, height) = (decoded.width(), decoded.height());
+        let sixteen_bit = decoded.color().bytes_per_pixel() > decoded.color().channel_count();
+        let pixels = if sixteen_bit {
+            decoded
+                .into_rgb16()
+                .pixels()
+                .map(|p| p.0.map(|c| f32::from(c) / 65535.0))
+                .collect()
+        } else {
+            decoded
+                .into_rgb8()
+                .pixels()
+                .map(|p| p.0.map(srgb_to_linear))
+                .collect()
+        };
+        Ok(LinearImage {
+            width,
+            height,
+            pixels,
+        })
+    }
+
+    /// Read an OpenEXR (`.exr`) or PNG (`.png`) file, chosen by the extension.
+    pub fn read(path: &Path) -> Result<Self, ImageError> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("exr") => Self::read_exr(path),
+            Some("png") => Self::read_png(path),
+            _ => Err(file_error(path, "not an image file; use .exr or .png")),
+        }
+    }
+
     /// Write as an 8-bit sRGB-encoded PNG after multiplying by `scale` (previews).
     pub fn write_preview_png(&self, path: &Path, scale: f32) -> Result<(), ImageError> {
         image::save_buffer_with_format(
@@ -173,6 +214,16 @@ fn file_error(path: &Path, message: impl std::fmt::Display) -> ImageError {
     }
 }
 
+/// An 8-bit sRGB code to its linear value (IEC 61966-2-1).
+fn srgb_to_linear(code: u8) -> f32 {
+    let c = f32::from(code) / 255.0;
+    if c <= 0.040_45 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
 /// Linear value to an 8-bit sRGB code (IEC 61966-2-1), clamped to [0, 1].
 fn srgb_byte(linear: f32) -> u8 {
     let c = if linear.is_nan() {
@@ -270,6 +321,34 @@ mod tests {
             err.to_string().contains("missing.exr: cannot read EXR"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn png_reads_16_bit_as_linear_and_8_bit_as_srgb() {
+        let dir = tempfile::tempdir().unwrap();
+        let deep = dir.path().join("frame.png");
+        let values: Vec<u16> = vec![0, 1000, 65535, 32768, 7, 12345];
+        image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(2, 1, values.clone())
+            .unwrap()
+            .save(&deep)
+            .unwrap();
+        let read = LinearImage::read(&deep).unwrap();
+        let expected: Vec<f32> = values.iter().map(|v| f32::from(*v) / 65535.0).collect();
+        assert_eq!(read.pixels.concat(), expected);
+        let preview = dir.path().join("preview.PNG");
+        let mut image = LinearImage::new(3, 1);
+        image.set(0, 0, [0.0, 0.5, 1.0]);
+        image.set(1, 0, [0.001, 0.2, 0.75]);
+        image.write_preview_png(&preview, 1.0).unwrap();
+        let back = LinearImage::read(&preview).unwrap();
+        for (got, want) in back.pixels.concat().iter().zip(image.pixels.concat()) {
+            assert!(
+                (got - want).abs() <= 0.01 * want.max(0.02),
+                "{got} vs {want}"
+            );
+        }
+        let err = LinearImage::read(&dir.path().join("frame.tiff")).unwrap_err();
+        assert!(err.to_string().contains("use .exr or .png"), "{err}");
     }
 
     #[test]

@@ -223,6 +223,29 @@ impl BarScene {
     }
 }
 
+/// One random view rendered: the bar and camera, the lamp (world coordinates), both images.
+#[derive(Clone)]
+pub struct RenderedView {
+    pub scene: BarScene,
+    pub lamp: Point3<f64>,
+    pub flash: LinearImage,
+    pub lit: LinearImage,
+}
+
+/// A random view (`BarScene::random`) and random lamp, rendered; fixed by `seed`.
+pub fn render_random_view(seed: u64) -> RenderedView {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let scene = BarScene::random(&mut rng);
+    let lamp = scene.random_lamp(&mut rng);
+    let noise = seed.wrapping_mul(NOISE_ROW_KEY);
+    RenderedView {
+        flash: scene.render(&scene.flash(), noise),
+        lit: scene.render(&scene.lamp(lamp), noise.wrapping_add(1)),
+        scene,
+        lamp,
+    }
+}
+
 /// Calibrate `n` random lamps, `LAMPS_PER_VIEW` before each random bar and camera
 /// (`BarScene::random`, one flash image per view), with sensor noise; fixed by `seed`.
 pub fn calibrate_random_lamps(n: usize, seed: u64) -> Result<Vec<LightBenchResult>, LightError> {

@@ -1,6 +1,7 @@
 //! The subcommands, one file each with its `Args` and `run`; they use the same library code
 //! as the API.
 
+pub mod calibrate_light;
 pub mod capture;
 pub mod devices;
 pub mod hdr;
@@ -32,6 +33,8 @@ pub enum Command {
     Capture(capture::Args),
     /// Merge a stored capture folder into an HDR EXR, offline
     Hdr(hdr::Args),
+    /// Locate the lamp from ring-flash and lamp images of the mirror-sphere bar
+    CalibrateLight(calibrate_light::Args),
     /// List and export the built-in objects with their ground-truth materials
     Objects(objects::Args),
 }
@@ -42,6 +45,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Devices(args) => devices::run(args),
         Command::Capture(args) => capture::run(args),
         Command::Hdr(args) => hdr::run(args),
+        Command::CalibrateLight(args) => calibrate_light::run(args),
         Command::Objects(args) => objects::run(args),
     }
 }
