@@ -2,6 +2,7 @@
 //! as the API.
 
 pub mod bench;
+pub mod calibrate_light;
 mod camera_files;
 pub mod capture;
 pub mod devices;
@@ -35,6 +36,8 @@ pub enum Command {
     Capture(capture::Args),
     /// Merge a stored capture folder into an HDR EXR, offline
     Hdr(hdr::Args),
+    /// Locate the lamp from ring-flash and lamp images of the mirror-sphere bar
+    CalibrateLight(calibrate_light::Args),
     /// List and export the built-in objects with their ground-truth materials
     Objects(objects::Args),
     /// Find the camera pose of a photo from its silhouette and the object's mesh
@@ -49,6 +52,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Devices(args) => devices::run(args),
         Command::Capture(args) => capture::run(args),
         Command::Hdr(args) => hdr::run(args),
+        Command::CalibrateLight(args) => calibrate_light::run(args),
         Command::Objects(args) => objects::run(args),
         Command::Register(args) => register::run(args),
         Command::Bench(args) => bench::run(args),
