@@ -68,7 +68,7 @@ impl Distortion {
     }
 
     /// Distorted coordinates and their Jacobian by (x, y).
-    fn apply_with_jacobian(&self, x: f64, y: f64) -> (Vector2<f64>, Matrix2<f64>) {
+    pub(crate) fn apply_with_jacobian(&self, x: f64, y: f64) -> (Vector2<f64>, Matrix2<f64>) {
         let Distortion { k1, k2, p1, p2, k3 } = *self;
         let r2 = x * x + y * y;
         let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));

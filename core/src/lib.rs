@@ -1,5 +1,5 @@
 //! All computation of lumitexel: geometry and ray casting, the camera model, BRDF models,
-//! the renderer, built-in objects with ground truth, and image files.
+//! the renderer, lens calibration, built-in objects with ground truth, and image files.
 //! Pure and synchronous: no device I/O, no tokio.
 
 pub mod brdf;
@@ -7,6 +7,7 @@ pub mod camera;
 pub mod export;
 pub mod geometry;
 pub mod hdr;
+pub mod lens;
 pub mod linear_image;
 pub mod objects;
 pub mod render;
