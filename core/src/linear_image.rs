@@ -49,30 +49,6 @@ impl LinearImage {
         write_exr_layers(path, &[("", self)])
     }
 
-    /// Read an EXR (linear) or a PNG (8 or 16 bits, values as stored scaled to 0..1) by extension.
-    pub fn read(path: &Path) -> Result<Self, ImageError> {
-        let extension = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase);
-        match extension.as_deref() {
-            Some("exr") => Self::read_exr(path),
-            Some("png") => {
-                let decoded = image::open(path)
-                    .map_err(|e| file_error(path, format!("cannot read PNG: {e}")))?
-                    .to_rgb32f();
-                let (width, height) = decoded.dimensions();
-                let pixels = decoded.pixels().map(|p| p.0).collect();
-                Ok(Self {
-                    width,
-                    height,
-                    pixels,
-                })
-            }
-            _ => Err(file_error(path, "unknown image format (use .exr or .png)")),
-        }
-    }
-
     /// Read the RGB layer of an OpenEXR file (channels `R`, `G`, `B`, any sample type).
     pub fn read_exr(path: &Path) -> Result<Self, ImageError> {
         Self::read_exr_layer(path, "")

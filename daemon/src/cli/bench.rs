@@ -1,11 +1,14 @@
 //! `lumitexel bench registration`: simulated views of `figurine` at random known poses,
-//! registered from the automatic start and from a commanded pose 5° off; prints JSON.
+//! registered from the automatic start and from a commanded pose 5° off, random lamps located
+//! with the sphere bar, and a checkerboard lens calibration; prints JSON.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use lumitexel_core::camera::Camera;
+use lumitexel_core::lens::simulated::calibrate_rendered_boards;
+use lumitexel_core::light::simulated::calibrate_random_lamps;
 use lumitexel_core::objects;
 use lumitexel_core::registration::simulated::{PoseErrors, ViewRange, silhouette_photo};
 use lumitexel_core::registration::{
@@ -38,6 +41,9 @@ pub struct RegistrationArgs {
     /// Seed of poses, lamp positions and noise
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Number of random lamp positions located with the sphere bar
+    #[arg(long, default_value_t = 10)]
+    pub lamps: usize,
     /// Also write the JSON here
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
@@ -60,9 +66,28 @@ struct PoseReport {
 }
 
 #[derive(Debug, Serialize)]
+struct LightReport {
+    position_error_rel: f64,
+    lamp_distance_m: f64,
+    confidence: f64,
+    seconds: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct LensReport {
+    reprojection_px: f64,
+    views: usize,
+    k1_error_rel: f64,
+    k2_error_rel: f64,
+    distortion_field_error_rel: f64,
+}
+
+#[derive(Debug, Serialize)]
 struct RegistrationReport {
     image: [u32; 2],
     poses: Vec<PoseReport>,
+    light: Vec<LightReport>,
+    lens: LensReport,
     summary: Summary,
 }
 
@@ -74,6 +99,9 @@ struct Summary {
     poses: usize,
     auto_median_seconds: f64,
     commanded_median_seconds: f64,
+    /// Lamps within 0.5 % of their distance.
+    light_within_bar: usize,
+    lamps: usize,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -135,11 +163,43 @@ fn registration(args: &RegistrationArgs) -> anyhow::Result<RegistrationReport> {
         poses: args.poses,
         auto_median_seconds: median(auto.iter().map(|r| r.seconds).collect()),
         commanded_median_seconds: median(commanded.iter().map(|r| r.seconds).collect()),
+        light_within_bar: 0,
+        lamps: 0,
+    };
+    bar.set_message("lamps");
+    let light: Vec<LightReport> = calibrate_random_lamps(args.lamps, args.seed)
+        .context("sphere-bar light calibration")?
+        .into_iter()
+        .map(|r| LightReport {
+            position_error_rel: r.position_error_rel,
+            lamp_distance_m: r.lamp_distance_m,
+            confidence: r.confidence,
+            seconds: r.seconds,
+        })
+        .collect();
+    bar.set_message("lens");
+    let lens = calibrate_rendered_boards(args.seed).context("checkerboard lens calibration")?;
+    let lens = LensReport {
+        reprojection_px: lens.reprojection_px,
+        views: lens.views,
+        k1_error_rel: lens.k1_relative_error,
+        k2_error_rel: lens.k2_relative_error,
+        distortion_field_error_rel: lens.distortion_field_relative_error,
+    };
+    let summary = Summary {
+        light_within_bar: light
+            .iter()
+            .filter(|l| l.position_error_rel <= 5e-3)
+            .count(),
+        lamps: light.len(),
+        ..summary
     };
     auto.extend(commanded);
     Ok(RegistrationReport {
         image: [range.width, range.height],
         poses: auto,
+        light,
+        lens,
         summary,
     })
 }

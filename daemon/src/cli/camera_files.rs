@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 use serde::{Deserialize, Serialize};
 
 /// Intrinsics as stored: image size, focal lengths and principal point in pixels, distortion.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IntrinsicsFile {
     pub width: u32,
     pub height: u32,
@@ -22,7 +22,7 @@ pub struct IntrinsicsFile {
 }
 
 /// OpenCV's (k1, k2, p1, p2, k3).
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct DistortionFile {
     #[serde(default)]
     pub k1: f64,

@@ -2,6 +2,7 @@
 //! as the API.
 
 pub mod bench;
+pub mod calibrate_lens;
 pub mod calibrate_light;
 mod camera_files;
 pub mod capture;
@@ -38,6 +39,8 @@ pub enum Command {
     Hdr(hdr::Args),
     /// Locate the lamp from ring-flash and lamp images of the mirror-sphere bar
     CalibrateLight(calibrate_light::Args),
+    /// Calibrate the lens from checkerboard images, or convert an OpenCV calibration file
+    CalibrateLens(calibrate_lens::Args),
     /// List and export the built-in objects with their ground-truth materials
     Objects(objects::Args),
     /// Find the camera pose of a photo from its silhouette and the object's mesh
@@ -53,6 +56,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Capture(args) => capture::run(args),
         Command::Hdr(args) => hdr::run(args),
         Command::CalibrateLight(args) => calibrate_light::run(args),
+        Command::CalibrateLens(args) => calibrate_lens::run(args),
         Command::Objects(args) => objects::run(args),
         Command::Register(args) => register::run(args),
         Command::Bench(args) => bench::run(args),
