@@ -1,5 +1,7 @@
 //! The supertrait shared by every device.
 
+use std::time::Duration;
+
 use lumitexel_protocol::{Capabilities, DeviceKind};
 
 use crate::{DeviceError, FaultInjection};
@@ -23,6 +25,11 @@ pub trait Device: Send {
     /// Cheap liveness check; drivers that can, talk to the device.
     fn ping(&mut self) -> Result<(), DeviceError> {
         Ok(())
+    }
+    /// For devices a person operates (manual placement): how long a command may wait for
+    /// their answer, so the daemon's own timeouts allow for it.
+    fn operator_wait(&self) -> Option<Duration> {
+        None
     }
     /// The device's fault injection, where it has one.
     fn as_fault_injection(&mut self) -> Option<&mut dyn FaultInjection> {

@@ -19,6 +19,8 @@ pub enum DeviceErrorKind {
     Fault,
     /// A frame or reply arrived but its content is unusable.
     Corrupted,
+    /// The person asked to do it (manual placement) declined.
+    Cancelled,
     Other,
 }
 
@@ -37,6 +39,7 @@ impl DeviceErrorKind {
             Self::PermissionDenied => "permission_denied",
             Self::Fault => "device_fault",
             Self::Corrupted => "corrupted",
+            Self::Cancelled => "cancelled",
             Self::Other => "device_error",
         }
     }

@@ -10,6 +10,7 @@ pub mod error;
 pub mod faults;
 pub mod grbl;
 pub mod lamp;
+pub mod manual;
 pub mod operator;
 pub mod options;
 pub mod registry;

@@ -38,7 +38,16 @@ pub trait DriverFactory: Send + Sync {
     fn kinds(&self) -> &[DeviceKind];
     /// Open the device; options it does not know are an error naming the option.
     fn open(&self, spec: &DeviceSpec) -> Result<AnyDevice, DeviceError>;
+    /// Check the options without opening the device (no port is touched), for configuration
+    /// checks; drivers that cannot tell without the device accept them.
+    fn check(&self, spec: &DeviceSpec) -> Result<(), DeviceError> {
+        let _ = spec;
+        Ok(())
+    }
 }
+
+/// Drivers that need a system library, with the cargo feature that builds them in.
+pub const FEATURE_DRIVERS: [(&str, &str); 2] = [("gphoto2", "gphoto2"), ("v4l", "v4l")];
 
 /// The drivers a daemon can open devices with.
 #[derive(Default)]
@@ -65,23 +74,17 @@ impl Registry {
 
     /// Open a device with the factory named by `spec.driver`.
     pub fn open(&self, spec: &DeviceSpec) -> Result<AnyDevice, DeviceError> {
-        let factory = self
-            .factories
-            .iter()
-            .find(|f| f.name() == spec.driver && f.kinds().contains(&spec.kind))
-            .ok_or_else(|| {
-                DeviceError::new(
-                    DeviceErrorKind::Unsupported,
-                    &spec.id,
-                    format!(
-                        "no driver `{}` for {:?} devices; known drivers: {}",
-                        spec.driver,
-                        spec.kind,
-                        self.driver_names().join(", ")
-                    ),
-                )
-            })?;
-        let device = factory.open(spec)?;
+        self.open_with(spec, &[])
+    }
+
+    /// Open a device with the factory named by `spec.driver`, among these and `extra`
+    /// (factories bound to one rig, such as `manual`'s to its prompt queue).
+    pub fn open_with(
+        &self,
+        spec: &DeviceSpec,
+        extra: &[&dyn DriverFactory],
+    ) -> Result<AnyDevice, DeviceError> {
+        let device = self.factory(spec, extra)?.open(spec)?;
         if device.kind() != spec.kind {
             return Err(DeviceError::new(
                 DeviceErrorKind::Protocol,
@@ -95,5 +98,51 @@ impl Registry {
             ));
         }
         Ok(device)
+    }
+
+    /// Check a device's options with its factory, without opening it.
+    pub fn check_with(
+        &self,
+        spec: &DeviceSpec,
+        extra: &[&dyn DriverFactory],
+    ) -> Result<(), DeviceError> {
+        self.factory(spec, extra)?.check(spec)
+    }
+
+    fn factory<'a>(
+        &'a self,
+        spec: &DeviceSpec,
+        extra: &[&'a dyn DriverFactory],
+    ) -> Result<&'a dyn DriverFactory, DeviceError> {
+        let serves = |f: &&dyn DriverFactory| f.name() == spec.driver && f.kinds().contains(&spec.kind);
+        if let Some(found) = self
+            .factories
+            .iter()
+            .map(|f| f.as_ref())
+            .chain(extra.iter().copied())
+            .find(serves)
+        {
+            return Ok(found);
+        }
+        let message = match FEATURE_DRIVERS.iter().find(|(name, _)| *name == spec.driver) {
+            Some((name, feature)) => format!(
+                "driver `{name}` is not in this build: lumitexel was built without feature `{feature}`; rebuild with `cargo build --features {feature}`"
+            ),
+            None => {
+                let mut names = self.driver_names();
+                names.extend(extra.iter().map(|f| f.name()));
+                format!(
+                    "no driver `{}` for {} devices; known drivers: {}",
+                    spec.driver,
+                    spec.kind,
+                    names.join(", ")
+                )
+            }
+        };
+        Err(DeviceError::new(
+            DeviceErrorKind::Unsupported,
+            &spec.id,
+            message,
+        ))
     }
 }

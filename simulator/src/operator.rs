@@ -3,6 +3,7 @@
 //! report the position they were asked for, as a person with a protractor would.
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, Operator, OperatorAnswer, OperatorRequest};
@@ -25,7 +26,7 @@ pub struct SimOperatorConfig {
 pub struct SimOperator {
     config: SimOperatorConfig,
     world: SharedWorld,
-    prompts: u64,
+    prompts: AtomicU64,
 }
 
 impl SimOperator {
@@ -33,18 +34,18 @@ impl SimOperator {
         Self {
             config,
             world,
-            prompts: 0,
+            prompts: AtomicU64::new(0),
         }
     }
 }
 
 impl Operator for SimOperator {
     fn ask(
-        &mut self,
+        &self,
         request: &OperatorRequest,
         _timeout: Duration,
     ) -> Result<OperatorAnswer, DeviceError> {
-        self.prompts += 1;
+        let prompt = self.prompts.fetch_add(1, Ordering::Relaxed) + 1;
         let (Some(device), Some(target)) = (&request.device, request.target) else {
             return Ok(OperatorAnswer::Done { reported: None });
         };
@@ -61,7 +62,7 @@ impl Operator for SimOperator {
             normal.sample(&mut stream(
                 self.config.seed,
                 DOMAIN_OPERATOR,
-                self.prompts,
+                prompt,
                 joint.index() as u64,
             ))
         } else {
@@ -104,7 +105,7 @@ mod tests {
     #[test]
     fn places_the_joint_with_a_bounded_error_and_reports_the_target() {
         let sigma = 5f64.to_radians();
-        let (mut operator, world) = operator(sigma);
+        let (operator, world) = operator(sigma);
         let mut errors = Vec::new();
         for k in 0..200 {
             let target = 0.01 * f64::from(k);
@@ -136,7 +137,7 @@ mod tests {
 
     #[test]
     fn an_exact_operator_places_exactly_and_unknown_devices_are_refused() {
-        let (mut operator, world) = operator(0.0);
+        let (operator, world) = operator(0.0);
         operator
             .ask(&prompt("a", "turntable", 1.0), Duration::from_secs(1))
             .unwrap();
