@@ -9,6 +9,7 @@ pub mod config;
 pub mod darks;
 pub mod latch;
 pub mod motion;
+pub mod prompts;
 pub mod rig;
 pub mod storage;
 

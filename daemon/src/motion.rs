@@ -153,7 +153,10 @@ pub async fn move_to(
     device
         .start_axis("start_move", move |axis| axis.start_move(position))
         .await?;
-    let budget = travel_time(&limits, (position - start.position).abs()) * 2 + MARGIN;
+    let budget = match device.operator_wait() {
+        Some(person) => person + MARGIN,
+        None => travel_time(&limits, (position - start.position).abs()) * 2 + MARGIN,
+    };
     let settling = spawn_settle(device, Some(claim), budget, Goal::At(position));
     answer(device, settling, wait).await
 }

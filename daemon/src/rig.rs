@@ -5,6 +5,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use lumitexel_drivers::manual::ManualFactory;
 use lumitexel_drivers::{DeviceError, Registry};
 use lumitexel_protocol::{
     DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
@@ -17,6 +18,7 @@ use crate::actor::DeviceHandle;
 use crate::config::{Kinematics, RigConfig};
 use crate::darks::DarkPolicy;
 use crate::latch::EstopLatch;
+use crate::prompts::PromptQueue;
 
 /// Longest the e-stop waits for each device; one that does not answer by then is reported,
 /// and its stop still runs when it answers again.
@@ -51,21 +53,26 @@ pub struct Rig {
     events: broadcast::Sender<Event>,
     latch: Arc<EstopLatch>,
     dark_policy: DarkPolicy,
+    /// Prompts of the devices a person operates (`driver = "manual"`).
+    prompts: Arc<PromptQueue>,
 }
 
 impl Rig {
-    /// Open every configured device with `registry` and start its actor.
+    /// Open every configured device with `registry` (plus the `manual` driver, whose prompts
+    /// go to the rig's queue) and start its actor.
     pub fn open(
         config: &RigConfig,
         registry: &Registry,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
         let latch = Arc::new(EstopLatch::new());
+        let prompts = Arc::new(PromptQueue::new(events.clone()));
+        let manual = ManualFactory::new(prompts.operator(None));
         let mut devices = Vec::with_capacity(config.devices.len());
         for device in &config.devices {
             let id = device.spec.id.clone();
             let opened = registry
-                .open(&device.spec)
+                .open_with(&device.spec, &[&manual])
                 .map_err(|source| RigError::Open {
                     id: id.clone(),
                     source,
@@ -85,6 +92,7 @@ impl Rig {
             events,
             latch,
             dark_policy: config.darks,
+            prompts,
         })
     }
 
@@ -94,13 +102,20 @@ impl Rig {
         config: &RigConfig,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
-        let mut registry = Registry::with_builtin_drivers();
-        if config.uses_simulator() {
-            let world = lumitexel_simulator::World::from_config(&config.simulation)
-                .map_err(|e| RigError::Simulation(e.to_string()))?;
-            registry.add(Box::new(SimFactory::new(world.shared())));
-        }
-        Self::open(config, &registry, events)
+        Self::open(config, &configured_registry(config)?, events)
+    }
+
+    /// Check every device's driver and options without opening anything; the devices at
+    /// fault, each with its error (a driver not built in names its cargo feature).
+    pub fn check_configured(config: &RigConfig) -> Result<Vec<DeviceError>, RigError> {
+        let registry = configured_registry(config)?;
+        let (events, _) = broadcast::channel(1);
+        let manual = ManualFactory::new(Arc::new(PromptQueue::new(events)).operator(None));
+        Ok(config
+            .devices
+            .iter()
+            .filter_map(|d| registry.check_with(&d.spec, &[&manual]).err())
+            .collect())
     }
 
     pub fn name(&self) -> &str {
@@ -121,6 +136,11 @@ impl Rig {
 
     pub fn latch(&self) -> &Arc<EstopLatch> {
         &self.latch
+    }
+
+    /// The prompts a person answers for the rig's manual devices.
+    pub fn prompts(&self) -> &Arc<PromptQueue> {
+        &self.prompts
     }
 
     /// When stored master darks still stand for a frame (the configuration's `[darks]`).
@@ -237,6 +257,17 @@ impl Rig {
         }
         released
     }
+}
+
+/// The built-in drivers, plus the simulator's on a world from `[simulation]` where devices use it.
+fn configured_registry(config: &RigConfig) -> Result<Registry, RigError> {
+    let mut registry = Registry::with_builtin_drivers();
+    if config.uses_simulator() {
+        let world = lumitexel_simulator::World::from_config(&config.simulation)
+            .map_err(|e| RigError::Simulation(e.to_string()))?;
+        registry.add(Box::new(SimFactory::new(world.shared())));
+    }
+    Ok(registry)
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::{DeviceState, DeviceStatus};
+use crate::{DeviceState, DeviceStatus, Prompt, PromptClosed};
 
 /// One event; `type` names the variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -47,4 +47,8 @@ pub enum Event {
     EmergencyStop { reason: String },
     /// The latched emergency stop was released (`POST /api/v1/estop/reset`).
     EmergencyStopReset,
+    /// A person is asked to do something (`GET /api/v1/prompts` lists what is open).
+    PromptOpened { prompt: Prompt },
+    /// A prompt was answered, cancelled, timed out or withdrawn.
+    PromptClosed { closed: PromptClosed },
 }

@@ -8,6 +8,7 @@ pub mod error;
 pub mod estop;
 pub mod event;
 pub mod health;
+pub mod prompt;
 
 pub use capture::*;
 pub use dark::*;
@@ -16,3 +17,4 @@ pub use error::*;
 pub use estop::*;
 pub use event::*;
 pub use health::*;
+pub use prompt::*;

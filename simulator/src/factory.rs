@@ -7,10 +7,10 @@ use std::sync::Mutex;
 use lumitexel_drivers::{AnyDevice, DeviceError, DeviceSpec, DriverFactory};
 use lumitexel_protocol::DeviceKind;
 
-use crate::axis::SimAxis;
-use crate::camera::SimCamera;
+use crate::axis::{SimAxis, SimAxisConfig};
+use crate::camera::{SimCamera, SimCameraConfig};
 use crate::faults::FaultHandle;
-use crate::lamp::SimLamp;
+use crate::lamp::{SimLamp, SimLampConfig};
 use crate::world::SharedWorld;
 
 /// Driver name of every simulated device in a rig configuration.
@@ -84,6 +84,15 @@ impl DriverFactory for SimFactory {
         };
         self.remember(&spec.id, handle);
         Ok(device)
+    }
+
+    fn check(&self, spec: &DeviceSpec) -> Result<(), DeviceError> {
+        let checked = match spec.kind {
+            DeviceKind::Camera => SimCameraConfig::from_options(&spec.options).map(drop),
+            DeviceKind::Axis => SimAxisConfig::from_options(&spec.options).map(drop),
+            DeviceKind::Lamp => SimLampConfig::from_options(&spec.options).map(drop),
+        };
+        checked.map_err(|e| e.into_device_error(&spec.id))
     }
 }
 

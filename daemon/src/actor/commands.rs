@@ -88,8 +88,10 @@ impl DeviceHandle {
     /// e-stop is latched (checked on the device thread).
     pub async fn lamp_set(&self, on: bool, intensity: f64) -> Result<LampStatus, CommandError> {
         let latch = self.latch.clone();
+        let command = "set";
+        let timeout = self.timeout + self.operator_wait.unwrap_or_default();
         let status = self
-            .with_lamp("set", move |lamp| {
+            .call(command, timeout, on_lamp(&self.info.id, command, move |lamp| {
                 if on && latch.is_latched() {
                     return Ok(None);
                 }
@@ -100,7 +102,7 @@ impl DeviceHandle {
                     return Ok(None);
                 }
                 Ok(Some(status))
-            })
+            }))
             .await?;
         let status = status.ok_or_else(|| CommandError::Estopped {
             device: self.info.id.clone(),

@@ -53,6 +53,8 @@ pub struct DeviceHandle {
     /// cannot drive one device at once; stop and e-stop never take it.
     operation: Arc<tokio::sync::Mutex<()>>,
     latch: Arc<EstopLatch>,
+    /// How long a command may wait for a person, for devices a person operates.
+    operator_wait: Option<Duration>,
     /// Clears injected faults without the device thread (which a stall may hold).
     fault_clearer: Option<Arc<dyn FaultClearer>>,
 }
@@ -66,10 +68,10 @@ impl DeviceHandle {
         events: broadcast::Sender<Event>,
         latch: Arc<EstopLatch>,
     ) -> std::io::Result<Self> {
-        let (info, capabilities) = match &device {
-            AnyDevice::Camera(d) => (d.info().clone(), d.capabilities()),
-            AnyDevice::Axis(d) => (d.info().clone(), d.capabilities()),
-            AnyDevice::Lamp(d) => (d.info().clone(), d.capabilities()),
+        let (info, capabilities, operator_wait) = match &device {
+            AnyDevice::Camera(d) => (d.info().clone(), d.capabilities(), d.operator_wait()),
+            AnyDevice::Axis(d) => (d.info().clone(), d.capabilities(), d.operator_wait()),
+            AnyDevice::Lamp(d) => (d.info().clone(), d.capabilities(), d.operator_wait()),
         };
         let mut device = device;
         let fault_clearer = match &mut device {
@@ -98,6 +100,7 @@ impl DeviceHandle {
             events,
             operation: Arc::new(tokio::sync::Mutex::new(())),
             latch,
+            operator_wait,
             fault_clearer,
         })
     }
@@ -137,6 +140,11 @@ impl DeviceHandle {
     /// The per-command timeout (for cameras, the margin beyond the exposure).
     pub fn timeout(&self) -> Duration {
         self.timeout
+    }
+
+    /// How long a command may wait for a person (devices placed or switched by hand).
+    pub fn operator_wait(&self) -> Option<Duration> {
+        self.operator_wait
     }
 
     pub fn latch(&self) -> &Arc<EstopLatch> {
@@ -392,6 +400,7 @@ pub fn is_failure(kind: DeviceErrorKind) -> bool {
             | DeviceErrorKind::Busy
             | DeviceErrorKind::PermissionDenied
             | DeviceErrorKind::Corrupted
+            | DeviceErrorKind::Cancelled
     )
 }
 

@@ -90,7 +90,10 @@ impl From<DeviceError> for ApiError {
             DeviceErrorKind::Disconnected | DeviceErrorKind::PermissionDenied => {
                 StatusCode::SERVICE_UNAVAILABLE
             }
-            DeviceErrorKind::Busy | DeviceErrorKind::Unsupported | DeviceErrorKind::NotHomed => {
+            DeviceErrorKind::Busy
+            | DeviceErrorKind::Unsupported
+            | DeviceErrorKind::NotHomed
+            | DeviceErrorKind::Cancelled => {
                 StatusCode::CONFLICT
             }
             DeviceErrorKind::OutOfRange => StatusCode::UNPROCESSABLE_ENTITY,

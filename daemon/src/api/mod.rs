@@ -11,6 +11,7 @@ pub mod events;
 pub mod health;
 pub mod openapi;
 pub mod previews;
+pub mod prompts;
 
 use std::sync::Arc;
 
@@ -71,6 +72,8 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(previews::preview))
         .routes(routes!(estop::estop))
         .routes(routes!(estop::reset))
+        .routes(routes!(prompts::list))
+        .routes(routes!(prompts::answer))
         .routes(routes!(events::events))
         .split_for_parts();
     let document = Arc::new(document.to_pretty_json().unwrap_or_default());

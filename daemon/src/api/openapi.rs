@@ -18,6 +18,7 @@ use utoipa::{Modify, OpenApi};
         (name = "devices", description = "Cameras, axes and lamps"),
         (name = "captures", description = "Frames, darks and HDR stored under the data directory"),
         (name = "rig", description = "Rig-wide commands"),
+        (name = "prompts", description = "What a person is asked to do (manual placement), and their answers"),
         (name = "events", description = "Typed events over a WebSocket"),
     )
 )]
@@ -72,6 +73,8 @@ mod tests {
             ("/api/v1/estop", "post"),
             ("/api/v1/estop/reset", "post"),
             ("/api/v1/events", "get"),
+            ("/api/v1/prompts", "get"),
+            ("/api/v1/prompts/{id}", "post"),
         ];
         for (path, method) in paths {
             assert!(
@@ -103,6 +106,9 @@ mod tests {
             "EstopResponse",
             "EstopResetResponse",
             "WaitRequest",
+            "Prompt",
+            "PromptAnswer",
+            "PromptClosed",
         ] {
             assert!(
                 doc["components"]["schemas"][schema].is_object(),

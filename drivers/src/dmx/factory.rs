@@ -120,6 +120,12 @@ impl DriverFactory for DmxFactory {
             self.open_lamp(&spec.id, &spec.options)?,
         )))
     }
+
+    fn check(&self, spec: &DeviceSpec) -> Result<(), DeviceError> {
+        DmxLampConfig::from_options(&spec.options)
+            .map(drop)
+            .map_err(|e| e.into_device_error(&spec.id))
+    }
 }
 
 #[cfg(test)]

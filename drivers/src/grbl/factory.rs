@@ -81,4 +81,10 @@ impl DriverFactory for GrblFactory {
             self.open_axis(&spec.id, &spec.options)?,
         )))
     }
+
+    fn check(&self, spec: &DeviceSpec) -> Result<(), DeviceError> {
+        GrblAxisConfig::from_options(&spec.options)
+            .map(drop)
+            .map_err(|e| e.into_device_error(&spec.id))
+    }
 }
