@@ -6,6 +6,7 @@ pub mod actor;
 pub mod api;
 pub mod capture;
 pub mod config;
+pub mod conform;
 pub mod darks;
 pub mod latch;
 pub mod motion;

@@ -3,7 +3,7 @@
 
 use lumitexel_protocol::DeviceKind;
 
-use crate::{Axis, Camera, DeviceError, DeviceErrorKind, Lamp};
+use crate::{Axis, Camera, DeviceError, DeviceErrorKind, FaultInjection, Lamp};
 
 /// One device entry of the rig configuration: id, kind, driver and driver options.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,6 +28,24 @@ impl AnyDevice {
             Self::Camera(_) => DeviceKind::Camera,
             Self::Axis(_) => DeviceKind::Axis,
             Self::Lamp(_) => DeviceKind::Lamp,
+        }
+    }
+
+    /// The device's fault injection, whatever its kind.
+    pub fn as_fault_injection(&mut self) -> Option<&mut dyn FaultInjection> {
+        match self {
+            Self::Camera(d) => d.as_fault_injection(),
+            Self::Axis(d) => d.as_fault_injection(),
+            Self::Lamp(d) => d.as_fault_injection(),
+        }
+    }
+
+    /// The device's liveness check, whatever its kind.
+    pub fn ping(&mut self) -> Result<(), DeviceError> {
+        match self {
+            Self::Camera(d) => d.ping(),
+            Self::Axis(d) => d.ping(),
+            Self::Lamp(d) => d.ping(),
         }
     }
 }

@@ -5,7 +5,7 @@
 use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
-use lumitexel_drivers::{AnyDevice, DeviceError, FaultInjection};
+use lumitexel_drivers::DeviceError;
 use lumitexel_protocol::{
     AxisStatus, DeviceDescription, DeviceKind, DeviceStatus, ErrorBody, FaultRequest, LampRequest,
     LampStatus, MoveRequest, WaitRequest,
@@ -177,7 +177,7 @@ pub async fn inject_fault(
         .call(
             "inject_fault",
             device.timeout(),
-            move |d| match fault_injection(d) {
+            move |d| match d.as_fault_injection() {
                 Some(faults) => faults.inject(&request),
                 None => Err(no_fault_injection(&id)),
             },
@@ -205,7 +205,7 @@ pub async fn clear_faults(
         .call_even_late(
             "clear_faults",
             device.timeout(),
-            move |d| match fault_injection(d) {
+            move |d| match d.as_fault_injection() {
                 Some(faults) => {
                     faults.clear_faults();
                     Ok(())
@@ -226,14 +226,6 @@ async fn detached(
         .await
         .map_err(|e| ApiError::internal(format!("motion task: {e}")))??;
     Ok(Json(status))
-}
-
-fn fault_injection(device: &mut AnyDevice) -> Option<&mut dyn FaultInjection> {
-    match device {
-        AnyDevice::Camera(d) => d.as_fault_injection(),
-        AnyDevice::Axis(d) => d.as_fault_injection(),
-        AnyDevice::Lamp(d) => d.as_fault_injection(),
-    }
 }
 
 fn no_fault_injection(id: &str) -> DeviceError {

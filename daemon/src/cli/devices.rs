@@ -50,24 +50,7 @@ fn table(devices: &[DeviceDescription]) -> String {
             ]
         })
         .collect();
-    let header = ["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES"].map(String::from);
-    let mut widths = [0; 5];
-    for row in std::iter::once(&header).chain(&rows) {
-        for (w, cell) in widths.iter_mut().zip(row) {
-            *w = (*w).max(cell.chars().count());
-        }
-    }
-    let mut out = String::new();
-    for row in std::iter::once(&header).chain(&rows) {
-        let line: Vec<String> = row
-            .iter()
-            .zip(widths)
-            .map(|(cell, w)| format!("{cell:<w$}"))
-            .collect();
-        out.push_str(line.join("  ").trim_end());
-        out.push('\n');
-    }
-    out
+    super::table::aligned(["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES"], &rows)
 }
 
 fn state_name(state: DeviceState) -> &'static str {

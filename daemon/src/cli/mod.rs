@@ -4,11 +4,13 @@
 pub mod bench;
 mod camera_files;
 pub mod capture;
+pub mod conform;
 pub mod devices;
 pub mod hdr;
 pub mod objects;
 pub mod register;
 pub mod serve;
+mod table;
 
 use std::sync::Arc;
 
@@ -33,6 +35,8 @@ pub enum Command {
     Devices(devices::Args),
     /// Take one capture in-process (bracket, darks, HDR) and store it
     Capture(capture::Args),
+    /// Check configured devices before trusting them: motion, limits, read-back, error paths
+    Conform(conform::Args),
     /// Merge a stored capture folder into an HDR EXR, offline
     Hdr(hdr::Args),
     /// List and export the built-in objects with their ground-truth materials
@@ -48,6 +52,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(args),
         Command::Devices(args) => devices::run(args),
         Command::Capture(args) => capture::run(args),
+        Command::Conform(args) => conform::run(args),
         Command::Hdr(args) => hdr::run(args),
         Command::Objects(args) => objects::run(args),
         Command::Register(args) => register::run(args),
