@@ -271,7 +271,9 @@ mod tests {
             }
         );
         assert!(matches!(events.try_recv(), Ok(Event::PromptOpened { .. })));
-        assert!(matches!(events.try_recv(), Ok(Event::PromptClosed { closed }) if closed.reported_position == Some(0.71)));
+        assert!(
+            matches!(events.try_recv(), Ok(Event::PromptClosed { closed }) if closed.reported_position == Some(0.71))
+        );
         assert_eq!(
             queue.answer("t-1", OperatorAnswer::Cancelled).unwrap_err(),
             PromptError::NotFound {
@@ -287,7 +289,10 @@ mod tests {
         let err = queue
             .ask(None, &request("t-2"), Duration::from_millis(20))
             .unwrap_err();
-        assert_eq!((err.kind, err.device.as_str()), (DeviceErrorKind::Timeout, "t"));
+        assert_eq!(
+            (err.kind, err.device.as_str()),
+            (DeviceErrorKind::Timeout, "t")
+        );
         assert!(err.message.contains("t-2"), "{err}");
         assert!(queue.pending(None).is_empty(), "a timed-out prompt is gone");
 

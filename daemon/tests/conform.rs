@@ -109,7 +109,11 @@ fn every_device_of_the_built_in_simulated_rig_passes() {
     ] {
         row(&rows, device, check);
     }
-    assert!(row(&rows, "camera", "capture").detail.starts_with("1024×768"));
+    assert!(
+        row(&rows, "camera", "capture")
+            .detail
+            .starts_with("1024×768")
+    );
     assert!(String::from_utf8_lossy(&output.stdout).contains(" 0 failed, 0 skipped"));
 }
 
@@ -147,7 +151,15 @@ max = 360
     let (output, rows) = conform_rig(dir.path(), &rig, &[]);
     assert!(output.status.success(), "{}", text(&output));
     for device in ["slide", "turntable"] {
-        for check in ["capabilities", "status", "home", "move up", "move down", "limits", "stop"] {
+        for check in [
+            "capabilities",
+            "status",
+            "home",
+            "move up",
+            "move down",
+            "limits",
+            "stop",
+        ] {
             let r = row(&rows, device, check);
             assert_eq!(r.result, "pass", "{r:?}");
         }
@@ -157,9 +169,16 @@ max = 360
     let truth = emulator.truth();
     assert!(truth.homed, "the emulator was homed: {truth:?}");
     let moves = truth.lines.iter().filter(|l| l.contains("G1")).count();
-    assert!(moves >= 6, "three moves per axis reached the controller: {:?}", truth.lines);
     assert!(
-        truth.lines.iter().all(|l| !l.contains("X330") && !l.contains("A432")),
+        moves >= 6,
+        "three moves per axis reached the controller: {:?}",
+        truth.lines
+    );
+    assert!(
+        truth
+            .lines
+            .iter()
+            .all(|l| !l.contains("X330") && !l.contains("A432")),
         "no target beyond the travel was sent: {:?}",
         truth.lines
     );
@@ -180,7 +199,11 @@ fn the_dmx_driver_passes_against_its_emulator() {
     // The levels themselves are checked in-process by tests/tests/dmx.rs: bytes still in the
     // pseudo-terminal when the binary exits may never reach the emulator.
     let truth = emulator.truth();
-    assert_eq!((truth.parameter_requests, truth.bad_messages), (1, 0), "{truth:?}");
+    assert_eq!(
+        (truth.parameter_requests, truth.bad_messages),
+        (1, 0),
+        "{truth:?}"
+    );
 }
 
 #[test]
@@ -204,7 +227,11 @@ faults = { stale_exposure = 1 }
         capture.detail.contains("the frame says 0.016"),
         "the frame shows the exposure really used: {capture:?}"
     );
-    assert_eq!(row(&rows, "camera", "exposure").result, "pass", "the read back lies");
+    assert_eq!(
+        row(&rows, "camera", "exposure").result,
+        "pass",
+        "the read back lies"
+    );
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("camera capture"), "{stderr}");
 }
@@ -218,7 +245,10 @@ fn manual_devices_are_skipped_as_needing_an_operator_and_unknown_devices_refused
     for device in ["turntable", "lamp"] {
         let operator = row(&rows, device, "operator");
         assert_eq!(operator.result, "skip");
-        assert!(operator.detail.contains("needs an operator"), "{operator:?}");
+        assert!(
+            operator.detail.contains("needs an operator"),
+            "{operator:?}"
+        );
     }
     assert!(String::from_utf8_lossy(&output.stdout).contains("2 passed, 0 failed, 2 skipped"));
 

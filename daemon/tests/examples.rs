@@ -26,13 +26,17 @@ fn every_example_is_a_valid_rig_for_the_drivers_built_in() {
         .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
         .collect();
     for expected in ["all-manual.toml", "dslr-grbl-manual-lamp.toml"] {
-        assert!(names.iter().any(|n| n == expected), "{expected} in {names:?}");
+        assert!(
+            names.iter().any(|n| n == expected),
+            "{expected} in {names:?}"
+        );
     }
     let built = Registry::with_builtin_drivers();
     let built = built.driver_names();
     for file in &files {
         let rig = config::load(Some(file)).unwrap_or_else(|e| panic!("{e}"));
-        let errors = Rig::check_configured(&rig).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let errors =
+            Rig::check_configured(&rig).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
         for error in &errors {
             let driver = &rig
                 .devices
@@ -70,5 +74,8 @@ fn a_bad_option_in_a_rig_file_is_named() {
         .iter()
         .find(|e| e.device == "turntable")
         .expect("the grbl axis is refused");
-    assert!(turntable.message.contains("unknown option `rotory`"), "{turntable}");
+    assert!(
+        turntable.message.contains("unknown option `rotory`"),
+        "{turntable}"
+    );
 }

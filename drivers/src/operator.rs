@@ -31,8 +31,11 @@ pub enum OperatorAnswer {
 /// operates, so several prompts may be open at once.
 pub trait Operator: Send + Sync {
     /// Ask and wait up to `timeout` for the answer; a `Timeout` error names the device.
-    fn ask(&self, request: &OperatorRequest, timeout: Duration)
-    -> Result<OperatorAnswer, DeviceError>;
+    fn ask(
+        &self,
+        request: &OperatorRequest,
+        timeout: Duration,
+    ) -> Result<OperatorAnswer, DeviceError>;
     /// Take back the prompt `id` while it waits (the move was stopped); its `ask` then answers
     /// `Cancelled`. Operators that answer at once have nothing to take back.
     fn withdraw(&self, _id: &str) {}

@@ -132,7 +132,8 @@ impl Registry {
         spec: &DeviceSpec,
         extra: &[&'a dyn DriverFactory],
     ) -> Result<&'a dyn DriverFactory, DeviceError> {
-        let serves = |f: &&dyn DriverFactory| f.name() == spec.driver && f.kinds().contains(&spec.kind);
+        let serves =
+            |f: &&dyn DriverFactory| f.name() == spec.driver && f.kinds().contains(&spec.kind);
         if let Some(found) = self
             .factories
             .iter()
@@ -142,7 +143,10 @@ impl Registry {
         {
             return Ok(found);
         }
-        let message = match FEATURE_DRIVERS.iter().find(|(name, _)| *name == spec.driver) {
+        let message = match FEATURE_DRIVERS
+            .iter()
+            .find(|(name, _)| *name == spec.driver)
+        {
             Some((name, feature)) => format!(
                 "driver `{name}` is not in this build: lumitexel was built without feature `{feature}`; rebuild with `cargo build --features {feature}`"
             ),

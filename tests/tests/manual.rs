@@ -53,7 +53,10 @@ fn prompts(daemon: &TestDaemon, count: usize) -> Vec<Prompt> {
         if open.len() == count {
             return open;
         }
-        assert!(Instant::now() < deadline, "expected {count} prompts: {open:?}");
+        assert!(
+            Instant::now() < deadline,
+            "expected {count} prompts: {open:?}"
+        );
         std::thread::yield_now();
     }
 }
@@ -138,8 +141,16 @@ fn a_manual_move_waits_for_the_person_and_reads_back_what_they_reported() {
         for (body, status, field) in [
             (json!({}), 400, "done"),
             (json!({ "done": true, "cancel": true }), 400, "cancel"),
-            (json!({ "cancel": true, "reported_position": 0.1 }), 400, "reported_position"),
-            (json!({ "done": true, "reported_position": 4.0 }), 422, "reported_position"),
+            (
+                json!({ "cancel": true, "reported_position": 0.1 }),
+                400,
+                "reported_position",
+            ),
+            (
+                json!({ "done": true, "reported_position": 4.0 }),
+                422,
+                "reported_position",
+            ),
         ] {
             let reply = answer(&daemon, &prompt.id, body.clone());
             assert_eq!(reply.status, status, "{body}: {:?}", reply.body);
@@ -171,7 +182,10 @@ fn a_manual_move_waits_for_the_person_and_reads_back_what_they_reported() {
     });
     assert!(prompts(&daemon, 0).is_empty());
     let device = daemon.get("/api/v1/devices/turntable");
-    assert_eq!(device.body["status"]["position"].as_f64(), Some(40f64.to_radians() + 1.5f64.to_radians()));
+    assert_eq!(
+        device.body["status"]["position"].as_f64(),
+        Some(40f64.to_radians() + 1.5f64.to_radians())
+    );
     assert_eq!(device.body["state"], "idle");
 }
 
@@ -179,26 +193,38 @@ fn a_manual_move_waits_for_the_person_and_reads_back_what_they_reported() {
 fn a_cancelled_prompt_fails_the_move_with_a_typed_error_and_a_lamp_waits_too() {
     let daemon = TestDaemon::start(rig(30.0));
     std::thread::scope(|scope| {
-        let moving = scope.spawn(|| {
-            daemon.post("/api/v1/devices/turntable/move", "{\"position\": 1.0}")
-        });
+        let moving =
+            scope.spawn(|| daemon.post("/api/v1/devices/turntable/move", "{\"position\": 1.0}"));
         let prompt = prompts(&daemon, 1).remove(0);
-        assert_eq!(answer(&daemon, &prompt.id, json!({ "cancel": true })).status, 200);
+        assert_eq!(
+            answer(&daemon, &prompt.id, json!({ "cancel": true })).status,
+            200
+        );
         let refused = moving.join().expect("move thread");
         assert_eq!(refused.status, 409, "{:?}", refused.body);
         assert_eq!(refused.error_code(), "cancelled");
         assert_eq!(refused.body["error"]["device"], "turntable");
-        assert!(refused.error_message().contains(&prompt.id), "{}", refused.error_message());
+        assert!(
+            refused.error_message().contains(&prompt.id),
+            "{}",
+            refused.error_message()
+        );
 
         let switching = scope.spawn(|| {
-            daemon.post("/api/v1/devices/lamp/lamp", "{\"on\": true, \"intensity\": 0.5}")
+            daemon.post(
+                "/api/v1/devices/lamp/lamp",
+                "{\"on\": true, \"intensity\": 0.5}",
+            )
         });
         let prompt = prompts(&daemon, 1).remove(0);
         assert_eq!(
             prompt.message,
             "switch the desk lamp on at 50 % of full power, then confirm"
         );
-        assert_eq!(answer(&daemon, &prompt.id, json!({ "done": true })).status, 200);
+        assert_eq!(
+            answer(&daemon, &prompt.id, json!({ "done": true })).status,
+            200
+        );
         let switched = switching.join().expect("lamp thread");
         assert_eq!(switched.body, json!({ "on": true, "intensity": 0.5 }));
     });
@@ -228,13 +254,23 @@ fn an_unanswered_prompt_times_out_naming_the_device_and_the_axis_recovers() {
     assert_eq!(closed.outcome, PromptOutcome::TimedOut);
 
     std::thread::scope(|scope| {
-        let moving = scope.spawn(|| {
-            daemon.post("/api/v1/devices/turntable/move", "{\"position\": 0.5}")
-        });
+        let moving =
+            scope.spawn(|| daemon.post("/api/v1/devices/turntable/move", "{\"position\": 0.5}"));
         let prompt = prompts(&daemon, 1).remove(0);
-        assert_eq!(answer(&daemon, &prompt.id, json!({ "done": true })).status, 200);
+        assert_eq!(
+            answer(&daemon, &prompt.id, json!({ "done": true })).status,
+            200
+        );
         let moved = moving.join().expect("move thread");
-        assert_eq!(moved.body["position"].as_f64(), Some(0.5), "{:?}", moved.body);
+        assert_eq!(
+            moved.body["position"].as_f64(),
+            Some(0.5),
+            "{:?}",
+            moved.body
+        );
     });
-    assert_eq!(daemon.get("/api/v1/devices/turntable").body["state"], "idle");
+    assert_eq!(
+        daemon.get("/api/v1/devices/turntable").body["state"],
+        "idle"
+    );
 }

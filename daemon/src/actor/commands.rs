@@ -91,18 +91,22 @@ impl DeviceHandle {
         let command = "set";
         let timeout = self.timeout + self.operator_wait.unwrap_or_default();
         let status = self
-            .call(command, timeout, on_lamp(&self.info.id, command, move |lamp| {
-                if on && latch.is_latched() {
-                    return Ok(None);
-                }
-                let trips = latch.trips();
-                let status = lamp.set(on, intensity)?;
-                if on && latch.trips() != trips {
-                    lamp.set(false, intensity)?;
-                    return Ok(None);
-                }
-                Ok(Some(status))
-            }))
+            .call(
+                command,
+                timeout,
+                on_lamp(&self.info.id, command, move |lamp| {
+                    if on && latch.is_latched() {
+                        return Ok(None);
+                    }
+                    let trips = latch.trips();
+                    let status = lamp.set(on, intensity)?;
+                    if on && latch.trips() != trips {
+                        lamp.set(false, intensity)?;
+                        return Ok(None);
+                    }
+                    Ok(Some(status))
+                }),
+            )
             .await?;
         let status = status.ok_or_else(|| CommandError::Estopped {
             device: self.info.id.clone(),

@@ -174,14 +174,12 @@ pub async fn inject_fault(
     }
     let id = device.id().to_string();
     device
-        .call(
-            "inject_fault",
-            device.timeout(),
-            move |d| match d.as_fault_injection() {
+        .call("inject_fault", device.timeout(), move |d| {
+            match d.as_fault_injection() {
                 Some(faults) => faults.inject(&request),
                 None => Err(no_fault_injection(&id)),
-            },
-        )
+            }
+        })
         .await?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -202,17 +200,15 @@ pub async fn clear_faults(
     device.clear_faults_now();
     let id = device.id().to_string();
     device
-        .call_even_late(
-            "clear_faults",
-            device.timeout(),
-            move |d| match d.as_fault_injection() {
+        .call_even_late("clear_faults", device.timeout(), move |d| {
+            match d.as_fault_injection() {
                 Some(faults) => {
                     faults.clear_faults();
                     Ok(())
                 }
                 None => Err(no_fault_injection(&id)),
-            },
-        )
+            }
+        })
         .await?;
     Ok(StatusCode::NO_CONTENT)
 }

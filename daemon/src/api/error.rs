@@ -93,9 +93,7 @@ impl From<DeviceError> for ApiError {
             DeviceErrorKind::Busy
             | DeviceErrorKind::Unsupported
             | DeviceErrorKind::NotHomed
-            | DeviceErrorKind::Cancelled => {
-                StatusCode::CONFLICT
-            }
+            | DeviceErrorKind::Cancelled => StatusCode::CONFLICT,
             DeviceErrorKind::OutOfRange => StatusCode::UNPROCESSABLE_ENTITY,
             _ => StatusCode::BAD_GATEWAY,
         };

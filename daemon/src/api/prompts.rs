@@ -51,7 +51,12 @@ pub async fn answer(
         (Some(true), _) => OperatorAnswer::Done {
             reported: request.reported_position,
         },
-        _ => return Err(bad("done", "send `{\"done\": true}` or `{\"cancel\": true}`")),
+        _ => {
+            return Err(bad(
+                "done",
+                "send `{\"done\": true}` or `{\"cancel\": true}`",
+            ));
+        }
     };
     if let Some(position) = request.reported_position {
         check_reported(&state, &prompt, position)?;

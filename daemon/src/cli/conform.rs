@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use anyhow::bail;
-use lumitexel_daemon::conform::{self, Outcome, Report};
 use lumitexel_daemon::config;
+use lumitexel_daemon::conform::{self, Outcome, Report};
 use tokio::sync::broadcast;
 
 #[derive(Debug, clap::Args)]

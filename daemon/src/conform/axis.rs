@@ -26,7 +26,9 @@ pub(super) async fn check(device: &Arc<DeviceHandle>, checks: &mut Checks<'_>) {
     checks.record(
         "status",
         match &status {
-            Ok(s) if !s.position.is_finite() => Err(format!("position {} is not a number", s.position)),
+            Ok(s) if !s.position.is_finite() => {
+                Err(format!("position {} is not a number", s.position))
+            }
             Ok(s) => Ok(format!(
                 "at {} ({}), answered in {} ms",
                 show(s.position, &limits),
@@ -81,7 +83,9 @@ fn capabilities(l: &AxisCapabilities) -> Result<String, String> {
 }
 
 async fn home(device: &Arc<DeviceHandle>, limits: &AxisCapabilities) -> Result<String, String> {
-    let status = motion::home(device, true).await.map_err(|e| e.to_string())?;
+    let status = motion::home(device, true)
+        .await
+        .map_err(|e| e.to_string())?;
     if status.homed && !status.moving {
         Ok(format!("homed at {}", show(status.position, limits)))
     } else {
@@ -129,7 +133,13 @@ async fn refuse_beyond(
             .await;
         match started {
             Err(e) if e.kind == DeviceErrorKind::OutOfRange => {}
-            Err(e) => return Err(format!("{}: expected out_of_range, got {}: {e}", show(target, limits), e.kind.code())),
+            Err(e) => {
+                return Err(format!(
+                    "{}: expected out_of_range, got {}: {e}",
+                    show(target, limits),
+                    e.kind.code()
+                ));
+            }
             Ok(()) => {
                 let _ = motion::stop(device, true).await;
                 return Err(format!(
@@ -168,7 +178,9 @@ async fn stop(device: &Arc<DeviceHandle>, limits: &AxisCapabilities) -> Result<S
         .await
         .map_err(|e| e.to_string())?;
     under_way(device, start.position, arrival_tolerance(limits)).await?;
-    let stopped: AxisStatus = motion::stop(device, true).await.map_err(|e| e.to_string())?;
+    let stopped: AxisStatus = motion::stop(device, true)
+        .await
+        .map_err(|e| e.to_string())?;
     let again = device.axis_status().await.map_err(|e| e.to_string())?;
     if stopped.moving || again.moving || again.position != stopped.position {
         return Err(format!(

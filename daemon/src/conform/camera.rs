@@ -71,7 +71,12 @@ fn settings(c: &CameraCapabilities) -> Option<ExposureSettings> {
         .exposure_steps_s
         .iter()
         .copied()
-        .min_by(|a, b| (a / EXPOSURE_S).ln().abs().total_cmp(&(b / EXPOSURE_S).ln().abs()))
+        .min_by(|a, b| {
+            (a / EXPOSURE_S)
+                .ln()
+                .abs()
+                .total_cmp(&(b / EXPOSURE_S).ln().abs())
+        })
         .unwrap_or(EXPOSURE_S.clamp(c.exposure_min_s, c.exposure_max_s));
     Some(ExposureSettings {
         exposure_s,
@@ -103,7 +108,9 @@ fn exposure_matches(
     );
     let off = (back.exposure_s / asked.exposure_s - 1.0).abs();
     let stepped = caps.exposure_steps_s.contains(&back.exposure_s);
-    if back.iso != asked.iso || back.format != asked.format || (off > EXPOSURE_TOLERANCE && !stepped)
+    if back.iso != asked.iso
+        || back.format != asked.format
+        || (off > EXPOSURE_TOLERANCE && !stepped)
     {
         Err(detail)
     } else {
@@ -121,20 +128,25 @@ async fn frame(
 ) -> Result<String, String> {
     let timeout = device.timeout() + Duration::from_secs_f64(read_back.exposure_s);
     let frame: Frame = device
-        .with_camera(if dark { "capture_dark" } else { "capture" }, timeout, move |camera| {
-            if dark {
-                camera.capture_dark()
-            } else {
-                camera.capture()
-            }
-        })
+        .with_camera(
+            if dark { "capture_dark" } else { "capture" },
+            timeout,
+            move |camera| {
+                if dark {
+                    camera.capture_dark()
+                } else {
+                    camera.capture()
+                }
+            },
+        )
         .await
         .map_err(|e| e.to_string())?;
     let values = match &frame.data {
         FrameData::U16(v) => v.len(),
         FrameData::U8(v) => v.len(),
     };
-    if (frame.width, frame.height) != (caps.width, caps.height) || values != frame.pixel_count() * 3 {
+    if (frame.width, frame.height) != (caps.width, caps.height) || values != frame.pixel_count() * 3
+    {
         return Err(format!(
             "{}×{} with {values} values, expected {}×{}×3",
             frame.width, frame.height, caps.width, caps.height

@@ -10,8 +10,16 @@ use crate::actor::DeviceHandle;
 
 pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
     for (check, fault, expected) in [
-        ("fault: timeout", FaultKind::Timeout, DeviceErrorKind::Timeout),
-        ("fault: disconnect", FaultKind::Disconnect, DeviceErrorKind::Disconnected),
+        (
+            "fault: timeout",
+            FaultKind::Timeout,
+            DeviceErrorKind::Timeout,
+        ),
+        (
+            "fault: disconnect",
+            FaultKind::Disconnect,
+            DeviceErrorKind::Disconnected,
+        ),
     ] {
         match inject(device, fault).await {
             Err(e) if e.kind == DeviceErrorKind::Unsupported => {
@@ -46,20 +54,32 @@ async fn provoke(device: &DeviceHandle, expected: DeviceErrorKind) -> Result<Str
     clear(device).await;
     let recovered = ping(device).await;
     match failed {
-        Ok(()) => Err(format!("the command after the fault answered; expected {}", expected.code())),
-        Err(e) if e.kind != expected => Err(format!("expected {}, got {}: {e}", expected.code(), e.kind.code())),
+        Ok(()) => Err(format!(
+            "the command after the fault answered; expected {}",
+            expected.code()
+        )),
+        Err(e) if e.kind != expected => Err(format!(
+            "expected {}, got {}: {e}",
+            expected.code(),
+            e.kind.code()
+        )),
         Err(e) if e.device != device.id() => Err(format!("the error names `{}`: {e}", e.device)),
         Err(e) => match recovered {
-            Ok(()) => Ok(format!("{} ({}), then answered again", e.kind.code(), e.message)),
-            Err(again) => Err(format!("{}, but still failing after clearing: {again}", e.kind.code())),
+            Ok(()) => Ok(format!(
+                "{} ({}), then answered again",
+                e.kind.code(),
+                e.message
+            )),
+            Err(again) => Err(format!(
+                "{}, but still failing after clearing: {again}",
+                e.kind.code()
+            )),
         },
     }
 }
 
 async fn ping(device: &DeviceHandle) -> Result<(), DeviceError> {
-    device
-        .call("ping", device.timeout(), |d| d.ping())
-        .await
+    device.call("ping", device.timeout(), |d| d.ping()).await
 }
 
 async fn clear(device: &DeviceHandle) {

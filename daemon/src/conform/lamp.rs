@@ -17,12 +17,16 @@ pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
     checks.record(
         "capabilities",
         match capabilities.intensity_w_sr {
-            Some(i) if i.iter().any(|v| !(v.is_finite() && *v >= 0.0)) => {
-                Err(format!("intensity {i:?} W/sr must be finite and not negative"))
-            }
+            Some(i) if i.iter().any(|v| !(v.is_finite() && *v >= 0.0)) => Err(format!(
+                "intensity {i:?} W/sr must be finite and not negative"
+            )),
             _ => Ok(format!(
                 "{}{}",
-                if capabilities.dimmable { "dimmable" } else { "on/off" },
+                if capabilities.dimmable {
+                    "dimmable"
+                } else {
+                    "on/off"
+                },
                 capabilities
                     .intensity_w_sr
                     .map(|i| format!(", {i:?} W/sr"))
@@ -68,7 +72,12 @@ async fn refuse(device: &DeviceHandle) -> Result<String, String> {
             .await;
         match answer {
             Err(e) if e.kind == DeviceErrorKind::OutOfRange => {}
-            Err(e) => return Err(format!("intensity {intensity}: expected out_of_range, got {}: {e}", e.kind.code())),
+            Err(e) => {
+                return Err(format!(
+                    "intensity {intensity}: expected out_of_range, got {}: {e}",
+                    e.kind.code()
+                ));
+            }
             Ok(status) => {
                 let _ = device.lamp_set(false, before.intensity).await;
                 return Err(format!(
@@ -86,7 +95,10 @@ async fn refuse(device: &DeviceHandle) -> Result<String, String> {
             show(&after)
         ));
     }
-    Ok(format!("1.5 and -0.1 refused (out_of_range), still {}", show(&after)))
+    Ok(format!(
+        "1.5 and -0.1 refused (out_of_range), still {}",
+        show(&after)
+    ))
 }
 
 fn show(status: &LampStatus) -> String {

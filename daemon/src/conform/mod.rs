@@ -93,9 +93,18 @@ impl<'a> Checks<'a> {
             tracing::Level::DEBUG
         };
         if level == tracing::Level::WARN {
-            tracing::warn!(device = self.device, check, "conformance check failed: {detail}");
+            tracing::warn!(
+                device = self.device,
+                check,
+                "conformance check failed: {detail}"
+            );
         } else {
-            tracing::debug!(device = self.device, check, outcome = outcome.as_str(), "{detail}");
+            tracing::debug!(
+                device = self.device,
+                check,
+                outcome = outcome.as_str(),
+                "{detail}"
+            );
         }
         self.results.push(CheckResult {
             device: self.device.to_owned(),
@@ -140,5 +149,10 @@ pub async fn check_device(device: &Arc<DeviceHandle>) -> Vec<CheckResult> {
 }
 
 fn capabilities_summary(device: &DeviceHandle) -> String {
-    format!("{} `{}` ({})", device.kind(), device.info().driver, device.info().model)
+    format!(
+        "{} `{}` ({})",
+        device.kind(),
+        device.info().driver,
+        device.info().model
+    )
 }

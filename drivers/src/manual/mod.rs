@@ -15,9 +15,9 @@ mod lamp;
 use std::sync::Arc;
 use std::time::Duration;
 
-use lumitexel_protocol::DeviceKind;
 pub use axis::{ManualAxis, ManualAxisConfig};
 pub use lamp::{ManualLamp, ManualLampConfig};
+use lumitexel_protocol::DeviceKind;
 
 use crate::options::{OptionError, Options};
 use crate::{AnyDevice, DeviceError, DeviceSpec, DriverFactory, Operator};
@@ -111,7 +111,11 @@ mod tests {
             driver: DRIVER_NAME.into(),
             options: table(options),
         };
-        assert!(factory.check(&spec(DeviceKind::Axis, "min_deg = 0")).is_ok());
+        assert!(
+            factory
+                .check(&spec(DeviceKind::Axis, "min_deg = 0"))
+                .is_ok()
+        );
         let err = factory
             .check(&spec(DeviceKind::Lamp, "dimable = true"))
             .unwrap_err();
