@@ -274,3 +274,30 @@ fn an_unanswered_prompt_times_out_naming_the_device_and_the_axis_recovers() {
         "idle"
     );
 }
+
+#[test]
+fn the_emergency_stop_withdraws_an_open_prompt() {
+    let daemon = TestDaemon::start(rig(30.0));
+    let started = daemon.post(
+        "/api/v1/devices/turntable/move",
+        "{\"position\": 1.0, \"wait\": false}",
+    );
+    assert_eq!(started.status, 200, "{:?}", started.body);
+    assert_eq!(started.body["moving"], true, "waiting for the person");
+    let prompt = prompts(&daemon, 1).remove(0);
+    let stopped = daemon.post("/api/v1/estop", "");
+    assert_eq!(stopped.status, 200, "{:?}", stopped.body);
+    assert!(
+        stopped.body["stopped"]
+            .as_array()
+            .is_some_and(|s| s.contains(&json!("turntable")) && s.contains(&json!("lamp"))),
+        "{:?}",
+        stopped.body
+    );
+    assert!(prompts(&daemon, 0).is_empty(), "withdrawn");
+    let late = answer(&daemon, &prompt.id, json!({ "done": true }));
+    assert_eq!(late.status, 404, "{:?}", late.body);
+    let device = daemon.get("/api/v1/devices/turntable");
+    assert_eq!(device.body["status"]["position"].as_f64(), Some(0.0));
+    assert_eq!(device.body["status"]["moving"], false);
+}
