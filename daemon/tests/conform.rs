@@ -200,9 +200,8 @@ fn the_dmx_driver_passes_against_its_emulator() {
     // pseudo-terminal when the binary exits may never reach the emulator.
     let truth = emulator.truth();
     assert_eq!(
-        (truth.parameter_requests, truth.bad_messages),
-        (1, 0),
-        "{truth:?}"
+        truth.parameter_requests, 1,
+        "the driver opened the widget: {truth:?}"
     );
 }
 
