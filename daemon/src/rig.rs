@@ -45,6 +45,18 @@ pub enum RigError {
     UnknownDevice { id: String, known: String },
 }
 
+impl RigError {
+    /// The device the error is about, where there is one.
+    pub fn device(&self) -> Option<&str> {
+        match self {
+            RigError::Open { id, .. }
+            | RigError::Thread { id, .. }
+            | RigError::UnknownDevice { id, .. } => Some(id),
+            RigError::Simulation(_) => None,
+        }
+    }
+}
+
 /// All devices of a rig, each behind its actor.
 pub struct Rig {
     name: String,
@@ -65,27 +77,60 @@ impl Rig {
         registry: &Registry,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
+        Self::open_devices(config, registry, events, Unopened::Fail).map(|(rig, _)| rig)
+    }
+
+    /// Open every configured device that can be opened; those that cannot are left out and
+    /// returned with their errors (`lumitexel conform` reports them and checks the rest).
+    pub fn open_available(
+        config: &RigConfig,
+        events: broadcast::Sender<Event>,
+    ) -> Result<(Self, Vec<RigError>), RigError> {
+        Self::open_devices(
+            config,
+            &configured_registry(config)?,
+            events,
+            Unopened::Skip,
+        )
+    }
+
+    fn open_devices(
+        config: &RigConfig,
+        registry: &Registry,
+        events: broadcast::Sender<Event>,
+        unopened: Unopened,
+    ) -> Result<(Self, Vec<RigError>), RigError> {
+        let mut failures = Vec::new();
         let latch = Arc::new(EstopLatch::new());
         let prompts = Arc::new(PromptQueue::new(events.clone()));
         let manual = ManualFactory::new(prompts.operator(None));
         let mut devices = Vec::with_capacity(config.devices.len());
         for device in &config.devices {
             let id = device.spec.id.clone();
-            let opened = registry
+            let handle = registry
                 .open_with(&device.spec, &[&manual])
                 .map_err(|source| RigError::Open {
                     id: id.clone(),
                     source,
-                })?;
-            let mut handle =
-                DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
-                    .map_err(|source| RigError::Thread { id, source })?;
+                })
+                .and_then(|opened| {
+                    DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
+                        .map_err(|source| RigError::Thread { id, source })
+                });
+            let mut handle = match (handle, unopened) {
+                (Ok(handle), _) => handle,
+                (Err(e), Unopened::Fail) => return Err(e),
+                (Err(e), Unopened::Skip) => {
+                    failures.push(e);
+                    continue;
+                }
+            };
             if let Some(noise) = device.noise {
                 handle.set_camera_noise(noise);
             }
             devices.push(Arc::new(handle));
         }
-        Ok(Self {
+        let rig = Self {
             name: config.name.clone(),
             devices,
             kinematics: config.kinematics.clone(),
@@ -93,7 +138,8 @@ impl Rig {
             latch,
             dark_policy: config.darks,
             prompts,
-        })
+        };
+        Ok((rig, failures))
     }
 
     /// Open the rig with the drivers its configuration names; `driver = "sim"` devices act on
@@ -257,6 +303,13 @@ impl Rig {
         }
         released
     }
+}
+
+/// What opening a rig does with a device that cannot be opened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Unopened {
+    Fail,
+    Skip,
 }
 
 /// The built-in drivers, plus the simulator's on a world from `[simulation]` where devices use it.

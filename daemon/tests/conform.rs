@@ -260,3 +260,37 @@ fn manual_devices_are_skipped_as_needing_an_operator_and_unknown_devices_refused
         text(&output)
     );
 }
+
+#[test]
+fn a_device_that_cannot_be_opened_fails_and_the_others_are_still_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("no-such-port");
+    let rig = format!(
+        r#"
+[simulation]
+object = "none"
+[devices.lamp]
+kind = "lamp"
+driver = "sim"
+[devices.slide]
+kind = "axis"
+driver = "grbl"
+port = "{}"
+axis = "X"
+min = 0
+max = 300
+"#,
+        missing.display()
+    );
+    let (output, rows) = conform_rig(dir.path(), &rig, &[]);
+    assert!(!output.status.success(), "{}", text(&output));
+    let open = row(&rows, "slide", "open");
+    assert_eq!(open.result, "FAIL");
+    assert!(open.detail.contains("no-such-port"), "{open:?}");
+    assert_eq!(row(&rows, "lamp", "on").result, "pass");
+    assert!(
+        String::from_utf8_lossy(&output.stderr).contains("slide open"),
+        "{}",
+        text(&output)
+    );
+}

@@ -1,11 +1,12 @@
 //! `lumitexel conform`: open the rig in-process, run the conformance checks on every device
-//! (or one), print a pass/fail table and fail when any check failed.
+//! (or one), print a pass/fail table and fail when any check failed; a device that cannot be
+//! opened fails its `open` check and the others are still checked.
 
 use std::path::PathBuf;
 
 use anyhow::bail;
-use lumitexel_daemon::config;
 use lumitexel_daemon::conform::{self, Outcome, Report};
+use lumitexel_daemon::{Rig, config};
 use tokio::sync::broadcast;
 
 #[derive(Debug, clap::Args)]
@@ -22,8 +23,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let config = config::load(args.config.as_deref())?;
     let report = super::runtime()?.block_on(async {
         let (events, _) = broadcast::channel(256);
-        let rig = super::open_rig(&config, events).await?;
-        anyhow::Ok(conform::run(&rig, args.device.as_deref()).await?)
+        let opening = config.clone();
+        let (rig, unopened) =
+            tokio::task::spawn_blocking(move || Rig::open_available(&opening, events)).await??;
+        rig.refresh().await;
+        anyhow::Ok(conform::run(&rig, &unopened, args.device.as_deref()).await?)
     })?;
     print!("{}", table(&report));
     let (passed, failed, skipped) = (

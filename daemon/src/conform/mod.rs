@@ -115,13 +115,27 @@ impl<'a> Checks<'a> {
     }
 }
 
-/// Run every check on `only` (a device id) or on every device of the rig, one device at a time.
-pub async fn run(rig: &Rig, only: Option<&str>) -> Result<Report, RigError> {
+/// Run every check on `only` (a device id) or on every device of the rig, one device at a
+/// time; devices that could not be opened (`Rig::open_available`) fail their `open` check.
+pub async fn run(rig: &Rig, unopened: &[RigError], only: Option<&str>) -> Result<Report, RigError> {
+    let mut report = Report::default();
+    for failure in unopened {
+        let Some(device) = failure.device() else {
+            continue;
+        };
+        if only.is_none_or(|id| id == device) {
+            let mut checks = Checks::new(device);
+            checks.record("open", Err(chain(failure)));
+            report.checks.extend(checks.results);
+        }
+    }
+    if only.is_some() && !report.checks.is_empty() {
+        return Ok(report);
+    }
     let devices: Vec<Arc<DeviceHandle>> = match only {
         Some(id) => vec![rig.device(id)?.clone()],
         None => rig.devices().to_vec(),
     };
-    let mut report = Report::default();
     for device in devices {
         report.checks.extend(check_device(&device).await);
     }
@@ -148,9 +162,18 @@ pub async fn check_device(device: &Arc<DeviceHandle>) -> Vec<CheckResult> {
     checks.results
 }
 
+/// An error and its direct cause on one line (a device error's message already carries its
+/// driver's cause).
+fn chain(error: &dyn std::error::Error) -> String {
+    match error.source() {
+        Some(cause) => format!("{error}: {cause}"),
+        None => error.to_string(),
+    }
+}
+
 fn capabilities_summary(device: &DeviceHandle) -> String {
     format!(
-        "{} `{}` ({})",
+        "{} `{}`: {}",
         device.kind(),
         device.info().driver,
         device.info().model
