@@ -6,9 +6,11 @@ pub mod actor;
 pub mod api;
 pub mod capture;
 pub mod config;
+pub mod conform;
 pub mod darks;
 pub mod latch;
 pub mod motion;
+pub mod prompts;
 pub mod rig;
 pub mod storage;
 

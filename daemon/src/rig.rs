@@ -5,6 +5,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use lumitexel_drivers::manual::ManualFactory;
 use lumitexel_drivers::{DeviceError, Registry};
 use lumitexel_protocol::{
     DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
@@ -17,6 +18,7 @@ use crate::actor::DeviceHandle;
 use crate::config::{Kinematics, RigConfig};
 use crate::darks::DarkPolicy;
 use crate::latch::EstopLatch;
+use crate::prompts::PromptQueue;
 
 /// Longest the e-stop waits for each device; one that does not answer by then is reported,
 /// and its stop still runs when it answers again.
@@ -43,6 +45,18 @@ pub enum RigError {
     UnknownDevice { id: String, known: String },
 }
 
+impl RigError {
+    /// The device the error is about, where there is one.
+    pub fn device(&self) -> Option<&str> {
+        match self {
+            RigError::Open { id, .. }
+            | RigError::Thread { id, .. }
+            | RigError::UnknownDevice { id, .. } => Some(id),
+            RigError::Simulation(_) => None,
+        }
+    }
+}
+
 /// All devices of a rig, each behind its actor.
 pub struct Rig {
     name: String,
@@ -51,41 +65,81 @@ pub struct Rig {
     events: broadcast::Sender<Event>,
     latch: Arc<EstopLatch>,
     dark_policy: DarkPolicy,
+    /// Prompts of the devices a person operates (`driver = "manual"`).
+    prompts: Arc<PromptQueue>,
 }
 
 impl Rig {
-    /// Open every configured device with `registry` and start its actor.
+    /// Open every configured device with `registry` (plus the `manual` driver, whose prompts
+    /// go to the rig's queue) and start its actor.
     pub fn open(
         config: &RigConfig,
         registry: &Registry,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
+        Self::open_devices(config, registry, events, Unopened::Fail).map(|(rig, _)| rig)
+    }
+
+    /// Open every configured device that can be opened; those that cannot are left out and
+    /// returned with their errors (`lumitexel conform` reports them and checks the rest).
+    pub fn open_available(
+        config: &RigConfig,
+        events: broadcast::Sender<Event>,
+    ) -> Result<(Self, Vec<RigError>), RigError> {
+        Self::open_devices(
+            config,
+            &configured_registry(config)?,
+            events,
+            Unopened::Skip,
+        )
+    }
+
+    fn open_devices(
+        config: &RigConfig,
+        registry: &Registry,
+        events: broadcast::Sender<Event>,
+        unopened: Unopened,
+    ) -> Result<(Self, Vec<RigError>), RigError> {
+        let mut failures = Vec::new();
         let latch = Arc::new(EstopLatch::new());
+        let prompts = Arc::new(PromptQueue::new(events.clone()));
+        let manual = ManualFactory::new(prompts.operator(None));
         let mut devices = Vec::with_capacity(config.devices.len());
         for device in &config.devices {
             let id = device.spec.id.clone();
-            let opened = registry
-                .open(&device.spec)
+            let handle = registry
+                .open_with(&device.spec, &[&manual])
                 .map_err(|source| RigError::Open {
                     id: id.clone(),
                     source,
-                })?;
-            let mut handle =
-                DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
-                    .map_err(|source| RigError::Thread { id, source })?;
+                })
+                .and_then(|opened| {
+                    DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
+                        .map_err(|source| RigError::Thread { id, source })
+                });
+            let mut handle = match (handle, unopened) {
+                (Ok(handle), _) => handle,
+                (Err(e), Unopened::Fail) => return Err(e),
+                (Err(e), Unopened::Skip) => {
+                    failures.push(e);
+                    continue;
+                }
+            };
             if let Some(noise) = device.noise {
                 handle.set_camera_noise(noise);
             }
             devices.push(Arc::new(handle));
         }
-        Ok(Self {
+        let rig = Self {
             name: config.name.clone(),
             devices,
             kinematics: config.kinematics.clone(),
             events,
             latch,
             dark_policy: config.darks,
-        })
+            prompts,
+        };
+        Ok((rig, failures))
     }
 
     /// Open the rig with the drivers its configuration names; `driver = "sim"` devices act on
@@ -94,13 +148,20 @@ impl Rig {
         config: &RigConfig,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
-        let mut registry = Registry::with_builtin_drivers();
-        if config.uses_simulator() {
-            let world = lumitexel_simulator::World::from_config(&config.simulation)
-                .map_err(|e| RigError::Simulation(e.to_string()))?;
-            registry.add(Box::new(SimFactory::new(world.shared())));
-        }
-        Self::open(config, &registry, events)
+        Self::open(config, &configured_registry(config)?, events)
+    }
+
+    /// Check every device's driver and options without opening anything; the devices at
+    /// fault, each with its error (a driver not built in names its cargo feature).
+    pub fn check_configured(config: &RigConfig) -> Result<Vec<DeviceError>, RigError> {
+        let registry = configured_registry(config)?;
+        let (events, _) = broadcast::channel(1);
+        let manual = ManualFactory::new(Arc::new(PromptQueue::new(events)).operator(None));
+        Ok(config
+            .devices
+            .iter()
+            .filter_map(|d| registry.check_with(&d.spec, &[&manual]).err())
+            .collect())
     }
 
     pub fn name(&self) -> &str {
@@ -121,6 +182,11 @@ impl Rig {
 
     pub fn latch(&self) -> &Arc<EstopLatch> {
         &self.latch
+    }
+
+    /// The prompts a person answers for the rig's manual devices.
+    pub fn prompts(&self) -> &Arc<PromptQueue> {
+        &self.prompts
     }
 
     /// When stored master darks still stand for a frame (the configuration's `[darks]`).
@@ -237,6 +303,24 @@ impl Rig {
         }
         released
     }
+}
+
+/// What opening a rig does with a device that cannot be opened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Unopened {
+    Fail,
+    Skip,
+}
+
+/// The built-in drivers, plus the simulator's on a world from `[simulation]` where devices use it.
+fn configured_registry(config: &RigConfig) -> Result<Registry, RigError> {
+    let mut registry = Registry::with_builtin_drivers();
+    if config.uses_simulator() {
+        let world = lumitexel_simulator::World::from_config(&config.simulation)
+            .map_err(|e| RigError::Simulation(e.to_string()))?;
+        registry.add(Box::new(SimFactory::new(world.shared())));
+    }
+    Ok(registry)
 }
 
 #[cfg(test)]

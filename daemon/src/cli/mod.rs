@@ -6,11 +6,13 @@ pub mod calibrate_lens;
 pub mod calibrate_light;
 mod camera_files;
 pub mod capture;
+pub mod conform;
 pub mod devices;
 pub mod hdr;
 pub mod objects;
 pub mod register;
 pub mod serve;
+mod table;
 
 use std::sync::Arc;
 
@@ -35,6 +37,8 @@ pub enum Command {
     Devices(devices::Args),
     /// Take one capture in-process (bracket, darks, HDR) and store it
     Capture(capture::Args),
+    /// Check configured devices before trusting them: motion, limits, read-back, error paths
+    Conform(conform::Args),
     /// Merge a stored capture folder into an HDR EXR, offline
     Hdr(hdr::Args),
     /// Locate the lamp from ring-flash and lamp images of the mirror-sphere bar
@@ -54,6 +58,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(args),
         Command::Devices(args) => devices::run(args),
         Command::Capture(args) => capture::run(args),
+        Command::Conform(args) => conform::run(args),
         Command::Hdr(args) => hdr::run(args),
         Command::CalibrateLight(args) => calibrate_light::run(args),
         Command::CalibrateLens(args) => calibrate_lens::run(args),
