@@ -14,6 +14,7 @@ pub mod operator;
 pub mod options;
 pub mod registry;
 pub mod serial;
+pub mod tic;
 
 pub use axis::Axis;
 pub use camera::{Camera, ExposureSettings, Frame, FrameData};

@@ -52,10 +52,18 @@ impl Registry {
         let mut registry = Self::default();
         registry.add(Box::new(crate::grbl::GrblFactory::default()));
         registry.add(Box::new(crate::dmx::DmxFactory::default()));
+        registry.add(Box::new(crate::tic::TicFactory::default()));
         registry
     }
 
     pub fn add(&mut self, factory: Box<dyn DriverFactory>) {
+        self.factories.push(factory);
+    }
+
+    /// Add `factory` in place of any factory of the same name (the simulator's variant of a
+    /// real driver, such as `tic` with its USB emulator).
+    pub fn replace(&mut self, factory: Box<dyn DriverFactory>) {
+        self.factories.retain(|f| f.name() != factory.name());
         self.factories.push(factory);
     }
 
