@@ -89,12 +89,16 @@ impl Rig {
     }
 
     /// Open the rig with the drivers its configuration names; `driver = "sim"` devices act on
-    /// a world made from its `[simulation]` table.
+    /// a world made from its `[simulation]` table, and drivers with an emulated backend (`tic`
+    /// with `usb = "emulator"`) can open it.
     pub fn open_configured(
         config: &RigConfig,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
         let mut registry = Registry::with_builtin_drivers();
+        for factory in lumitexel_simulator::emulator_factories() {
+            registry.replace(factory);
+        }
         if config.uses_simulator() {
             let world = lumitexel_simulator::World::from_config(&config.simulation)
                 .map_err(|e| RigError::Simulation(e.to_string()))?;

@@ -33,3 +33,9 @@ pub use world::{Joint, SharedWorld, SimError, SimulationConfig, World};
 pub fn factories(world: SharedWorld) -> Vec<Box<dyn lumitexel_drivers::DriverFactory>> {
     vec![Box::new(SimFactory::new(world))]
 }
+
+/// Real drivers with the simulator's emulated backends added (`tic` with `usb = "emulator"`),
+/// to put in a registry with `Registry::replace` in place of the plain ones.
+pub fn emulator_factories() -> Vec<Box<dyn lumitexel_drivers::DriverFactory>> {
+    vec![Box::new(emulators::EmulatedTics::default().factory())]
+}
