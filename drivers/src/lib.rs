@@ -15,6 +15,7 @@ pub mod options;
 pub mod registry;
 pub mod serial;
 pub mod tic;
+pub mod v4l;
 
 pub use axis::Axis;
 pub use camera::{Camera, ExposureSettings, Frame, FrameData};

@@ -47,12 +47,14 @@ pub struct Registry {
 }
 
 impl Registry {
-    /// The real drivers built into this binary (none need system libraries by default).
+    /// The real drivers built into this binary (none need system libraries by default; `v4l`
+    /// without its feature refuses devices with an error naming the feature).
     pub fn with_builtin_drivers() -> Self {
         let mut registry = Self::default();
         registry.add(Box::new(crate::grbl::GrblFactory::default()));
         registry.add(Box::new(crate::dmx::DmxFactory::default()));
         registry.add(Box::new(crate::tic::TicFactory::default()));
+        registry.add(Box::new(crate::v4l::V4lFactory));
         registry
     }
 

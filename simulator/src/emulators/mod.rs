@@ -5,7 +5,9 @@ pub mod dmx;
 pub mod grbl;
 pub mod pty;
 pub mod tic;
+pub mod uvc_replay;
 
 pub use dmx::{DmxEmulator, DmxTruth};
 pub use grbl::{EmulatedAxis, GrblEmulator, GrblEmulatorConfig, GrblTruth};
 pub use tic::{EmulatedTics, TicEmulator, TicEmulatorConfig, TicTruth};
+pub use uvc_replay::UvcReplay;
