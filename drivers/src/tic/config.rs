@@ -70,7 +70,7 @@ impl TicAxisConfig {
                 });
             }
         };
-        if !(steps_per_unit > 0.0) {
+        if steps_per_unit.is_nan() || steps_per_unit <= 0.0 {
             let key = if per_unit.is_some() {
                 "steps_per_unit"
             } else {

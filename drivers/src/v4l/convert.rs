@@ -75,7 +75,11 @@ pub fn to_frame_data(format: &StreamFormat, data: &[u8]) -> Result<FrameData, Co
                 let r = &data[row * line..row * line + w * 2];
                 for x in 0..w {
                     let pair = &r[(x / 2) * 4..(x / 2) * 4 + 4];
-                    let y = if x % 2 == 0 { pair[0] } else { pair[2] };
+                    let y = if x.is_multiple_of(2) {
+                        pair[0]
+                    } else {
+                        pair[2]
+                    };
                     rgb.extend_from_slice(&yuv_to_rgb(y, pair[1], pair[3]));
                 }
             }

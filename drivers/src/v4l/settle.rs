@@ -87,10 +87,10 @@ impl Settler {
         };
         let tol = self.policy.tolerance.ln_1p();
         let here = ln_level(level);
-        if let Some(candidate) = self.candidate.take() {
-            if (here - candidate).abs() <= tol {
-                return Verdict::AcceptPrevious;
-            }
+        if let Some(candidate) = self.candidate.take()
+            && (here - candidate).abs() <= tol
+        {
+            return Verdict::AcceptPrevious;
         }
         let moved = (here - reference) * self.log_ratio.signum();
         if self.seen > self.policy.min_frames && moved >= self.log_ratio.abs() / GAMMA_MAX / 2.0 {

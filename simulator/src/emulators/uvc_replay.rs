@@ -217,8 +217,9 @@ impl State {
     fn render(&self, level: f64) -> Vec<u8> {
         let f = self.format;
         let (w, h) = (f.width as usize, f.height as usize);
-        let at =
-            |x: usize, y: usize| (level * if (x + y) % 2 == 0 { 0.9 } else { 1.1 }).clamp(0.0, 1.0);
+        let at = |x: usize, y: usize| {
+            (level * if (x + y).is_multiple_of(2) { 0.9 } else { 1.1 }).clamp(0.0, 1.0)
+        };
         match f.fourcc {
             FourCc::Grey => (0..h)
                 .flat_map(|y| (0..w).map(move |x| (y, x)))
