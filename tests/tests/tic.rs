@@ -423,3 +423,25 @@ fn the_registry_opens_the_emulator_when_the_configuration_asks_for_it() {
     let status = axis.status().unwrap();
     assert!((status.position - 0.2).abs() <= 0.5 / SPU && !status.moving);
 }
+
+#[test]
+fn halt_and_set_position_redefines_the_count_where_the_shaft_is() {
+    let emu = emulator(0);
+    let mut axis = open(&emu, "");
+    axis.start_move(4.0).unwrap();
+    emu.advance(Duration::from_millis(600));
+    let physical = emu.truth().physical;
+    axis.halt_and_set_position(1.0).unwrap();
+    let truth = emu.truth();
+    assert_eq!(truth.position, steps(1.0));
+    assert!(!truth.moving && !truth.position_uncertain, "{truth:?}");
+    assert!(
+        (truth.physical - physical).abs() <= 0.5,
+        "the shaft stays put: {truth:?}"
+    );
+    let status = axis.status().unwrap();
+    assert!(
+        !status.moving && (status.position - 1.0).abs() <= 0.5 / SPU,
+        "{status:?}"
+    );
+}

@@ -316,6 +316,7 @@ impl Model {
         self.advance(now);
         self.commands.push(request);
         let data = u32::from(value) | (u32::from(index) << 16);
+        let before = self.plan_inputs();
         if Self::resets_timeout(request) {
             self.last_reset = now;
             self.command_timeout = false;
@@ -366,8 +367,23 @@ impl Model {
             cmd::SET_MAX_DECEL => self.max_decel = data.max(MIN_ALLOWED_ACCEL),
             _ => return Err(UsbError::Stall(request)),
         }
-        self.replan(now);
+        if self.plan_inputs() != before {
+            self.replan(now);
+        }
         Ok(())
+    }
+
+    /// What the motion plan depends on; a command that changes none of it (a keep-alive)
+    /// leaves the plan alone.
+    fn plan_inputs(&self) -> (Input, bool, u16, u32, u32, u32) {
+        (
+            self.input,
+            self.homing,
+            self.error_status(),
+            self.max_speed,
+            self.max_accel,
+            self.max_decel,
+        )
     }
 
     fn control_in(&mut self, request: u8, index: u16, length: u16) -> Result<Vec<u8>, UsbError> {
