@@ -445,3 +445,19 @@ fn halt_and_set_position_redefines_the_count_where_the_shaft_is() {
         "{status:?}"
     );
 }
+
+#[test]
+fn a_tic_not_in_usb_control_mode_is_refused_with_advice() {
+    let emu = TicEmulator::new(TicEmulatorConfig {
+        control_mode: 1,
+        ..TicEmulatorConfig::quick()
+    });
+    let options: toml::Table = TURNTABLE.parse().unwrap();
+    let config = TicAxisConfig::from_options(&options).unwrap();
+    let err = match TicAxis::open("turntable", config, emu.port()) {
+        Ok(_) => panic!("opened a Tic in STEP/DIR mode"),
+        Err(e) => e,
+    };
+    assert_eq!(err.kind, DeviceErrorKind::Unsupported);
+    assert!(err.message.contains("Serial / I²C / USB"), "{err}");
+}

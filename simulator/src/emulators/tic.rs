@@ -1,7 +1,8 @@
 //! A Pololu Tic emulated behind the driver's USB seam ([`TicUsb`]): it decodes the same vendor
 //! control transfers, keeps the variables and settings blocks at their documented offsets,
-//! and moves a motor along trapezoidal profiles (one acceleration for speeding up and slowing
-//! down: the larger of max accel and max decel is not modelled) against a real or manual clock.
+//! and moves a motor along trapezoidal profiles against a real or manual clock (a move speeds
+//! up and brakes at max accel; stops, and halts on a soft error, brake at max decel). Homing
+//! runs in reverse only, toward a configured switch; forward homing stalls.
 //!
 //! Modelled from the Tic user's guide: soft errors (kill switch, command timeout, safe start)
 //! decelerate to hold; hard ones (motor driver error, low VIN) and `de-energize` drop the
