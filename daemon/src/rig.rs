@@ -143,7 +143,8 @@ impl Rig {
     }
 
     /// Open the rig with the drivers its configuration names; `driver = "sim"` devices act on
-    /// a world made from its `[simulation]` table.
+    /// a world made from its `[simulation]` table, and drivers with an emulated backend (`tic`
+    /// with `usb = "emulator"`) can open it.
     pub fn open_configured(
         config: &RigConfig,
         events: broadcast::Sender<Event>,
@@ -315,6 +316,9 @@ enum Unopened {
 /// The built-in drivers, plus the simulator's on a world from `[simulation]` where devices use it.
 fn configured_registry(config: &RigConfig) -> Result<Registry, RigError> {
     let mut registry = Registry::with_builtin_drivers();
+    for factory in lumitexel_simulator::emulator_factories() {
+        registry.replace(factory);
+    }
     if config.uses_simulator() {
         let world = lumitexel_simulator::World::from_config(&config.simulation)
             .map_err(|e| RigError::Simulation(e.to_string()))?;

@@ -74,15 +74,25 @@ pub struct Registry {
 }
 
 impl Registry {
-    /// The real drivers built into this binary (none need system libraries by default).
+    /// The real drivers built into this binary (none need system libraries by default; `v4l`
+    /// without its feature refuses devices with an error naming the feature).
     pub fn with_builtin_drivers() -> Self {
         let mut registry = Self::default();
         registry.add(Box::new(crate::grbl::GrblFactory::default()));
         registry.add(Box::new(crate::dmx::DmxFactory::default()));
+        registry.add(Box::new(crate::tic::TicFactory::default()));
+        registry.add(Box::new(crate::v4l::V4lFactory));
         registry
     }
 
     pub fn add(&mut self, factory: Box<dyn DriverFactory>) {
+        self.factories.push(factory);
+    }
+
+    /// Add `factory` in place of any factory of the same name (the simulator's variant of a
+    /// real driver, such as `tic` with its USB emulator).
+    pub fn replace(&mut self, factory: Box<dyn DriverFactory>) {
+        self.factories.retain(|f| f.name() != factory.name());
         self.factories.push(factory);
     }
 
