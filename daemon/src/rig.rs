@@ -5,7 +5,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use lumitexel_drivers::{DeviceError, Registry};
+use lumitexel_drivers::{AnyDevice, DeviceError, Recovering, Registry};
 use lumitexel_protocol::{
     DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
 };
@@ -70,6 +70,12 @@ impl Rig {
                     id: id.clone(),
                     source,
                 })?;
+            let opened = match (opened, device.recovery) {
+                (AnyDevice::Camera(camera), Some(policy)) => {
+                    AnyDevice::Camera(Box::new(Recovering::new(camera, policy)))
+                }
+                (other, _) => other,
+            };
             let mut handle =
                 DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())
                     .map_err(|source| RigError::Thread { id, source })?;

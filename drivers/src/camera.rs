@@ -33,6 +33,16 @@ pub struct Frame {
     /// Noise-free radiance (W m⁻² sr⁻¹, RGB interleaved) the sensor received, where the
     /// device knows it (simulated cameras): ground truth for tests and `truth.exr`.
     pub reference_radiance: Option<Vec<f32>>,
+    /// The file as the camera wrote it (JPEG, RAW), for cameras that deliver files; stored
+    /// beside the frame unchanged.
+    pub original: Option<DownloadedFile>,
+}
+
+/// A file downloaded from a camera, with the name the camera gave it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DownloadedFile {
+    pub name: String,
+    pub data: Vec<u8>,
 }
 
 impl Frame {
@@ -59,4 +69,12 @@ pub trait Camera: Device {
     fn capture(&mut self) -> Result<Frame, DeviceError>;
     /// Expose one frame with the lens capped (or shutter closed) with the configured settings.
     fn capture_dark(&mut self) -> Result<Frame, DeviceError>;
+    /// Bring a wedged camera back (re-open it, reset its port) keeping its settings; drivers
+    /// that cannot answer `Unsupported`, and `recovery::Recovering` then gives up at once.
+    fn reset(&mut self) -> Result<(), DeviceError> {
+        Err(DeviceError::unsupported(
+            &self.info().id,
+            "this camera's driver cannot reset it",
+        ))
+    }
 }

@@ -77,6 +77,9 @@ pub struct DeviceDescription {
     pub kind: DeviceKind,
     /// Driver name from the configuration (`sim`, `gphoto2`, `grbl`, ...).
     pub driver: String,
+    /// Model and port as the device describes itself (e.g. `Nikon DSC D750 on usb:001,004`).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub model: String,
     pub state: DeviceState,
     pub capabilities: Capabilities,
     /// Last known status; absent until the device has been polled.
@@ -260,6 +263,9 @@ pub enum FaultKind {
     Busy,
     /// The next exposure changes are silently not applied, but read back as applied.
     StaleExposure,
+    /// The camera wedges: every command answers busy ("PTP Device Busy") until it has been
+    /// reset `count` times (default 1).
+    Wedge,
 }
 
 /// Body of `POST /api/v1/devices/{id}/faults`.

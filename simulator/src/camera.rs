@@ -438,6 +438,12 @@ impl Camera for SimCamera {
         self.faults.before_command(&self.info.id)?;
         self.expose(None)
     }
+
+    /// Re-opening a simulated camera keeps its settings and frame counter; it ends a wedge
+    /// (one reset nearer) and fails while disconnected.
+    fn reset(&mut self) -> Result<(), DeviceError> {
+        self.faults.reset(&self.info.id)
+    }
 }
 
 #[cfg(test)]

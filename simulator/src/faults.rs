@@ -11,11 +11,14 @@
 //! - `corrupt_frame` (cameras): the next `count` frames arrive damaged: see [`corrupt_frame`].
 //! - `stale_exposure` (cameras): the next `count` `configure` calls keep the previous exposure
 //!   but read back the requested one; the frame's settings show the exposure really used.
+//! - `wedge` (cameras): every command answers `Busy` "PTP Device Busy" until the camera has
+//!   been reset (`Camera::reset`) `count` times, as real cameras wedge after many captures.
 //!
 //! A command is any trait call that returns a `Result` (configure, capture, capture_dark,
 //! start_move, status, stop, home, set_speed, lamp set and status, ping).
 //! The configuration table `faults = { timeout = 1, busy = 1, stall = 1, stall_s = 5.0,
-//! corrupt_frames = 2, stale_exposure = 1, disconnect = false }` sets faults pending at open;
+//! corrupt_frames = 2, stale_exposure = 1, wedge = 0, disconnect = false }` sets faults
+//! pending at open (`wedge`: the resets it takes to come back);
 //! `stall` defaults to 1 when `stall_s` is given.
 
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -36,6 +39,8 @@ pub struct FaultConfig {
     pub stall_s: f64,
     pub corrupt_frames: u32,
     pub stale_exposure: u32,
+    /// Resets still needed before a wedged camera answers again (0: not wedged).
+    pub wedge: u32,
     pub disconnect: bool,
 }
 
@@ -49,6 +54,7 @@ impl FaultConfig {
             stall_s: 0.0,
             corrupt_frames: 0,
             stale_exposure: 0,
+            wedge: 0,
             disconnect: false,
         }
     }
@@ -62,6 +68,7 @@ impl FaultConfig {
         let stall = o.u32("stall", u32::from(stall_s.is_some()))?;
         let corrupt_frames = o.u32("corrupt_frames", 0)?;
         let stale_exposure = o.u32("stale_exposure", 0)?;
+        let wedge = o.u32("wedge", 0)?;
         let disconnect = o.bool("disconnect", false)?;
         let stall_s = match stall_s {
             Some(s) if s < 0.0 => {
@@ -81,6 +88,7 @@ impl FaultConfig {
             stall_s,
             corrupt_frames,
             stale_exposure,
+            wedge,
             disconnect,
         })
     }
@@ -92,6 +100,8 @@ struct Pending {
     faults: FaultConfig,
     /// How many times the faults were cleared; a stall ends when this changes.
     clears: u64,
+    /// How many times the device was reset.
+    resets: u64,
 }
 
 #[derive(Debug)]
@@ -115,6 +125,7 @@ impl FaultHandle {
                     kind,
                     faults,
                     clears: 0,
+                    resets: 0,
                 }),
                 cleared: Condvar::new(),
             }),
@@ -139,7 +150,7 @@ impl FaultHandle {
         let count = fault.count.unwrap_or(1);
         let camera_only = matches!(
             fault.fault,
-            FaultKind::CorruptFrame | FaultKind::StaleExposure
+            FaultKind::CorruptFrame | FaultKind::StaleExposure | FaultKind::Wedge
         );
         if camera_only && pending.kind != DeviceKind::Camera {
             return Err(DeviceError::unsupported(
@@ -157,6 +168,7 @@ impl FaultHandle {
             FaultKind::Disconnect => f.disconnect = true,
             FaultKind::CorruptFrame => f.corrupt_frames = f.corrupt_frames.saturating_add(count),
             FaultKind::StaleExposure => f.stale_exposure = f.stale_exposure.saturating_add(count),
+            FaultKind::Wedge => f.wedge = f.wedge.saturating_add(count.max(1)),
             FaultKind::Stall => {
                 let duration = match fault.duration_s {
                     Some(d) if d.is_finite() && d >= 0.0 => d,
@@ -236,6 +248,13 @@ impl FaultHandle {
                 "simulated timeout: no answer from device",
             ));
         }
+        if f.wedge > 0 {
+            return Err(DeviceError::new(
+                DeviceErrorKind::Busy,
+                device,
+                "PTP Device Busy (simulated wedge: the camera answers again once reset)",
+            ));
+        }
         if f.busy > 0 {
             f.busy -= 1;
             return Err(DeviceError::new(
@@ -245,6 +264,27 @@ impl FaultHandle {
             ));
         }
         Ok(())
+    }
+
+    /// A reset of the device (`Camera::reset`): fails while disconnected, otherwise brings a
+    /// wedge one reset nearer its end.
+    pub fn reset(&self, device: &str) -> Result<(), DeviceError> {
+        let mut pending = self.lock();
+        pending.resets += 1;
+        if pending.faults.disconnect {
+            return Err(DeviceError::new(
+                DeviceErrorKind::Disconnected,
+                device,
+                "simulated disconnect: nothing to reset; clear faults to reconnect",
+            ));
+        }
+        pending.faults.wedge = pending.faults.wedge.saturating_sub(1);
+        Ok(())
+    }
+
+    /// How many times the device was reset since it was opened.
+    pub fn resets(&self) -> u64 {
+        self.lock().resets
     }
 
     /// Whether the frame being made should be corrupted (uses up one).
@@ -367,6 +407,40 @@ mod tests {
     }
 
     #[test]
+    fn a_wedge_answers_busy_until_reset_enough_times() {
+        let h = handle(DeviceKind::Camera);
+        h.inject("cam", &request(FaultKind::Wedge, Some(2), None))
+            .unwrap();
+        for _ in 0..5 {
+            let err = h.before_command("cam").unwrap_err();
+            assert_eq!(err.kind, DeviceErrorKind::Busy);
+            assert!(
+                err.message.starts_with("PTP Device Busy"),
+                "{}",
+                err.message
+            );
+        }
+        h.reset("cam").unwrap();
+        assert!(h.before_command("cam").is_err(), "one reset of two");
+        h.reset("cam").unwrap();
+        assert!(h.before_command("cam").is_ok());
+        assert_eq!(h.resets(), 2);
+        assert_eq!(
+            handle(DeviceKind::Axis)
+                .inject("ax", &request(FaultKind::Wedge, None, None))
+                .unwrap_err()
+                .kind,
+            DeviceErrorKind::Unsupported
+        );
+        h.inject("cam", &request(FaultKind::Disconnect, None, None))
+            .unwrap();
+        assert_eq!(
+            h.reset("cam").unwrap_err().kind,
+            DeviceErrorKind::Disconnected
+        );
+    }
+
+    #[test]
     fn disconnect_lasts_until_cleared() {
         let h = handle(DeviceKind::Lamp);
         h.inject("lamp", &request(FaultKind::Disconnect, None, None))
@@ -481,6 +555,7 @@ mod tests {
             settings,
             sequence: 5,
             reference_radiance: None,
+            original: None,
         };
         corrupt_frame(&mut frame);
         let (first, rows) = corrupt_band(h);

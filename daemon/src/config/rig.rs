@@ -2,7 +2,8 @@
 
 use std::time::Duration;
 
-use lumitexel_drivers::DeviceSpec;
+use lumitexel_drivers::options::Options;
+use lumitexel_drivers::{DeviceSpec, RecoveryPolicy};
 use lumitexel_protocol::{DeviceKind, SensorNoiseModel};
 
 use super::ConfigError;
@@ -35,6 +36,9 @@ pub struct DeviceConfig {
     pub timeout: Duration,
     /// A camera's noise model from `[devices.<id>.noise]`, replacing the driver's.
     pub noise: Option<SensorNoiseModel>,
+    /// How a camera's wedges are retried and reset (`[devices.<id>.recovery]`); None for
+    /// axes and lamps.
+    pub recovery: Option<RecoveryPolicy>,
 }
 
 /// Axis device ids by the joint they move; sessions use them to place camera and lamp.
@@ -122,6 +126,20 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
             }
             Some(value) => Some(noise(value).map_err(|m| invalid(format!("{key}.noise"), m))?),
         };
+        let recovery = match table.remove("recovery") {
+            None if kind == DeviceKind::Camera => Some(RecoveryPolicy::within(timeout / 2)),
+            None => None,
+            Some(_) if kind != DeviceKind::Camera => {
+                return Err(invalid(
+                    format!("{key}.recovery"),
+                    format!("wedge recovery resets cameras, this is a {kind}"),
+                ));
+            }
+            Some(value) => Some(
+                recovery(&value, timeout, &format!("{key}.recovery"))
+                    .map_err(|(k, m)| invalid(k, m))?,
+            ),
+        };
         devices.push(DeviceConfig {
             spec: DeviceSpec {
                 id,
@@ -131,6 +149,7 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
             },
             timeout,
             noise,
+            recovery,
         });
     }
     let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;
@@ -141,6 +160,34 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
         devices,
         kinematics,
         darks,
+    })
+}
+
+/// A camera's `recovery` table (`resets`, `backoff_s`); its waits stay within half the
+/// camera's timeout so the actor never gives up first.
+fn recovery(
+    value: &toml::Value,
+    timeout: Duration,
+    key: &str,
+) -> Result<RecoveryPolicy, (String, String)> {
+    let table = value.as_table().ok_or_else(|| {
+        (
+            key.to_owned(),
+            format!("expected a table, got {}", show(value)),
+        )
+    })?;
+    let named = |e: lumitexel_drivers::OptionError| (format!("{key}.{}", e.key()), e.to_string());
+    let mut o = Options::new(table, key);
+    let defaults = RecoveryPolicy::within(timeout / 2);
+    let resets = o.u32("resets", defaults.resets).map_err(named)?;
+    let backoff = o
+        .positive_f64("backoff_s", defaults.backoff.as_secs_f64())
+        .map_err(named)?;
+    o.finish().map_err(named)?;
+    Ok(RecoveryPolicy {
+        resets,
+        backoff: Duration::from_secs_f64(backoff),
+        ..defaults
     })
 }
 
