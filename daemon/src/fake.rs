@@ -449,6 +449,7 @@ impl FakeCamera {
             },
             sequence: self.sequence,
             reference_radiance: (!dark).then_some(truth),
+            original: None,
         })
     }
 }

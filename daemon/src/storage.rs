@@ -363,8 +363,35 @@ fn civil_from_days(days: i64) -> (i64, u32, u32) {
     (yoe + era * 400 + i64::from(month <= 2), month, day)
 }
 
+/// The extension of a camera's file name, lower-cased and kept to ASCII letters and digits
+/// (`bin` when there is none), for storing it under a name of ours.
+pub fn file_extension(name: &str) -> String {
+    let ext: String = name
+        .rsplit_once('.')
+        .map(|(_, ext)| ext)
+        .unwrap_or("")
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .take(8)
+        .collect::<String>()
+        .to_ascii_lowercase();
+    if ext.is_empty() {
+        "bin".to_owned()
+    } else {
+        ext
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn camera_file_extensions_are_tamed() {
+        assert_eq!(file_extension("GPH_0099.JPG"), "jpg");
+        assert_eq!(file_extension("DSC_0001.NEF"), "nef");
+        assert_eq!(file_extension("../../x.c/r2"), "cr2");
+        assert_eq!(file_extension("noext"), "bin");
+    }
+
     use std::time::Duration;
 
     use lumitexel_protocol::{FrameSettings, PixelFormat};
@@ -448,6 +475,7 @@ mod tests {
             },
             sequence: 1,
             reference_radiance: None,
+            original: None,
         };
         let png = frame_png(&frame).unwrap();
         let decoded = image::load_from_memory(&png).unwrap().into_rgb16();

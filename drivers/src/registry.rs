@@ -47,9 +47,11 @@ pub struct Registry {
 }
 
 impl Registry {
-    /// The real drivers built into this binary (none need system libraries by default).
+    /// The real drivers built into this binary (none need system libraries by default;
+    /// `gphoto2` without its feature explains how to get it).
     pub fn with_builtin_drivers() -> Self {
         let mut registry = Self::default();
+        registry.add(Box::new(crate::gphoto2::Gphoto2Factory));
         registry.add(Box::new(crate::grbl::GrblFactory::default()));
         registry.add(Box::new(crate::dmx::DmxFactory::default()));
         registry

@@ -85,6 +85,10 @@ pub struct FrameRecord {
     /// Noise-free radiance the simulated sensor received (simulated cameras only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<StoredFile>,
+    /// The file as the camera wrote and delivered it (JPEG, RAW), for cameras that deliver
+    /// files (gphoto2): `frame_NNN.<its extension>`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub original: Option<StoredFile>,
     pub sequence: u64,
     /// How many times the frame was taken again after coming out wrong (0 or 1).
     #[serde(default, skip_serializing_if = "is_zero")]

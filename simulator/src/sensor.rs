@@ -227,6 +227,7 @@ impl Sensor {
             sequence,
             reference_radiance: radiance
                 .map(|image| image.pixels.iter().flatten().copied().collect()),
+            original: None,
         })
     }
 

@@ -162,6 +162,7 @@ impl DeviceHandle {
             id: self.info.id.clone(),
             kind: self.info.kind,
             driver: self.info.driver.clone(),
+            model: self.info.model.clone(),
             state: seen.state,
             capabilities: self.capabilities.clone(),
             status: seen.status.clone(),

@@ -584,6 +584,13 @@ fn store_frame(
         )?),
         _ => None,
     };
+    let original = match &frame.original {
+        Some(file) => Some(dir.write(
+            &format!("{stem}.{}", storage::file_extension(&file.name)),
+            &file.data,
+        )?),
+        None => None,
+    };
     let record = FrameRecord {
         index,
         role,
@@ -591,6 +598,7 @@ fn store_frame(
         image,
         exr,
         truth,
+        original,
         sequence: frame.sequence,
         retakes,
     };

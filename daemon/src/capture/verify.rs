@@ -233,6 +233,7 @@ mod tests {
             },
             sequence: 1,
             reference_radiance: None,
+            original: None,
         }
     }
 

@@ -36,9 +36,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Aligned columns: id, kind, driver, state, key capabilities.
+/// Aligned columns: id, kind, driver, state, key capabilities, model.
 fn table(devices: &[DeviceDescription]) -> String {
-    let rows: Vec<[String; 5]> = devices
+    let rows: Vec<[String; 6]> = devices
         .iter()
         .map(|d| {
             [
@@ -47,11 +47,12 @@ fn table(devices: &[DeviceDescription]) -> String {
                 d.driver.clone(),
                 state_name(d.state).to_string(),
                 summary(&d.capabilities),
+                d.model.clone(),
             ]
         })
         .collect();
-    let header = ["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES"].map(String::from);
-    let mut widths = [0; 5];
+    let header = ["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES", "MODEL"].map(String::from);
+    let mut widths = [0; 6];
     for row in std::iter::once(&header).chain(&rows) {
         for (w, cell) in widths.iter_mut().zip(row) {
             *w = (*w).max(cell.chars().count());
@@ -152,6 +153,7 @@ mod tests {
                 id: "turntable".into(),
                 kind: DeviceKind::Axis,
                 driver: "sim".into(),
+                model: "simulated turntable".into(),
                 state: DeviceState::Idle,
                 capabilities: Capabilities::Axis(AxisCapabilities {
                     motion: AxisMotion::Rotary,
@@ -169,6 +171,7 @@ mod tests {
                 id: "lamp".into(),
                 kind: DeviceKind::Lamp,
                 driver: "sim".into(),
+                model: String::new(),
                 state: DeviceState::Faulted,
                 capabilities: Capabilities::Lamp(LampCapabilities {
                     dimmable: true,
@@ -179,8 +182,8 @@ mod tests {
             },
         ];
         let expected = "\
-ID         KIND  DRIVER  STATE    CAPABILITIES
-turntable  axis  sim     idle     rotary -180.0°..180.0°, 45.0°/s, homing
+ID         KIND  DRIVER  STATE    CAPABILITIES                             MODEL
+turntable  axis  sim     idle     rotary -180.0°..180.0°, 45.0°/s, homing  simulated turntable
 lamp       lamp  sim     faulted  dimmable
 ";
         assert_eq!(table(&devices), expected);
