@@ -19,7 +19,7 @@ pub struct RecoveryPolicy {
     pub resets: u32,
     /// Wait before the first reset; each further one waits twice as long.
     pub backoff: Duration,
-    /// Longest the waits of one command may add up to; keep it below the actor's timeout.
+    /// Longest one command may spend waiting and resetting; keep it below the actor's timeout.
     pub budget: Duration,
 }
 
@@ -95,7 +95,11 @@ impl Recovering {
                 Err(e) if !RecoveryPolicy::is_wedge(e.kind) => return Err(e),
                 Err(e) => e,
             };
-            let Some(wait) = waits.next() else {
+            // Resets take time of their own: the budget counts what really passed.
+            let Some(wait) = waits
+                .next()
+                .filter(|w| start.elapsed() + *w <= self.policy.budget)
+            else {
                 return Err(self.gave_up(command, error, resets, start));
             };
             tracing::warn!(

@@ -13,6 +13,7 @@ use lumitexel_drivers::gphoto2::{
 };
 use lumitexel_drivers::{AnyDevice, Camera, DeviceSpec, ExposureSettings, FrameData, Registry};
 use lumitexel_protocol::{DeviceKind, PixelFormat};
+use lumitexel_tests::TestDaemon;
 
 /// The one virtual camera: tests take turns.
 static VIRTUAL_CAMERA: Mutex<()> = Mutex::new(());
@@ -25,10 +26,19 @@ fn virtual_camera_dir() -> PathBuf {
     PathBuf::from(std::env::var_os("VCAMERADIR").expect("checked"))
 }
 
-/// A 96×64 gradient as a JPEG, written into the virtual camera's folder; with its pixels.
+/// Size of the virtual camera's frames (its `imagesize` setting).
+const SIZE: (u32, u32) = (640, 480);
+
+/// A smooth gradient of the virtual camera's frame size as a JPEG, written into its folder;
+/// with its pixels.
 fn serve_test_jpeg(dir: &Path) -> (PathBuf, image::RgbImage) {
-    let pattern = image::RgbImage::from_fn(96, 64, |x, y| {
-        image::Rgb([(x * 2 + 40) as u8, (y * 3 + 20) as u8, 200 - x as u8])
+    let (w, h) = SIZE;
+    let pattern = image::RgbImage::from_fn(w, h, |x, y| {
+        image::Rgb([
+            (20 + x * 200 / w) as u8,
+            (30 + y * 180 / h) as u8,
+            (220 - (x + y) * 150 / (w + h)) as u8,
+        ])
     });
     let mut jpeg = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95)
@@ -198,4 +208,45 @@ fn refusals_of_the_virtual_camera_are_typed_errors() {
         })
         .unwrap_err();
     assert_eq!(err.kind, lumitexel_drivers::DeviceErrorKind::Unsupported);
+}
+
+#[test]
+fn a_daemon_capture_stores_the_virtual_cameras_file_beside_the_frame() {
+    let _turn = VIRTUAL_CAMERA.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = virtual_camera_dir();
+    let (served, _) = serve_test_jpeg(&dir);
+    let rig: toml::Table = toml::from_str(
+        "[rig]\nname = \"virtual DSLR\"\n[devices.camera]\nkind = \"camera\"\ndriver = \"gphoto2\"\n",
+    )
+    .expect("rig");
+    let daemon = TestDaemon::start(rig);
+    let camera = daemon.get("/api/v1/devices/camera").body;
+    assert_eq!(camera["driver"], "gphoto2", "{camera}");
+    let caps = &camera["capabilities"];
+    assert_eq!(
+        (caps["width"].as_u64(), caps["height"].as_u64()),
+        (Some(u64::from(SIZE.0)), Some(u64::from(SIZE.1))),
+        "{caps}"
+    );
+    let steps = caps["exposure_steps_s"].as_array().expect("steps");
+    let exposure_s = steps[steps.len() / 2].as_f64().expect("a step");
+    let body = serde_json::json!({
+        "camera": "camera",
+        "exposures_s": [exposure_s],
+        "format": "rgb8",
+    });
+    let reply = daemon.post("/api/v1/captures", &body.to_string());
+    assert_eq!(reply.status, 201, "{:?}", reply.body);
+    let frame = &reply.body["frames"][0];
+    assert_eq!(frame["settings"]["exposure_s"].as_f64(), Some(exposure_s));
+    let original = frame["original"]["name"].as_str().expect("original stored");
+    assert_eq!(original, "frame_000.jpg");
+    let stored = std::fs::read(daemon.capture_dir(&reply.body).join(original)).expect("stored");
+    if served_jpegs(&dir) == [served.clone()] {
+        assert_eq!(
+            stored,
+            std::fs::read(&served).expect("served"),
+            "stored as downloaded"
+        );
+    }
 }

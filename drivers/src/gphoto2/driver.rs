@@ -482,15 +482,17 @@ impl Gphoto2Camera {
             COMMAND_TIMEOUT,
         )?;
         let data = within(id, &what, file.get_data(&self.context), COMMAND_TIMEOUT)?;
-        if self.config.capture_target == CaptureTarget::Card && !self.config.keep_on_camera {
-            if let Err(e) = within(
+        let delete =
+            self.config.capture_target == CaptureTarget::Card && !self.config.keep_on_camera;
+        if delete
+            && let Err(e) = within(
                 id,
                 "deleting",
                 camera.fs().delete_file(folder, name),
                 COMMAND_TIMEOUT,
-            ) {
-                tracing::warn!(camera = %id, "{folder}/{name} stays on the card: {}", e.message);
-            }
+            )
+        {
+            tracing::warn!(camera = %id, "{folder}/{name} stays on the card: {}", e.message);
         }
         Ok(DownloadedFile {
             name: name.to_owned(),
