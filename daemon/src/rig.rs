@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use lumitexel_drivers::manual::ManualFactory;
-use lumitexel_drivers::{DeviceError, Registry};
+use lumitexel_drivers::{AnyDevice, DeviceError, Recovering, Registry};
 use lumitexel_protocol::{
     DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
 };
@@ -112,6 +112,12 @@ impl Rig {
                 .map_err(|source| RigError::Open {
                     id: id.clone(),
                     source,
+                })
+                .map(|opened| match (opened, device.recovery) {
+                    (AnyDevice::Camera(camera), Some(policy)) => {
+                        AnyDevice::Camera(Box::new(Recovering::new(camera, policy)))
+                    }
+                    (other, _) => other,
                 })
                 .and_then(|opened| {
                     DeviceHandle::spawn(opened, device.timeout, events.clone(), latch.clone())

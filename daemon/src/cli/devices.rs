@@ -36,9 +36,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Aligned columns: id, kind, driver, state, key capabilities.
+/// Aligned columns: id, kind, driver, state, key capabilities, model.
 fn table(devices: &[DeviceDescription]) -> String {
-    let rows: Vec<[String; 5]> = devices
+    let rows: Vec<[String; 6]> = devices
         .iter()
         .map(|d| {
             [
@@ -47,10 +47,11 @@ fn table(devices: &[DeviceDescription]) -> String {
                 d.driver.clone(),
                 state_name(d.state).to_string(),
                 summary(&d.capabilities),
+                d.model.clone(),
             ]
         })
         .collect();
-    super::table::aligned(["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES"], &rows)
+    super::table::aligned(["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES", "MODEL"], &rows)
 }
 
 fn state_name(state: DeviceState) -> &'static str {
@@ -135,6 +136,7 @@ mod tests {
                 id: "turntable".into(),
                 kind: DeviceKind::Axis,
                 driver: "sim".into(),
+                model: "simulated turntable".into(),
                 state: DeviceState::Idle,
                 capabilities: Capabilities::Axis(AxisCapabilities {
                     motion: AxisMotion::Rotary,
@@ -152,6 +154,7 @@ mod tests {
                 id: "lamp".into(),
                 kind: DeviceKind::Lamp,
                 driver: "sim".into(),
+                model: String::new(),
                 state: DeviceState::Faulted,
                 capabilities: Capabilities::Lamp(LampCapabilities {
                     dimmable: true,
@@ -162,8 +165,8 @@ mod tests {
             },
         ];
         let expected = "\
-ID         KIND  DRIVER  STATE    CAPABILITIES
-turntable  axis  sim     idle     rotary -180.0°..180.0°, 45.0°/s, homing
+ID         KIND  DRIVER  STATE    CAPABILITIES                             MODEL
+turntable  axis  sim     idle     rotary -180.0°..180.0°, 45.0°/s, homing  simulated turntable
 lamp       lamp  sim     faulted  dimmable
 ";
         assert_eq!(table(&devices), expected);

@@ -194,6 +194,7 @@ impl<D: V4lDevice> V4lCamera<D> {
             settings: self.settings(),
             sequence: u64::from(raw.sequence),
             reference_radiance: None,
+            original: None,
         };
         Ok((frame, level))
     }
