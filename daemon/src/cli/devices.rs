@@ -51,7 +51,10 @@ fn table(devices: &[DeviceDescription]) -> String {
             ]
         })
         .collect();
-    super::table::aligned(["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES", "MODEL"], &rows)
+    super::table::aligned(
+        ["ID", "KIND", "DRIVER", "STATE", "CAPABILITIES", "MODEL"],
+        &rows,
+    )
 }
 
 fn state_name(state: DeviceState) -> &'static str {
