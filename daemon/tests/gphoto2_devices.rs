@@ -28,13 +28,17 @@ fn camera_only_example(dir: &Path) -> std::path::PathBuf {
     out
 }
 
-fn devices(config: &Path, json: bool) -> String {
+fn run_devices(config: &Path, json: bool) -> std::process::Output {
     let mut command = Command::new(env!("CARGO_BIN_EXE_lumitexel"));
     command.arg("devices").arg("--config").arg(config);
     if json {
         command.arg("--json");
     }
-    let output = command.output().expect("lumitexel runs");
+    command.output().expect("lumitexel runs")
+}
+
+fn devices(config: &Path, json: bool) -> String {
+    let output = run_devices(config, json);
     assert!(
         output.status.success(),
         "lumitexel devices failed: {}",
@@ -70,5 +74,38 @@ fn lumitexel_devices_lists_the_virtual_camera_of_the_dslr_example() {
             .lines()
             .any(|l| l.starts_with("camera") && l.contains("gphoto2") && l.contains(model)),
         "{table}"
+    );
+}
+
+/// The whole example: its GRBL controller is not attached here, so `devices` lists the camera
+/// and the manual devices, names the turntable with its error and exits non-zero.
+#[test]
+fn the_whole_dslr_example_lists_the_camera_and_names_the_missing_controller() {
+    if let Some(why) = virtual_camera_missing() {
+        panic!("{why}");
+    }
+    let example = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(EXAMPLE);
+    let output = run_devices(&example, true);
+    assert!(!output.status.success());
+    let listed: Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    let ids: Vec<&str> = listed
+        .as_array()
+        .expect("array")
+        .iter()
+        .filter_map(|d| d["id"].as_str())
+        .collect();
+    assert!(ids.contains(&"camera") && ids.contains(&"lamp"), "{ids:?}");
+    assert!(!ids.contains(&"turntable"), "{ids:?}");
+    let camera = listed
+        .as_array()
+        .and_then(|a| a.iter().find(|d| d["id"] == "camera"))
+        .expect("camera");
+    assert_eq!(camera["driver"], "gphoto2");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("`turntable`") && stderr.contains("/dev/ttyACM0"),
+        "{stderr}"
     );
 }

@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use anyhow::bail;
+use lumitexel_daemon::config;
 use lumitexel_daemon::conform::{self, Outcome, Report};
-use lumitexel_daemon::{Rig, config};
 use tokio::sync::broadcast;
 
 #[derive(Debug, clap::Args)]
@@ -23,10 +23,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let config = config::load(args.config.as_deref())?;
     let report = super::runtime()?.block_on(async {
         let (events, _) = broadcast::channel(256);
-        let opening = config.clone();
-        let (rig, unopened) =
-            tokio::task::spawn_blocking(move || Rig::open_available(&opening, events)).await??;
-        rig.refresh().await;
+        let (rig, unopened) = super::open_available_rig(&config, events).await?;
         anyhow::Ok(conform::run(&rig, &unopened, args.device.as_deref()).await?)
     })?;
     print!("{}", table(&report));

@@ -18,22 +18,45 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = config::load(args.config.as_deref())?;
-    let descriptions = super::runtime()?.block_on(async {
+    let (descriptions, unopened) = super::runtime()?.block_on(async {
         let (events, _) = broadcast::channel(64);
-        let rig = super::open_rig(&config, events).await?;
-        anyhow::Ok(
-            rig.devices()
-                .iter()
-                .map(|d| d.describe())
-                .collect::<Vec<_>>(),
-        )
+        let (rig, unopened) = super::open_available_rig(&config, events).await?;
+        let descriptions = rig
+            .devices()
+            .iter()
+            .map(|d| d.describe())
+            .collect::<Vec<_>>();
+        anyhow::Ok((descriptions, unopened))
     })?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&descriptions)?);
     } else {
         print!("{}", table(&descriptions));
     }
+    // The devices that did open are listed; each one that did not is named with its error.
+    for error in &unopened {
+        eprintln!("{}", anyhow_chain(error));
+    }
+    if !unopened.is_empty() {
+        anyhow::bail!(
+            "{} of {} configured devices could not be opened",
+            unopened.len(),
+            config.devices.len()
+        );
+    }
     Ok(())
+}
+
+/// An error with its causes, `: `-separated, as `anyhow` prints them.
+fn anyhow_chain(error: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(cause) = source {
+        text.push_str(": ");
+        text.push_str(&cause.to_string());
+        source = cause.source();
+    }
+    text
 }
 
 /// Aligned columns: id, kind, driver, state, key capabilities, model.

@@ -73,6 +73,19 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 }
 
 /// Open every device of `config` (off the async threads: drivers may block) and poll them once.
+/// Open every device that can be opened, off the async runtime; the rest with their errors.
+async fn open_available_rig(
+    config: &RigConfig,
+    events: broadcast::Sender<lumitexel_protocol::Event>,
+) -> anyhow::Result<(Arc<Rig>, Vec<lumitexel_daemon::rig::RigError>)> {
+    let config = config.clone();
+    let (rig, unopened) = tokio::task::spawn_blocking(move || Rig::open_available(&config, events))
+        .await
+        .context("opening the rig")??;
+    rig.refresh().await;
+    Ok((Arc::new(rig), unopened))
+}
+
 async fn open_rig(
     config: &RigConfig,
     events: broadcast::Sender<lumitexel_protocol::Event>,
