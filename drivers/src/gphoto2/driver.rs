@@ -18,6 +18,7 @@ use lumitexel_protocol::{
 };
 
 use super::shutter::{ExposurePlan, ShutterChoices, parse_shutter};
+use super::usb_reset;
 use super::{CaptureTarget, DRIVER_NAME, Gphoto2Config};
 use crate::{
     Camera, Device, DeviceError, DeviceErrorKind, DeviceInfo, DownloadedFile, ExposureSettings,
@@ -28,6 +29,8 @@ use crate::{
 const COMMAND_TIMEOUT: Duration = Duration::from_secs(10);
 /// Longest a bulb exposure is offered, seconds.
 const BULB_MAX_S: f64 = 3600.0;
+/// Time a camera takes to come back on the bus after a USB port reset.
+const USB_RE_ENUMERATION: Duration = Duration::from_millis(1500);
 /// Events drained after a capture before the camera counts as idle.
 const MAX_EVENTS_AFTER_CAPTURE: usize = 32;
 /// How long each of those waits for one more event.
@@ -804,6 +807,16 @@ impl Camera for Gphoto2Camera {
         let id = self.info.id.clone();
         tracing::warn!(camera = %id, model = %self.descriptor.model, "resetting the camera");
         self.camera = None;
+        match usb_reset::reset_usb_port(&self.descriptor.port) {
+            Ok(usb_reset::UsbReset::Done { bus, address }) => {
+                tracing::info!(camera = %id, bus, address, "USB port reset");
+                std::thread::sleep(USB_RE_ENUMERATION);
+            }
+            Ok(outcome) => {
+                tracing::debug!(camera = %id, port = %self.descriptor.port, ?outcome, "no USB reset")
+            }
+            Err(e) => tracing::warn!(camera = %id, port = %self.descriptor.port, "{e}"),
+        }
         let detected = list(&self.context, &id)?;
         let descriptor = detected
             .iter()

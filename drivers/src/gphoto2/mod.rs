@@ -13,6 +13,7 @@
 //! `keep_on_camera` (false: delete each file from the camera once downloaded).
 
 pub mod shutter;
+pub mod usb_reset;
 
 #[cfg(feature = "gphoto2")]
 mod driver;
