@@ -14,6 +14,8 @@ pub mod lamp;
 pub mod manual;
 pub mod operator;
 pub mod options;
+#[cfg(feature = "raw")]
+pub mod raw;
 pub mod recovery;
 pub mod registry;
 pub mod serial;

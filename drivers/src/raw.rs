@@ -1,0 +1,526 @@
+//! Decoding of camera RAW files (CR2, CR3, NEF, ARW, DNG and the rest rawler knows) into linear
+//! photosite values with the black and white levels applied (feature `raw`, through rawler).
+//!
+//! `decode` gives the Bayer mosaic cropped to the sensor's active area, each photosite scaled
+//! by (value − black) / (white − black) with the levels of its CFA position; `half_size_rgb`
+//! bins each 2×2 cell into one RGB pixel. Only 2×2 Bayer patterns (RGGB, BGGR, GRBG, GBRG) are
+//! handled: X-Trans, four-colour and monochrome sensors are refused with `RawError::Unsupported`.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::Arc;
+
+use rawler::decoders::RawDecodeParams;
+use rawler::rawimage::{RawImage, RawImageData, RawPhotometricInterpretation};
+use rawler::rawsource::RawSource;
+use rawler::{CFA, RawlerError};
+
+use crate::DownloadedFile;
+
+/// Why a RAW file could not be decoded; `file` is the name the file came with.
+#[derive(Debug, thiserror::Error)]
+pub enum RawError {
+    /// rawler does not know the format or camera, or the sensor is not a 2×2 Bayer mosaic.
+    #[error("{file}: unsupported RAW file: {message}")]
+    Unsupported { file: String, message: String },
+    /// The file is truncated or its contents are inconsistent.
+    #[error("{file}: corrupt RAW file: {message}")]
+    Corrupt { file: String, message: String },
+}
+
+/// Colour of the filter over one photosite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CfaColor {
+    Red,
+    Green,
+    Blue,
+}
+
+/// A decoded Bayer mosaic: one normalised value per photosite, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawMosaic {
+    pub width: u32,
+    pub height: u32,
+    /// Filter colours of the 2×2 cell at the top-left corner, row-major: (0,0), (1,0), (0,1),
+    /// (1,1) as (x, y); the pattern repeats over the mosaic.
+    pub pattern: [CfaColor; 4],
+    /// (value − black) / (white − black) per photosite: 0 at black, 1 at saturation; noise
+    /// can make dark values slightly negative (kept, so averages of dark frames stay unbiased).
+    pub values: Vec<f32>,
+    /// Black level (DN) of each CFA position of the top-left cell, row-major as `pattern`.
+    pub black: [f32; 4],
+    /// White (saturation) level (DN) of each CFA position, row-major as `pattern`.
+    pub white: [f32; 4],
+}
+
+/// Linear RGB at half the mosaic's size, row-major, from `RawMosaic::half_size_rgb`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HalfSizeRgb {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<[f32; 3]>,
+}
+
+impl RawMosaic {
+    /// Filter colour of the photosite at (x, y).
+    pub fn color_at(&self, x: u32, y: u32) -> CfaColor {
+        self.pattern[cell_index(x as usize, y as usize)]
+    }
+
+    /// Normalised value of the photosite at (x, y).
+    pub fn value(&self, x: u32, y: u32) -> f32 {
+        self.values[y as usize * self.width as usize + x as usize]
+    }
+
+    /// Bin each 2×2 cell into one pixel: its red and blue photosites, and the mean of its two
+    /// greens. No interpolation, so no demosaicking artefacts; an odd last row or column is
+    /// dropped.
+    pub fn half_size_rgb(&self) -> HalfSizeRgb {
+        let (width, height) = (self.width / 2, self.height / 2);
+        let mut pixels = Vec::with_capacity(width as usize * height as usize);
+        for cy in 0..height {
+            for cx in 0..width {
+                let mut rgb = [0.0f32; 3];
+                for (i, color) in self.pattern.iter().enumerate() {
+                    let v = self.value(2 * cx + (i as u32 & 1), 2 * cy + (i as u32 >> 1));
+                    match color {
+                        CfaColor::Red => rgb[0] = v,
+                        CfaColor::Green => rgb[1] += 0.5 * v,
+                        CfaColor::Blue => rgb[2] = v,
+                    }
+                }
+                pixels.push(rgb);
+            }
+        }
+        HalfSizeRgb {
+            width,
+            height,
+            pixels,
+        }
+    }
+}
+
+/// Decode a file downloaded from a camera (see `decode`).
+pub fn decode_downloaded(file: &DownloadedFile) -> Result<RawMosaic, RawError> {
+    decode(&file.name, &file.data)
+}
+
+/// Decode the RAW file `bytes` (named `file` in errors and logs) to its normalised mosaic.
+/// rawler panics on some malformed input; that is caught and answered as `Corrupt`.
+pub fn decode(file: &str, bytes: &[u8]) -> Result<RawMosaic, RawError> {
+    let source = RawSource::new_from_shared_vec(Arc::new(bytes.to_vec())).with_path(file);
+    let decoded = catch_unwind(AssertUnwindSafe(|| {
+        rawler::decode(&source, &RawDecodeParams::default())
+    }));
+    let image = match decoded {
+        Ok(Ok(image)) => image,
+        // A TIFF-based RAW (CR2, NEF, ARW, DNG) cut short is no format at all to rawler.
+        Ok(Err(_)) | Err(_) if tiff_truncated(bytes).is_some() => {
+            return Err(RawError::Corrupt {
+                file: file.to_string(),
+                message: tiff_truncated(bytes).unwrap_or_default(),
+            });
+        }
+        Ok(Err(RawlerError::Unsupported {
+            what, make, model, ..
+        })) => {
+            let camera = format!("{make} {model}");
+            let message = match camera.trim() {
+                "" => what,
+                camera => format!("{what} (camera {camera})"),
+            };
+            return Err(RawError::Unsupported {
+                file: file.to_string(),
+                message,
+            });
+        }
+        Ok(Err(RawlerError::DecoderFailed(message))) => {
+            return Err(RawError::Corrupt {
+                file: file.to_string(),
+                message,
+            });
+        }
+        Err(panic) => {
+            let message = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "the decoder panicked".to_string());
+            return Err(RawError::Corrupt {
+                file: file.to_string(),
+                message: format!("the decoder failed: {message}"),
+            });
+        }
+    };
+    let mosaic = normalise(file, &image)?;
+    tracing::debug!(
+        file,
+        make = %image.clean_make,
+        model = %image.clean_model,
+        width = mosaic.width,
+        height = mosaic.height,
+        black = ?mosaic.black,
+        white = ?mosaic.white,
+        "decoded RAW file"
+    );
+    Ok(mosaic)
+}
+
+/// Why `bytes`, which start as a TIFF file, are cut short: the first directory lies beyond
+/// the end. None for files that are complete that far, or not TIFF.
+fn tiff_truncated(bytes: &[u8]) -> Option<String> {
+    let offset = match bytes.get(..4)? {
+        b"II*\0" => u32::from_le_bytes(bytes.get(4..8)?.try_into().ok()?),
+        b"MM\0*" => u32::from_be_bytes(bytes.get(4..8)?.try_into().ok()?),
+        _ => return None,
+    };
+    (u64::from(offset) + 2 > bytes.len() as u64).then(|| {
+        format!(
+            "truncated: its first TIFF directory is at byte {offset} of a {}-byte file",
+            bytes.len()
+        )
+    })
+}
+
+/// Index of (x, y) in a row-major 2×2 cell.
+fn cell_index(x: usize, y: usize) -> usize {
+    (y & 1) * 2 + (x & 1)
+}
+
+/// Crop `image` to its active area and scale every photosite by its CFA position's levels.
+fn normalise(file: &str, image: &RawImage) -> Result<RawMosaic, RawError> {
+    let unsupported = |message: String| RawError::Unsupported {
+        file: file.to_string(),
+        message,
+    };
+    let cfa = match &image.photometric {
+        RawPhotometricInterpretation::Cfa(config) if image.cpp == 1 => &config.cfa,
+        other => {
+            return Err(unsupported(format!(
+                "not a colour filter array ({other:?}, {} samples per pixel)",
+                image.cpp
+            )));
+        }
+    };
+    let (full_width, full_height) = (image.width, image.height);
+    let samples = full_width * full_height;
+    let raw: Vec<f32> = match &image.data {
+        RawImageData::Integer(v) if v.len() == samples => v.iter().map(|&d| f32::from(d)).collect(),
+        RawImageData::Float(v) if v.len() == samples => v.clone(),
+        RawImageData::Integer(v) => return Err(short(file, v.len(), samples)),
+        RawImageData::Float(v) => return Err(short(file, v.len(), samples)),
+    };
+
+    let area = image.active_area.filter(|a| {
+        a.p.x + a.d.w <= full_width && a.p.y + a.d.h <= full_height && a.d.w > 0 && a.d.h > 0
+    });
+    let (x0, y0, width, height) = match area {
+        Some(a) => (a.p.x, a.p.y, a.d.w, a.d.h),
+        None => (0, 0, full_width, full_height),
+    };
+    let pattern = bayer_pattern(cfa, x0, y0).ok_or_else(|| {
+        unsupported(format!(
+            "CFA pattern {:?} is not a 2×2 Bayer mosaic",
+            cfa.name
+        ))
+    })?;
+
+    // rawler gives a DNG's black levels as the file has them, relative to the active area
+    // (DNG 1.6, BlackLevelRepeatDim), and other formats' relative to the sensor's origin.
+    let (bx, by) = if image.camera.mode == "dng" {
+        (x0, y0)
+    } else {
+        (0, 0)
+    };
+    let black_levels = image.blacklevel.as_vec();
+    let (bw, bh) = (
+        image.blacklevel.width.max(1),
+        image.blacklevel.height.max(1),
+    );
+    if black_levels.len() < bw * bh {
+        return Err(RawError::Corrupt {
+            file: file.to_string(),
+            message: format!("{} black levels for a {bw}×{bh} repeat", black_levels.len()),
+        });
+    }
+    let black_at = |x: usize, y: usize| black_levels[((y - by) % bh) * bw + ((x - bx) % bw)];
+    let white_levels = image.whitelevel.as_vec();
+    let white_at = |x: usize, y: usize| match white_levels.len() {
+        4 => white_levels[cell_index(x, y)],
+        _ => white_levels.first().copied().unwrap_or(f32::from(u16::MAX)),
+    };
+
+    let mut values = Vec::with_capacity(width * height);
+    for y in y0..y0 + height {
+        for x in x0..x0 + width {
+            let (black, white) = (black_at(x, y), white_at(x, y));
+            if white <= black {
+                return Err(RawError::Corrupt {
+                    file: file.to_string(),
+                    message: format!("white level {white} is not above black level {black}"),
+                });
+            }
+            values.push((raw[y * full_width + x] - black) / (white - black));
+        }
+    }
+    let cell =
+        |f: &dyn Fn(usize, usize) -> f32| [0, 1, 2, 3].map(|i| f(x0 + (i & 1), y0 + (i >> 1)));
+    Ok(RawMosaic {
+        width: width as u32,
+        height: height as u32,
+        pattern,
+        values,
+        black: cell(&black_at),
+        white: cell(&white_at),
+    })
+}
+
+/// The 2×2 cell of `cfa` starting at (x0, y0), if it is a Bayer cell (one red, two greens, one
+/// blue).
+fn bayer_pattern(cfa: &CFA, x0: usize, y0: usize) -> Option<[CfaColor; 4]> {
+    if cfa.width != 2 || cfa.height != 2 {
+        return None;
+    }
+    let mut pattern = [CfaColor::Green; 4];
+    for (i, slot) in pattern.iter_mut().enumerate() {
+        // rawler's colour indices: 0 red, 1 green, 2 blue.
+        *slot = match cfa.color_at(y0 + (i >> 1), x0 + (i & 1)) {
+            0 => CfaColor::Red,
+            1 => CfaColor::Green,
+            2 => CfaColor::Blue,
+            _ => return None,
+        };
+    }
+    let count = |c: CfaColor| pattern.iter().filter(|&&p| p == c).count();
+    (count(CfaColor::Red) == 1 && count(CfaColor::Green) == 2 && count(CfaColor::Blue) == 1)
+        .then_some(pattern)
+}
+
+fn short(file: &str, got: usize, expected: usize) -> RawError {
+    RawError::Corrupt {
+        file: file.to_string(),
+        message: format!("{got} photosites decoded, the header promises {expected}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+    use std::io::Cursor;
+
+    use rawler::decoders::Camera;
+    use rawler::dng::writer::DngWriter;
+    use rawler::dng::{CropMode, DNG_VERSION_V1_4, DngCompression, DngPhotometricConversion};
+    use rawler::imgop::{Dim2, Point, Rect};
+    use rawler::rawimage::{BlackLevel, CFAConfig, WhiteLevel};
+    use rawler::{Orientation, cfa::PlaneColor};
+
+    use super::*;
+
+    /// A synthetic sensor: its photosites in DN, its levels, and where its active area lies.
+    struct Sensor {
+        width: usize,
+        height: usize,
+        pattern: &'static str,
+        /// Black level per position of the 2×2 cell at the active area's origin.
+        black: [u16; 4],
+        white: u16,
+        /// (left, top, width, height) of the active area; the whole sensor when None.
+        active: Option<(usize, usize, usize, usize)>,
+    }
+
+    impl Sensor {
+        fn origin(&self) -> (usize, usize) {
+            self.active.map_or((0, 0), |(x, y, _, _)| (x, y))
+        }
+
+        fn black_at(&self, x: usize, y: usize) -> u16 {
+            let (x0, y0) = self.origin();
+            self.black[cell_index(x.wrapping_sub(x0), y.wrapping_sub(y0))]
+        }
+
+        /// Photosite (x, y) in DN: a ramp over the whole range above its black level.
+        fn dn(&self, x: usize, y: usize) -> u16 {
+            let span = usize::from(self.white - self.black_at(x, y));
+            self.black_at(x, y) + ((x * 37 + y * 101) % (span + 1)) as u16
+        }
+
+        /// The ground truth of `decode`: (dn − black) / (white − black).
+        fn expected(&self, x: usize, y: usize) -> f32 {
+            let black = f32::from(self.black_at(x, y));
+            (f32::from(self.dn(x, y)) - black) / (f32::from(self.white) - black)
+        }
+
+        /// The sensor written as a DNG by rawler's own writer.
+        fn dng(&self, compression: DngCompression) -> Vec<u8> {
+            let cfa = CFA::new(self.pattern);
+            let full = Rect::new(Point::new(0, 0), Dim2::new(self.width, self.height));
+            let active_area = self
+                .active
+                .map(|(x, y, w, h)| Rect::new(Point::new(x, y), Dim2::new(w, h)));
+            // rawler holds levels relative to the sensor's origin and shifts them on writing.
+            let black: Vec<u16> = (0..4).map(|i| self.black_at(i & 1, i >> 1)).collect();
+            let black = BlackLevel::new(&black, 2, 2, 1);
+            let camera = Camera {
+                make: "Lumitexel".into(),
+                model: "Synthetic".into(),
+                clean_make: "Lumitexel".into(),
+                clean_model: "Synthetic".into(),
+                cfa: cfa.clone(),
+                real_bps: 16,
+                ..Camera::default()
+            };
+            let data = (0..self.height)
+                .flat_map(|y| (0..self.width).map(move |x| (x, y)))
+                .map(|(x, y)| self.dn(x, y))
+                .collect();
+            let image = RawImage {
+                make: camera.make.clone(),
+                model: camera.model.clone(),
+                clean_make: camera.clean_make.clone(),
+                clean_model: camera.clean_model.clone(),
+                camera,
+                width: self.width,
+                height: self.height,
+                cpp: 1,
+                bps: 16,
+                wb_coeffs: [1.0, 1.0, 1.0, f32::NAN],
+                whitelevel: WhiteLevel::new(vec![u32::from(self.white)]),
+                blacklevel: black,
+                xyz_to_cam: Default::default(),
+                photometric: RawPhotometricInterpretation::Cfa(CFAConfig::new(
+                    &cfa,
+                    &PlaneColor::new("RGB"),
+                )),
+                active_area: Some(active_area.unwrap_or(full)),
+                crop_area: None,
+                blackareas: Vec::new(),
+                orientation: Orientation::Normal,
+                data: RawImageData::Integer(data),
+                color_matrix: HashMap::new(),
+                dng_tags: HashMap::new(),
+                fuji_rotation_width: None,
+            };
+            let mut buffer = Cursor::new(Vec::new());
+            let mut dng = DngWriter::new(&mut buffer, DNG_VERSION_V1_4).unwrap();
+            let mut raw = dng.subframe_on_root(0);
+            raw.raw_image(
+                &image,
+                CropMode::ActiveArea,
+                compression,
+                DngPhotometricConversion::Original,
+                1,
+            )
+            .unwrap();
+            raw.finalize().unwrap();
+            dng.load_base_tags(&image).unwrap();
+            dng.close().unwrap();
+            buffer.into_inner()
+        }
+    }
+
+    const GRBG_WITH_BORDER: Sensor = Sensor {
+        width: 20,
+        height: 14,
+        pattern: "GRBG",
+        black: [256, 260, 264, 268],
+        white: 4000,
+        active: Some((3, 1, 16, 12)),
+    };
+
+    /// Check `mosaic` photosite by photosite, and its binning cell by cell, against `sensor`.
+    fn assert_matches(sensor: &Sensor, mosaic: &RawMosaic) {
+        let (x0, y0) = sensor.origin();
+        let (w, h) = sensor
+            .active
+            .map_or((sensor.width, sensor.height), |(_, _, w, h)| (w, h));
+        assert_eq!((mosaic.width, mosaic.height), (w as u32, h as u32));
+        let cfa = CFA::new(sensor.pattern);
+        let colors = [CfaColor::Red, CfaColor::Green, CfaColor::Blue];
+        let pattern = [0, 1, 2, 3].map(|i| colors[cfa.color_at(y0 + (i >> 1), x0 + (i & 1))]);
+        assert_eq!(mosaic.pattern, pattern);
+        assert_eq!(
+            mosaic.black,
+            [0, 1, 2, 3].map(|i| f32::from(sensor.black_at(x0 + (i & 1), y0 + (i >> 1))))
+        );
+        assert_eq!(mosaic.white, [f32::from(sensor.white); 4]);
+        // One DN of the narrowest range, in normalised units.
+        let dn = 1.0 / f32::from(sensor.white - sensor.black.iter().max().unwrap());
+        for y in 0..h {
+            for x in 0..w {
+                let (got, want) = (
+                    mosaic.value(x as u32, y as u32),
+                    sensor.expected(x0 + x, y0 + y),
+                );
+                assert!(
+                    (got - want).abs() <= dn,
+                    "photosite ({x}, {y}): {got} ≠ {want}"
+                );
+            }
+        }
+        let rgb = mosaic.half_size_rgb();
+        assert_eq!((rgb.width, rgb.height), (w as u32 / 2, h as u32 / 2));
+        for cy in 0..h / 2 {
+            for cx in 0..w / 2 {
+                let mut want = [0.0f32; 3];
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let (x, y) = (x0 + 2 * cx + dx, y0 + 2 * cy + dy);
+                    match cfa.color_at(y, x) {
+                        0 => want[0] = sensor.expected(x, y),
+                        1 => want[1] += sensor.expected(x, y) / 2.0,
+                        _ => want[2] = sensor.expected(x, y),
+                    }
+                }
+                let got = rgb.pixels[cy * rgb.width as usize + cx];
+                for c in 0..3 {
+                    assert!(
+                        (got[c] - want[c]).abs() <= dn,
+                        "cell ({cx}, {cy}) channel {c}: {got:?} ≠ {want:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn uncompressed_dng_decodes_to_its_normalised_mosaic_and_bins() {
+        let sensor = GRBG_WITH_BORDER;
+        let mosaic = decode("synthetic.dng", &sensor.dng(DngCompression::Uncompressed)).unwrap();
+        assert_matches(&sensor, &mosaic);
+    }
+
+    #[test]
+    fn lossless_jpeg_dng_without_border_decodes_exactly() {
+        let sensor = Sensor {
+            width: 16,
+            height: 10,
+            pattern: "BGGR",
+            black: [1024, 1000, 1010, 1020],
+            white: 16383,
+            active: None,
+        };
+        let file = DownloadedFile {
+            name: "DSC_0001.dng".into(),
+            data: sensor.dng(DngCompression::Lossless),
+        };
+        assert_matches(&sensor, &decode_downloaded(&file).unwrap());
+    }
+
+    #[test]
+    fn truncated_dng_is_corrupt_and_named() {
+        let bytes = GRBG_WITH_BORDER.dng(DngCompression::Uncompressed);
+        for len in [bytes.len() / 2, 16] {
+            match decode("IMG_0042.dng", &bytes[..len]) {
+                Err(e @ RawError::Corrupt { .. }) => {
+                    assert!(e.to_string().starts_with("IMG_0042.dng: "), "{e}");
+                }
+                other => panic!("{len} of {} bytes: {other:?}", bytes.len()),
+            }
+        }
+    }
+
+    #[test]
+    fn a_file_that_is_no_raw_is_refused_by_name() {
+        let err = decode("notes.txt", b"not a camera file at all").unwrap_err();
+        assert!(err.to_string().starts_with("notes.txt: "), "{err}");
+    }
+}
