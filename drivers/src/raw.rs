@@ -107,19 +107,18 @@ pub fn decode_downloaded(file: &DownloadedFile) -> Result<RawMosaic, RawError> {
 /// Decode the RAW file `bytes` (named `file` in errors and logs) to its normalised mosaic.
 /// rawler panics on some malformed input; that is caught and answered as `Corrupt`.
 pub fn decode(file: &str, bytes: &[u8]) -> Result<RawMosaic, RawError> {
+    if let Some(message) = tiff_truncation(bytes) {
+        return Err(RawError::Corrupt {
+            file: file.to_string(),
+            message,
+        });
+    }
     let source = RawSource::new_from_shared_vec(Arc::new(bytes.to_vec())).with_path(file);
     let decoded = catch_unwind(AssertUnwindSafe(|| {
         rawler::decode(&source, &RawDecodeParams::default())
     }));
     let image = match decoded {
         Ok(Ok(image)) => image,
-        // A TIFF-based RAW (CR2, NEF, ARW, DNG) cut short is no format at all to rawler.
-        Ok(Err(_)) | Err(_) if tiff_truncated(bytes).is_some() => {
-            return Err(RawError::Corrupt {
-                file: file.to_string(),
-                message: tiff_truncated(bytes).unwrap_or_default(),
-            });
-        }
         Ok(Err(RawlerError::Unsupported {
             what, make, model, ..
         })) => {
@@ -165,20 +164,79 @@ pub fn decode(file: &str, bytes: &[u8]) -> Result<RawMosaic, RawError> {
     Ok(mosaic)
 }
 
-/// Why `bytes`, which start as a TIFF file, are cut short: the first directory lies beyond
-/// the end. None for files that are complete that far, or not TIFF.
-fn tiff_truncated(bytes: &[u8]) -> Option<String> {
-    let offset = match bytes.get(..4)? {
-        b"II*\0" => u32::from_le_bytes(bytes.get(4..8)?.try_into().ok()?),
-        b"MM\0*" => u32::from_be_bytes(bytes.get(4..8)?.try_into().ok()?),
+/// Where a TIFF-based RAW file (CR2, NEF, ARW, DNG) points past its end — a directory, a
+/// tag's value, or image strips or tiles — in its directory chain and sub-directories; None for
+/// files that are whole, or not TIFF. rawler drops tags it cannot read and decodes the rest, so
+/// a download cut short would otherwise decode with wrong levels or crop.
+fn tiff_truncation(bytes: &[u8]) -> Option<String> {
+    let little = match bytes.get(..4)? {
+        b"II*\0" => true,
+        b"MM\0*" => false,
         _ => return None,
     };
-    (u64::from(offset) + 2 > bytes.len() as u64).then(|| {
-        format!(
-            "truncated: its first TIFF directory is at byte {offset} of a {}-byte file",
-            bytes.len()
-        )
-    })
+    let len = bytes.len() as u64;
+    let word = |at: u64, n: usize| -> Option<u64> {
+        let b = bytes.get(usize::try_from(at).ok()?..)?.get(..n)?;
+        let fold = |acc: u64, &byte: &u8| (acc << 8) | u64::from(byte);
+        Some(if little {
+            b.iter().rev().fold(0, fold)
+        } else {
+            b.iter().fold(0, fold)
+        })
+    };
+    let past = |what: String, end: u64| {
+        format!("truncated: {what} ends at byte {end} of a {len}-byte file")
+    };
+    let mut pending = vec![word(4, 4)?];
+    let mut seen = std::collections::HashSet::new();
+    while let Some(dir) = pending.pop() {
+        if dir == 0 || !seen.insert(dir) || seen.len() > 256 {
+            continue;
+        }
+        let Some(count) = word(dir, 2) else {
+            return Some(past(format!("the directory at byte {dir}"), dir + 2));
+        };
+        let next_at = dir + 2 + 12 * count;
+        if next_at + 4 > len {
+            return Some(past(format!("the directory at byte {dir}"), next_at + 4));
+        }
+        let (mut offsets, mut counts) = (Vec::new(), Vec::new());
+        for entry in (0..count).map(|i| dir + 2 + 12 * i) {
+            let (tag, kind, n) = (word(entry, 2)?, word(entry + 2, 2)?, word(entry + 4, 4)?);
+            let unit = match kind {
+                1 | 2 | 6 | 7 => 1,
+                3 | 8 => 2,
+                4 | 9 | 11 | 13 => 4,
+                5 | 10 | 12 => 8,
+                _ => continue,
+            };
+            let at = if unit * n > 4 {
+                word(entry + 8, 4)?
+            } else {
+                entry + 8
+            };
+            if at + unit * n > len {
+                return Some(past(format!("tag {tag}"), at + unit * n));
+            }
+            let values = || (0..n).filter_map(move |i| word(at + i * unit, unit as usize));
+            match tag {
+                273 | 324 => offsets.extend(values()),
+                279 | 325 => counts.extend(values()),
+                330 => pending.extend(values()),
+                _ => {}
+            }
+        }
+        if let Some(end) = offsets.iter().zip(&counts).map(|(o, c)| o + c).max()
+            && end > len
+        {
+            return Some(past(
+                format!("the image data of the directory at byte {dir}"),
+                end,
+            ));
+        }
+        pending.push(word(next_at, 4)?);
+    }
+    None
 }
 
 /// Index of (x, y) in a row-major 2×2 cell.
@@ -506,12 +564,14 @@ mod tests {
     }
 
     #[test]
-    fn truncated_dng_is_corrupt_and_named() {
+    fn every_truncation_of_a_dng_is_corrupt_and_named() {
         let bytes = GRBG_WITH_BORDER.dng(DngCompression::Uncompressed);
-        for len in [bytes.len() / 2, 16] {
+        // From the header on, cutting any number of bytes off the end loses part of the file.
+        for len in 8..bytes.len() {
             match decode("IMG_0042.dng", &bytes[..len]) {
                 Err(e @ RawError::Corrupt { .. }) => {
-                    assert!(e.to_string().starts_with("IMG_0042.dng: "), "{e}");
+                    let message = e.to_string();
+                    assert!(message.starts_with("IMG_0042.dng: corrupt RAW file: truncated"));
                 }
                 other => panic!("{len} of {} bytes: {other:?}", bytes.len()),
             }
