@@ -579,6 +579,25 @@ mod tests {
     }
 
     #[test]
+    fn a_dng_that_makes_rawler_panic_is_corrupt() {
+        let mut bytes = GRBG_WITH_BORDER.dng(DngCompression::Uncompressed);
+        // PhotometricInterpretation (tag 262, SHORT, 1 value) CFA → 2 (RGB), which rawler's DNG
+        // decoder does not expect.
+        let entry = [0x06, 0x01, 0x03, 0x00, 0x01, 0x00, 0x00, 0x00, 0x23, 0x80];
+        let at = bytes.windows(10).position(|w| w == entry).unwrap();
+        bytes[at + 8..at + 10].copy_from_slice(&[2, 0]);
+        match decode("odd.dng", &bytes) {
+            Err(e @ RawError::Corrupt { .. }) => {
+                assert!(
+                    e.to_string().starts_with("odd.dng: corrupt RAW file: "),
+                    "{e}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
     fn a_file_that_is_no_raw_is_refused_by_name() {
         let err = decode("notes.txt", b"not a camera file at all").unwrap_err();
         assert!(err.to_string().starts_with("notes.txt: "), "{err}");
