@@ -146,7 +146,6 @@ fn registration(args: &RegistrationArgs) -> anyhow::Result<RegistrationReport> {
         }
         bar.inc(1);
     }
-    bar.finish_and_clear();
     let within = |reports: &[PoseReport]| {
         reports
             .iter()
@@ -156,15 +155,6 @@ fn registration(args: &RegistrationArgs) -> anyhow::Result<RegistrationReport> {
                     && r.fov_error_rel <= 2e-3
             })
             .count()
-    };
-    let summary = Summary {
-        auto_within_bars: within(&auto),
-        commanded_within_bars: within(&commanded),
-        poses: args.poses,
-        auto_median_seconds: median(auto.iter().map(|r| r.seconds).collect()),
-        commanded_median_seconds: median(commanded.iter().map(|r| r.seconds).collect()),
-        light_within_bar: 0,
-        lamps: 0,
     };
     bar.set_message("lamps");
     let light: Vec<LightReport> = calibrate_random_lamps(args.lamps, args.seed)
@@ -187,13 +177,18 @@ fn registration(args: &RegistrationArgs) -> anyhow::Result<RegistrationReport> {
         distortion_field_error_rel: lens.distortion_field_relative_error,
     };
     let summary = Summary {
+        auto_within_bars: within(&auto),
+        commanded_within_bars: within(&commanded),
+        poses: args.poses,
+        auto_median_seconds: median(auto.iter().map(|r| r.seconds).collect()),
+        commanded_median_seconds: median(commanded.iter().map(|r| r.seconds).collect()),
         light_within_bar: light
             .iter()
             .filter(|l| l.position_error_rel <= 5e-3)
             .count(),
         lamps: light.len(),
-        ..summary
     };
+    bar.finish_and_clear();
     auto.extend(commanded);
     Ok(RegistrationReport {
         image: [range.width, range.height],
