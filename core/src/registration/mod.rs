@@ -2,6 +2,7 @@
 //! a scan-line silhouette rasteriser, XOR and blurred-silhouette similarity, an annealing
 //! downhill simplex, the automatic start over 48 orientations and the field-of-view search.
 
+mod contour;
 mod error;
 mod pose_search;
 mod raster;

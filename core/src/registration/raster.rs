@@ -5,6 +5,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::camera::Intrinsics;
 use crate::geometry::Mesh;
+use crate::registration::contour::{ContourScratch, EdgeFaces};
 
 /// A mesh prepared for silhouette rendering about its centre of gravity `g` (seed eq. 5.2).
 #[derive(Debug, Clone)]
@@ -15,6 +16,8 @@ pub struct SilhouetteMesh {
     /// Unnormalised face normals, for drawing only one side of closed meshes.
     face_normals: Vec<Vector3<f64>>,
     closed: bool,
+    /// Edge-to-triangle incidence for the contour fill; None only to test the triangle fill.
+    edge_faces: Option<EdgeFaces>,
     pub centre_of_gravity: Point3<f64>,
     /// Largest distance of a vertex from `g`.
     pub radius: f64,
@@ -39,6 +42,8 @@ pub struct RasterScratch {
     valid: Vec<bool>,
     samples: Vec<u8>,
     sample_bounds: Option<(usize, usize, usize, usize)>,
+    front: Vec<bool>,
+    contour: ContourScratch,
 }
 
 /// Nearest depth (m) a vertex may have in front of the camera.
@@ -51,11 +56,13 @@ impl SilhouetteMesh {
             mesh.positions.iter().map(|p| p.cast::<f64>() - g).collect();
         let face_normals = face_normals(&vertices, &mesh.triangles);
         let radius = vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        let closed = mesh.is_closed();
         Self {
             vertices,
+            edge_faces: Some(EdgeFaces::new(&mesh.triangles)),
             triangles: mesh.triangles.clone(),
             face_normals,
-            closed: mesh.is_closed(),
+            closed,
             centre_of_gravity: g,
             radius,
         }
@@ -97,6 +104,7 @@ impl SilhouetteMesh {
         let face_normals = face_normals(&vertices, &triangles);
         SilhouetteMesh {
             vertices,
+            edge_faces: Some(EdgeFaces::new(&triangles)),
             triangles,
             face_normals,
             closed: self.closed,
@@ -130,39 +138,30 @@ impl SilhouetteMesh {
                 row[x0..x1].fill(0);
             }
         }
-        let mut clipped = self.project(pose, intrinsics, s as f64, scratch);
+        let behind = self.project(pose, intrinsics, s as f64, scratch);
         let eye = pose.inverse_transform_point(&Point3::origin()).coords;
-        let mut bounds = (usize::MAX, usize::MAX, 0usize, 0usize);
-        for (triangle, normal) in self.triangles.iter().zip(&self.face_normals) {
-            let [a, b, c] = triangle.map(|i| i as usize);
-            if self.closed && normal.dot(&(eye - self.vertices[a])) <= 0.0 {
-                continue;
+        let (bounds, clipped) = match &self.edge_faces {
+            Some(edges) if !behind => {
+                scratch.front.clear();
+                scratch.front.extend(
+                    self.triangles
+                        .iter()
+                        .zip(&self.face_normals)
+                        .map(|(t, n)| n.dot(&(eye - self.vertices[t[0] as usize])) > 0.0),
+                );
+                edges.fill(
+                    &scratch.front,
+                    &scratch.projected,
+                    &mut scratch.samples,
+                    (sw, sh),
+                    &mut scratch.contour,
+                )
             }
-            if !(scratch.valid[a] && scratch.valid[b] && scratch.valid[c]) {
-                continue;
+            _ => {
+                let (bounds, clipped) = self.fill_triangles(&eye, (sw, sh), scratch);
+                (bounds, clipped || behind)
             }
-            let drawn = fill_triangle(
-                &mut scratch.samples,
-                sw,
-                sh,
-                [
-                    scratch.projected[a],
-                    scratch.projected[b],
-                    scratch.projected[c],
-                ],
-            );
-            match drawn {
-                Some((x0, y0, x1, y1)) => {
-                    bounds = (
-                        bounds.0.min(x0),
-                        bounds.1.min(y0),
-                        bounds.2.max(x1),
-                        bounds.3.max(y1),
-                    );
-                }
-                None => clipped |= triangle_outside(&scratch.projected, triangle, sw, sh),
-            }
-        }
+        };
         out.width = intrinsics.width;
         out.height = intrinsics.height;
         out.clipped = clipped;
@@ -174,10 +173,10 @@ impl SilhouetteMesh {
                 row[x0 as usize..x1 as usize].fill(0.0);
             }
         }
-        if bounds.0 >= bounds.2 {
+        let Some(bounds) = bounds else {
             out.bounds = (0, 0, 0, 0);
             return;
-        }
+        };
         scratch.sample_bounds = Some(bounds);
         let (px0, py0) = (bounds.0 / s, bounds.1 / s);
         let (px1, py1) = (bounds.2.div_ceil(s), bounds.3.div_ceil(s));
@@ -196,6 +195,42 @@ impl SilhouetteMesh {
             }
         }
         out.bounds = (px0 as u32, py0 as u32, px1 as u32, py1 as u32);
+    }
+
+    /// Fill every drawn triangle (a vertex behind the camera): the samples' box
+    /// and whether part of the mesh falls outside the grid.
+    fn fill_triangles(
+        &self,
+        eye: &Vector3<f64>,
+        (sw, sh): (usize, usize),
+        scratch: &mut RasterScratch,
+    ) -> (Option<(usize, usize, usize, usize)>, bool) {
+        let mut clipped = false;
+        let mut bounds: Option<(usize, usize, usize, usize)> = None;
+        for (triangle, normal) in self.triangles.iter().zip(&self.face_normals) {
+            let [a, b, c] = triangle.map(|i| i as usize);
+            if self.closed && normal.dot(&(eye - self.vertices[a])) <= 0.0 {
+                continue;
+            }
+            if !(scratch.valid[a] && scratch.valid[b] && scratch.valid[c]) {
+                continue;
+            }
+            let corners = [
+                scratch.projected[a],
+                scratch.projected[b],
+                scratch.projected[c],
+            ];
+            match fill_triangle(&mut scratch.samples, sw, sh, corners) {
+                Some((x0, y0, x1, y1)) => {
+                    bounds = Some(match bounds {
+                        None => (x0, y0, x1, y1),
+                        Some(b) => (b.0.min(x0), b.1.min(y0), b.2.max(x1), b.3.max(y1)),
+                    });
+                }
+                None => clipped |= triangle_outside(&scratch.projected, triangle, sw, sh),
+            }
+        }
+        (bounds, clipped)
     }
 
     /// Project every vertex into supersampled pixel coordinates; true when some vertex is behind
@@ -384,5 +419,57 @@ mod tests {
         assert!(!coverage.clipped);
         let area: f32 = coverage.values.iter().sum();
         assert!((f64::from(area) - traced.area()).abs() < 0.01 * traced.area());
+    }
+
+    /// The contour fill covers the same samples as filling every triangle, on the full (open)
+    /// mesh and on the simplified, non-manifold meshes of the coarse levels.
+    #[test]
+    fn contour_fill_matches_the_triangle_fill() {
+        use crate::registration::simulated::ViewRange;
+        use rand::SeedableRng;
+        let mesh = SilhouetteMesh::new(&objects::builtin("figurine").unwrap().mesh);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        for (view, cell) in [0.0, 0.002, 0.008].into_iter().cycle().take(6).enumerate() {
+            let simplified = mesh.simplified(cell);
+            assert!(simplified.edge_faces.is_some());
+            let by_triangles = SilhouetteMesh {
+                edge_faces: None,
+                ..simplified.clone()
+            };
+            let camera =
+                ViewRange::standard().random_camera(&mesh.centre_of_gravity, mesh.radius, &mut rng);
+            let intrinsics = camera.intrinsics;
+            let pose = Isometry3::from_parts(
+                (camera.world_to_camera * mesh.centre_of_gravity)
+                    .coords
+                    .into(),
+                camera.world_to_camera.rotation,
+            );
+            let [contour, triangles] = [&simplified, &by_triangles].map(|m| {
+                let mut coverage = Coverage::default();
+                m.rasterise(
+                    &pose,
+                    &intrinsics,
+                    2,
+                    &mut RasterScratch::default(),
+                    &mut coverage,
+                );
+                coverage
+            });
+            let area: f32 = triangles.values.iter().sum();
+            let differing: f32 = contour
+                .values
+                .iter()
+                .zip(&triangles.values)
+                .map(|(a, b)| (a - b).abs())
+                .sum();
+            assert!(area > 5000.0, "view {view}: area {area}");
+            assert!(
+                differing <= 1.0,
+                "view {view}, cell {cell}: {differing} of {area} differ"
+            );
+            assert_eq!(contour.bounds, triangles.bounds, "view {view}");
+            assert!(!contour.clipped && !triangles.clipped, "view {view}");
+        }
     }
 }
