@@ -683,9 +683,11 @@ pub fn register(
                 });
             }
             let pose = Pose::from_camera(camera, mesh);
+            // Steps of the size of a commanded pose's errors: 5° and 5 % (a manual placement may be
+            // 10 % off); 2 % steps left some starts in a neighbouring basin.
             let steps = Steps {
                 rotation: 0.1,
-                translation: 0.02,
+                translation: 0.05,
             };
             let (pose, _, used) = problem.refine_until_repeated(
                 0,
