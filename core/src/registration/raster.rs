@@ -472,4 +472,45 @@ mod tests {
             assert!(!contour.clipped && !triangles.clipped, "view {view}");
         }
     }
+
+    /// An open surface seen from its back still has a silhouette: the back layers' winding.
+    #[test]
+    fn an_open_mesh_seen_from_behind_is_filled() {
+        // A square of two triangles in z = 0, wound to face +z, and a camera on either side.
+        let positions = [[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1], [-0.1, 0.1]]
+            .map(|[x, y]| Point3::new(x, y, 0.0f32))
+            .to_vec();
+        let square =
+            SilhouetteMesh::new(&Mesh::new(positions, vec![[0, 1, 2], [0, 2, 3]]).unwrap());
+        let intrinsics = Intrinsics::from_fov(200, 200, 40f64.to_radians());
+        for side in [1.0, -1.0] {
+            let camera = Camera::look_at(
+                intrinsics,
+                &Point3::new(0.0, 0.0, side),
+                &Point3::origin(),
+                &Vector3::y(),
+            );
+            let pose = Isometry3::from_parts(
+                (camera.world_to_camera * square.centre_of_gravity)
+                    .coords
+                    .into(),
+                camera.world_to_camera.rotation,
+            );
+            let mut coverage = Coverage::default();
+            square.rasterise(
+                &pose,
+                &intrinsics,
+                2,
+                &mut RasterScratch::default(),
+                &mut coverage,
+            );
+            let area: f32 = coverage.values.iter().sum();
+            // 0.2 m at 1 m with f = 100 / tan 20°: a square of 0.2 f pixels a side.
+            let expected = (0.2 * intrinsics.fx).powi(2);
+            assert!(
+                (f64::from(area) / expected - 1.0).abs() < 0.02,
+                "side {side}: {area} vs {expected}"
+            );
+        }
+    }
 }
