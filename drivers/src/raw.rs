@@ -25,14 +25,17 @@ pub enum RawError {
     /// The file is truncated or its contents are inconsistent.
     #[error("{file}: corrupt RAW file: {message}")]
     Corrupt { file: String, message: String },
+    /// `write_dng` could not write the mosaic.
+    #[error("writing a DNG: {message}")]
+    Write { message: String },
 }
 
 /// Colour of the filter over one photosite.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CfaColor {
-    Red,
-    Green,
-    Blue,
+    Red = 0,
+    Green = 1,
+    Blue = 2,
 }
 
 /// A decoded Bayer mosaic: one normalised value per photosite, row-major.
@@ -98,6 +101,97 @@ impl RawMosaic {
         }
     }
 }
+
+/// Linear RGB in 16-bit DN, interleaved and row-major, from `RawMosaic::linear_rgb16`; `black`
+/// and `white` are the levels the values refer to, `bit_depth` the bits `white` needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearRgb16 {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u16>,
+    pub black: f64,
+    pub white: f64,
+    pub bit_depth: u32,
+}
+
+/// Below this span between the levels (float DNGs scaled to 1.0), 16-bit frames use 0 and
+/// 65535 instead, so that quantisation keeps the values.
+const MIN_DN_SPAN: f64 = 255.0;
+
+impl RawMosaic {
+    /// Bilinear demosaicking at full size, centred on the mosaic and cut to `size` (at an even
+    /// offset), or None when the mosaic is smaller: each photosite keeps its own colour, and a
+    /// missing colour is the mean of that colour's photosites among its 8 neighbours. Values are
+    /// DN again against one black level (the mean of the cell's) and one white level (the
+    /// lowest), so a file whose levels agree gives back its own DN.
+    pub fn linear_rgb16(&self, size: (u32, u32)) -> Option<LinearRgb16> {
+        let (width, height) = size;
+        if width > self.width || height > self.height {
+            return None;
+        }
+        let x0 = ((self.width - width) / 2) & !1;
+        let y0 = ((self.height - height) / 2) & !1;
+        let mut black = f64::from(self.black.iter().sum::<f32>() / 4.0).round();
+        let mut white = f64::from(self.white.iter().copied().fold(f32::INFINITY, f32::min)).round();
+        if white - black < MIN_DN_SPAN {
+            (black, white) = (0.0, f64::from(u16::MAX));
+        }
+        let to_dn = |v: f32| {
+            (black + f64::from(v) * (white - black))
+                .round()
+                .clamp(0.0, 65535.0) as u16
+        };
+        let (w, h) = (self.width as i64, self.height as i64);
+        let mut data = Vec::with_capacity(width as usize * height as usize * 3);
+        for y in y0..y0 + height {
+            for x in x0..x0 + width {
+                let own = self.color_at(x, y);
+                let mut sum = [0.0f32; 3];
+                let mut count = [0u32; 3];
+                for (dx, dy) in NEIGHBOURS {
+                    let (nx, ny) = (i64::from(x) + dx, i64::from(y) + dy);
+                    if nx < 0 || ny < 0 || nx >= w || ny >= h {
+                        continue;
+                    }
+                    let c = self.color_at(nx as u32, ny as u32) as usize;
+                    sum[c] += self.value(nx as u32, ny as u32);
+                    count[c] += 1;
+                }
+                for c in [CfaColor::Red, CfaColor::Green, CfaColor::Blue] {
+                    let i = c as usize;
+                    let v = if c == own {
+                        self.value(x, y)
+                    } else if count[i] > 0 {
+                        sum[i] / count[i] as f32
+                    } else {
+                        0.0
+                    };
+                    data.push(to_dn(v));
+                }
+            }
+        }
+        Some(LinearRgb16 {
+            width,
+            height,
+            data,
+            black,
+            white,
+            bit_depth: (u32::BITS - (white as u32).leading_zeros()).clamp(1, 16),
+        })
+    }
+}
+
+/// The 8 neighbours of a photosite, as (dx, dy).
+const NEIGHBOURS: [(i64, i64); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
 
 /// Decode a file downloaded from a camera (see `decode`).
 pub fn decode_downloaded(file: &DownloadedFile) -> Result<RawMosaic, RawError> {
@@ -353,6 +447,108 @@ fn bayer_pattern(cfa: &CFA, x0: usize, y0: usize) -> Option<[CfaColor; 4]> {
         .then_some(pattern)
 }
 
+/// A Bayer mosaic for `write_dng`: fixtures of tests and of emulated cameras.
+#[derive(Debug, Clone, Copy)]
+pub struct DngMosaic<'a> {
+    pub width: usize,
+    pub height: usize,
+    /// CFA colours of the sensor's top-left 2×2 cell, row-major, e.g. "RGGB".
+    pub pattern: &'a str,
+    /// Black levels (DN) of the sensor's top-left 2×2 cell, row-major.
+    pub black: [u16; 4],
+    pub white: u16,
+    /// (left, top, width, height) of the active area; the whole sensor when None.
+    pub active: Option<(usize, usize, usize, usize)>,
+    /// Photosites in DN, row-major, `width` × `height`.
+    pub data: &'a [u16],
+    /// Lossless-JPEG compression instead of none.
+    pub lossless: bool,
+}
+
+/// Write `mosaic` as a DNG 1.4 with rawler's writer (make "Lumitexel", model "Synthetic").
+pub fn write_dng(mosaic: &DngMosaic) -> Result<Vec<u8>, RawError> {
+    use rawler::decoders::Camera;
+    use rawler::dng::writer::DngWriter;
+    use rawler::dng::{CropMode, DNG_VERSION_V1_4, DngCompression, DngPhotometricConversion};
+    use rawler::imgop::{Dim2, Point, Rect};
+    use rawler::rawimage::{BlackLevel, CFAConfig, WhiteLevel};
+    use rawler::{Orientation, cfa::PlaneColor};
+
+    let failed = |e: &dyn std::fmt::Display| RawError::Write {
+        message: e.to_string(),
+    };
+    if mosaic.data.len() != mosaic.width * mosaic.height {
+        return Err(failed(&format!(
+            "{} photosites for a {}×{} sensor",
+            mosaic.data.len(),
+            mosaic.width,
+            mosaic.height
+        )));
+    }
+    let cfa = CFA::new(mosaic.pattern);
+    let full = Rect::new(Point::new(0, 0), Dim2::new(mosaic.width, mosaic.height));
+    let active_area = mosaic.active.map_or(full, |(x, y, w, h)| {
+        Rect::new(Point::new(x, y), Dim2::new(w, h))
+    });
+    let camera = Camera {
+        make: "Lumitexel".into(),
+        model: "Synthetic".into(),
+        clean_make: "Lumitexel".into(),
+        clean_model: "Synthetic".into(),
+        cfa: cfa.clone(),
+        real_bps: 16,
+        ..Camera::default()
+    };
+    let image = RawImage {
+        make: camera.make.clone(),
+        model: camera.model.clone(),
+        clean_make: camera.clean_make.clone(),
+        clean_model: camera.clean_model.clone(),
+        camera,
+        width: mosaic.width,
+        height: mosaic.height,
+        cpp: 1,
+        bps: 16,
+        wb_coeffs: [1.0, 1.0, 1.0, f32::NAN],
+        whitelevel: WhiteLevel::new(vec![u32::from(mosaic.white)]),
+        // rawler holds levels relative to the sensor's origin and shifts them on writing.
+        blacklevel: BlackLevel::new(&mosaic.black, 2, 2, 1),
+        xyz_to_cam: Default::default(),
+        photometric: RawPhotometricInterpretation::Cfa(CFAConfig::new(
+            &cfa,
+            &PlaneColor::new("RGB"),
+        )),
+        active_area: Some(active_area),
+        crop_area: None,
+        blackareas: Vec::new(),
+        orientation: Orientation::Normal,
+        data: RawImageData::Integer(mosaic.data.to_vec()),
+        color_matrix: Default::default(),
+        dng_tags: Default::default(),
+        fuji_rotation_width: None,
+    };
+    let compression = if mosaic.lossless {
+        DngCompression::Lossless
+    } else {
+        DngCompression::Uncompressed
+    };
+    let mut buffer = std::io::Cursor::new(Vec::new());
+    let mut dng = DngWriter::new(&mut buffer, DNG_VERSION_V1_4).map_err(|e| failed(&e))?;
+    let mut raw = dng.subframe_on_root(0);
+    raw.raw_image(
+        &image,
+        CropMode::ActiveArea,
+        compression,
+        DngPhotometricConversion::Original,
+        1,
+    )
+    .map_err(|e| failed(&e))?;
+    raw.finalize().map_err(|e| failed(&e))?;
+    dng.load_base_tags(&image).map_err(|e| failed(&e))?;
+    dng.close().map_err(|e| failed(&e))?;
+    Ok(buffer.into_inner())
+}
+
 fn short(file: &str, got: usize, expected: usize) -> RawError {
     RawError::Corrupt {
         file: file.to_string(),
@@ -361,34 +557,32 @@ fn short(file: &str, got: usize, expected: usize) -> RawError {
 }
 
 #[cfg(test)]
-mod tests {
-    use std::collections::HashMap;
-    use std::io::Cursor;
-
-    use rawler::decoders::Camera;
-    use rawler::dng::writer::DngWriter;
-    use rawler::dng::{CropMode, DNG_VERSION_V1_4, DngCompression, DngPhotometricConversion};
-    use rawler::imgop::{Dim2, Point, Rect};
-    use rawler::rawimage::{BlackLevel, CFAConfig, WhiteLevel};
-    use rawler::{Orientation, cfa::PlaneColor};
-
+pub(crate) mod tests {
     use super::*;
 
     /// A synthetic sensor: its photosites in DN, its levels, and where its active area lies.
-    struct Sensor {
-        width: usize,
-        height: usize,
-        pattern: &'static str,
+    pub(crate) struct Sensor {
+        pub(crate) width: usize,
+        pub(crate) height: usize,
+        pub(crate) pattern: &'static str,
         /// Black level per position of the 2×2 cell at the active area's origin.
-        black: [u16; 4],
-        white: u16,
+        pub(crate) black: [u16; 4],
+        pub(crate) white: u16,
         /// (left, top, width, height) of the active area; the whole sensor when None.
-        active: Option<(usize, usize, usize, usize)>,
+        pub(crate) active: Option<(usize, usize, usize, usize)>,
+        /// Where set, photosites of colour c (0 red, 1 green, 2 blue) hold
+        /// `black + planes[c][0] + planes[c][1]·x + planes[c][2]·y` DN instead of the ramp.
+        pub(crate) planes: Option<[[u16; 3]; 3]>,
     }
 
     impl Sensor {
         fn origin(&self) -> (usize, usize) {
             self.active.map_or((0, 0), |(x, y, _, _)| (x, y))
+        }
+
+        /// rawler's colour index (0 red, 1 green, 2 blue) of photosite (x, y).
+        pub(crate) fn color(&self, x: usize, y: usize) -> usize {
+            CFA::new(self.pattern).color_at(y, x)
         }
 
         fn black_at(&self, x: usize, y: usize) -> u16 {
@@ -397,7 +591,10 @@ mod tests {
         }
 
         /// Photosite (x, y) in DN: a ramp over the whole range above its black level.
-        fn dn(&self, x: usize, y: usize) -> u16 {
+        pub(crate) fn dn(&self, x: usize, y: usize) -> u16 {
+            if let Some(planes) = self.planes {
+                return self.black_at(x, y) + plane_dn(planes, self.color(x, y), x, y);
+            }
             let span = usize::from(self.white - self.black_at(x, y));
             self.black_at(x, y) + ((x * 37 + y * 101) % (span + 1)) as u16
         }
@@ -409,70 +606,22 @@ mod tests {
         }
 
         /// The sensor written as a DNG by rawler's own writer.
-        fn dng(&self, compression: DngCompression) -> Vec<u8> {
-            let cfa = CFA::new(self.pattern);
-            let full = Rect::new(Point::new(0, 0), Dim2::new(self.width, self.height));
-            let active_area = self
-                .active
-                .map(|(x, y, w, h)| Rect::new(Point::new(x, y), Dim2::new(w, h)));
-            // rawler holds levels relative to the sensor's origin and shifts them on writing.
-            let black: Vec<u16> = (0..4).map(|i| self.black_at(i & 1, i >> 1)).collect();
-            let black = BlackLevel::new(&black, 2, 2, 1);
-            let camera = Camera {
-                make: "Lumitexel".into(),
-                model: "Synthetic".into(),
-                clean_make: "Lumitexel".into(),
-                clean_model: "Synthetic".into(),
-                cfa: cfa.clone(),
-                real_bps: 16,
-                ..Camera::default()
-            };
-            let data = (0..self.height)
+        pub(crate) fn dng(&self, lossless: bool) -> Vec<u8> {
+            let data: Vec<u16> = (0..self.height)
                 .flat_map(|y| (0..self.width).map(move |x| (x, y)))
                 .map(|(x, y)| self.dn(x, y))
                 .collect();
-            let image = RawImage {
-                make: camera.make.clone(),
-                model: camera.model.clone(),
-                clean_make: camera.clean_make.clone(),
-                clean_model: camera.clean_model.clone(),
-                camera,
+            write_dng(&DngMosaic {
                 width: self.width,
                 height: self.height,
-                cpp: 1,
-                bps: 16,
-                wb_coeffs: [1.0, 1.0, 1.0, f32::NAN],
-                whitelevel: WhiteLevel::new(vec![u32::from(self.white)]),
-                blacklevel: black,
-                xyz_to_cam: Default::default(),
-                photometric: RawPhotometricInterpretation::Cfa(CFAConfig::new(
-                    &cfa,
-                    &PlaneColor::new("RGB"),
-                )),
-                active_area: Some(active_area.unwrap_or(full)),
-                crop_area: None,
-                blackareas: Vec::new(),
-                orientation: Orientation::Normal,
-                data: RawImageData::Integer(data),
-                color_matrix: HashMap::new(),
-                dng_tags: HashMap::new(),
-                fuji_rotation_width: None,
-            };
-            let mut buffer = Cursor::new(Vec::new());
-            let mut dng = DngWriter::new(&mut buffer, DNG_VERSION_V1_4).unwrap();
-            let mut raw = dng.subframe_on_root(0);
-            raw.raw_image(
-                &image,
-                CropMode::ActiveArea,
-                compression,
-                DngPhotometricConversion::Original,
-                1,
-            )
-            .unwrap();
-            raw.finalize().unwrap();
-            dng.load_base_tags(&image).unwrap();
-            dng.close().unwrap();
-            buffer.into_inner()
+                pattern: self.pattern,
+                black: [0, 1, 2, 3].map(|i| self.black_at(i & 1, i >> 1)),
+                white: self.white,
+                active: self.active,
+                data: &data,
+                lossless,
+            })
+            .unwrap()
         }
     }
 
@@ -483,6 +632,7 @@ mod tests {
         black: [256, 260, 264, 268],
         white: 4000,
         active: Some((3, 1, 16, 12)),
+        planes: None,
     };
 
     /// Check `mosaic` photosite by photosite, and its binning cell by cell, against `sensor`.
@@ -539,10 +689,76 @@ mod tests {
         }
     }
 
+    /// DN above black of colour `c` at sensor position (x, y) of `planes`.
+    fn plane_dn(planes: [[u16; 3]; 3], c: usize, x: usize, y: usize) -> u16 {
+        let [offset, dx, dy] = planes[c];
+        offset + dx * x as u16 + dy * y as u16
+    }
+
+    #[test]
+    fn bilinear_demosaicking_keeps_each_photosite_and_interpolates_planes_exactly() {
+        // Three colour planes linear in x and y: bilinear interpolation reproduces them inside
+        // the mosaic, so every channel of every inner pixel has a known value in DN.
+        let planes = [[900, 7, 3], [2000, 5, 11], [300, 2, 9]];
+        let sensor = Sensor {
+            width: 24,
+            height: 18,
+            pattern: "RGGB",
+            black: [512; 4],
+            white: 16383,
+            active: Some((2, 2, 20, 14)),
+            planes: Some(planes),
+        };
+        let mosaic = decode("plane.dng", &sensor.dng(false)).unwrap();
+        let rgb = mosaic.linear_rgb16((16, 10)).unwrap();
+        assert_eq!(
+            (rgb.width, rgb.height, rgb.black, rgb.white, rgb.bit_depth),
+            (16, 10, 512.0, 16383.0, 14)
+        );
+        assert_eq!(rgb.data.len(), 16 * 10 * 3);
+        // (20 − 16) / 2 and (14 − 10) / 2 photosites cut on each side of the active area.
+        let (cx, cy) = (2 + 2, 2 + 2);
+        for y in 0..10 {
+            for x in 0..16 {
+                let (sx, sy) = (cx + x, cy + y);
+                for c in 0..3 {
+                    let want = 512 + plane_dn(planes, c, sx, sy);
+                    let got = rgb.data[(y * 16 + x) * 3 + c];
+                    assert!(
+                        got.abs_diff(want) <= 1,
+                        "pixel ({x}, {y}) channel {c}: {got} ≠ {want}"
+                    );
+                }
+            }
+        }
+        assert!(
+            mosaic.linear_rgb16((21, 14)).is_none(),
+            "wider than the mosaic"
+        );
+    }
+
+    #[test]
+    fn unequal_levels_share_one_black_and_the_lowest_white() {
+        let sensor = GRBG_WITH_BORDER;
+        let mosaic = decode("levels.dng", &sensor.dng(false)).unwrap();
+        let rgb = mosaic.linear_rgb16((16, 12)).unwrap();
+        // Mean of 256, 260, 264, 268; the one white level; 4000 needs 12 bits.
+        assert_eq!((rgb.black, rgb.white, rgb.bit_depth), (262.0, 4000.0, 12));
+        let (x0, y0) = sensor.origin();
+        for y in 0..12 {
+            for x in 0..16 {
+                let c = sensor.color(x0 + x, y0 + y);
+                let want = 262.0 + f64::from(sensor.expected(x0 + x, y0 + y)) * (4000.0 - 262.0);
+                let got = f64::from(rgb.data[(y * 16 + x) * 3 + c]);
+                assert!((got - want).abs() <= 1.0, "({x}, {y}): {got} ≠ {want}");
+            }
+        }
+    }
+
     #[test]
     fn uncompressed_dng_decodes_to_its_normalised_mosaic_and_bins() {
         let sensor = GRBG_WITH_BORDER;
-        let mosaic = decode("synthetic.dng", &sensor.dng(DngCompression::Uncompressed)).unwrap();
+        let mosaic = decode("synthetic.dng", &sensor.dng(false)).unwrap();
         assert_matches(&sensor, &mosaic);
     }
 
@@ -555,17 +771,18 @@ mod tests {
             black: [1024, 1000, 1010, 1020],
             white: 16383,
             active: None,
+            planes: None,
         };
         let file = DownloadedFile {
             name: "DSC_0001.dng".into(),
-            data: sensor.dng(DngCompression::Lossless),
+            data: sensor.dng(true),
         };
         assert_matches(&sensor, &decode_downloaded(&file).unwrap());
     }
 
     #[test]
     fn every_truncation_of_a_dng_is_corrupt_and_named() {
-        let bytes = GRBG_WITH_BORDER.dng(DngCompression::Uncompressed);
+        let bytes = GRBG_WITH_BORDER.dng(false);
         // From the header on, cutting any number of bytes off the end loses part of the file.
         for len in 8..bytes.len() {
             match decode("IMG_0042.dng", &bytes[..len]) {
@@ -580,7 +797,7 @@ mod tests {
 
     #[test]
     fn a_dng_that_makes_rawler_panic_is_corrupt() {
-        let mut bytes = GRBG_WITH_BORDER.dng(DngCompression::Uncompressed);
+        let mut bytes = GRBG_WITH_BORDER.dng(false);
         // PhotometricInterpretation (tag 262, SHORT, 1 value) CFA → 2 (RGB), which rawler's DNG
         // decoder does not expect.
         let entry = [0x06, 0x01, 0x03, 0x00, 0x01, 0x00, 0x00, 0x00, 0x23, 0x80];

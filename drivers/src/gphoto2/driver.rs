@@ -1,6 +1,6 @@
 //! The libgphoto2 camera: detection, settings through configuration widgets (read back after
-//! every change), capture and download (timed or bulb), the camera's events, JPEG decoding
-//! into frames, and `reset` by re-opening the camera. Every libgphoto2 call is waited for
+//! every change), capture and download (timed or bulb), the camera's events, decoding of
+//! the downloaded JPEG or RAW file into a frame, and `reset` by re-opening the camera. Every libgphoto2 call is waited for
 //! with a deadline.
 
 use std::future::Future;
@@ -20,6 +20,7 @@ use lumitexel_protocol::{
 use super::shutter::{ExposurePlan, ShutterChoices, parse_shutter};
 use super::usb_reset;
 use super::{CaptureTarget, DRIVER_NAME, Gphoto2Config};
+use crate::raw::{self, LinearRgb16, RawError};
 use crate::{
     Camera, Device, DeviceError, DeviceErrorKind, DeviceInfo, DownloadedFile, ExposureSettings,
     Frame, FrameData,
@@ -143,32 +144,85 @@ fn within<T: Send + 'static>(
 #[derive(Debug, Clone, Default, PartialEq)]
 struct FormatChoices {
     key: Option<String>,
+    /// The best RAW-only choice ("RAW", "NEF (Raw)"), never RAW + JPEG.
+    raw: Option<String>,
+    /// The best JPEG-only choice: fine and large before others, never RAW + JPEG.
     jpeg: Option<String>,
 }
 
+/// Words of a choice that name a second file or a JPEG quality beside the RAW.
+const SECOND_FILE: &[&str] = &[
+    "+", "&", "jpeg", "jpg", "heif", "tiff", "fine", "normal", "basic",
+];
+/// Canon EOS JPEG sizes ("L" is large fine, "cL" large normal).
+const CANON_JPEG_SIZES: &[&str] = &["l", "m", "s", "m1", "m2", "s1", "s2", "s3"];
+
 impl FormatChoices {
-    /// The best JPEG-only choice: fine and large before others, never RAW + JPEG.
     fn from_choices(key: String, choices: &[String]) -> Self {
-        let score = |c: &str| {
-            let l = c.to_ascii_lowercase();
-            let jpeg = (l.contains("jpeg") || l.contains("jpg") || l.contains("fine"))
-                && !l.contains("raw")
-                && !l.contains("nef");
-            jpeg.then(|| {
-                u32::from(l.contains("fine")) * 2
-                    + u32::from(l.contains("large") || l.starts_with('l'))
-            })
+        let best = |score: &dyn Fn(&str) -> Option<u32>| {
+            choices
+                .iter()
+                .filter_map(|c| score(&c.trim().to_ascii_lowercase()).map(|s| (s, c)))
+                .max_by_key(|(s, _)| *s)
+                .map(|(_, c)| c.clone())
         };
-        let jpeg = choices
-            .iter()
-            .filter_map(|c| score(c).map(|s| (s, c)))
-            .max_by_key(|(s, _)| *s)
-            .map(|(_, c)| c.clone());
         Self {
             key: Some(key),
-            jpeg,
+            raw: best(&raw_score),
+            jpeg: best(&jpeg_score),
         }
     }
+
+    /// The formats these choices give, RAW first; `fallback` where the camera has no such
+    /// setting or none of its choices is recognised.
+    fn formats(&self, fallback: PixelFormat) -> Vec<PixelFormat> {
+        let mut formats = Vec::new();
+        if self.raw.is_some() {
+            formats.push(PixelFormat::RawLinear);
+        }
+        if self.jpeg.is_some() {
+            formats.push(PixelFormat::Rgb8);
+        }
+        if formats.is_empty() {
+            formats.push(fallback);
+        }
+        formats
+    }
+
+    /// The choice to set for `format`; None: nothing to set (no such setting).
+    fn choice(&self, format: PixelFormat) -> Option<&str> {
+        match format {
+            PixelFormat::RawLinear => self.raw.as_deref(),
+            PixelFormat::Rgb8 => self.jpeg.as_deref(),
+        }
+    }
+}
+
+/// How good a lower-case choice is as a RAW-only format; None when it is not one. Full-size
+/// RAW before Canon's compressed cRAW; Canon's mRAW and sRAW are not Bayer mosaics.
+fn raw_score(choice: &str) -> Option<u32> {
+    let raw = choice.contains("raw") || choice.contains("nef");
+    if !raw || SECOND_FILE.iter().any(|w| choice.contains(w)) {
+        return None;
+    }
+    match choice {
+        "mraw" | "sraw" => None,
+        "craw" => Some(1),
+        _ => Some(2),
+    }
+}
+
+/// How good a lower-case choice is as a JPEG-only format; None when it is not one.
+fn jpeg_score(choice: &str) -> Option<u32> {
+    let canon_size = CANON_JPEG_SIZES.contains(&choice.strip_prefix('c').unwrap_or(choice));
+    let jpeg = (choice.contains("jpeg") || choice.contains("jpg") || choice.contains("fine"))
+        || canon_size;
+    if !jpeg || choice.contains("raw") || choice.contains("nef") {
+        return None;
+    }
+    let fine = choice.contains("fine") || (canon_size && !choice.starts_with('c'));
+    let large = choice.contains("large") || choice.starts_with('l');
+    Some(u32::from(fine) * 2 + u32::from(large))
 }
 
 /// What the camera offers, read from its widgets when opened.
@@ -179,6 +233,8 @@ struct Offer {
     /// ISO widget and its numeric choices; None: no ISO control.
     iso: Option<(String, Vec<(String, u32)>)>,
     format: FormatChoices,
+    /// What the camera delivers, RAW first where it offers both.
+    formats: Vec<PixelFormat>,
     bulb_release: bool,
     size: (u32, u32),
 }
@@ -202,6 +258,16 @@ pub struct Gphoto2Camera {
     offer: Offer,
     applied: Option<Applied>,
     sequence: u64,
+    /// Black, white and bits of the last RAW file, for the settings of the next RAW frames.
+    raw_levels: Option<RawLevels>,
+}
+
+/// The levels of a decoded RAW file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RawLevels {
+    black: f64,
+    white: f64,
+    bit_depth: u32,
 }
 
 impl Gphoto2Camera {
@@ -232,6 +298,7 @@ impl Gphoto2Camera {
             offer,
             applied: None,
             sequence: 0,
+            raw_levels: None,
         };
         this.apply_fixed_settings()?;
         tracing::info!(camera = %this.info.id, model = %this.info.model, "gphoto2 camera opened");
@@ -371,18 +438,38 @@ impl Gphoto2Camera {
         })
     }
 
+    /// Set the image-format choice for `format`, where the camera has the setting.
     fn set_format(&self, format: PixelFormat) -> Result<(), DeviceError> {
         let id = &self.info.id;
-        if format != PixelFormat::Rgb8 {
+        if !self.offer.formats.contains(&format) {
+            let why = match &self.offer.format.key {
+                Some(key) => format!(
+                    "its `{key}` setting has no {}-only choice",
+                    format_name(format)
+                ),
+                None => format!(
+                    "it has no image-format setting, and option `format` says it delivers {}",
+                    format_name(self.config.format)
+                ),
+            };
             return Err(DeviceError::unsupported(
                 id,
-                "format raw_linear: this driver delivers JPEG frames (rgb8); RAW files are not decoded yet",
+                format!("format {}: {why}", pixel_format_name(format)),
             ));
         }
-        if let (Some(key), Some(jpeg)) = (&self.offer.format.key, &self.offer.format.jpeg) {
+        if let (Some(key), Some(choice)) =
+            (&self.offer.format.key, self.offer.format.choice(format))
+        {
             let camera = self.camera()?;
             if let Some((key, widget)) = radio(camera, &[key.as_str()]) {
-                set_radio(id, camera, &key, &widget, jpeg)?;
+                let back = set_radio(id, camera, &key, &widget, choice)?;
+                if back != choice {
+                    return Err(DeviceError::new(
+                        DeviceErrorKind::Protocol,
+                        id,
+                        format!("{key} read back as `{back}` after setting `{choice}`"),
+                    ));
+                }
             }
         }
         Ok(())
@@ -601,6 +688,8 @@ fn read_offer(id: &str, camera: &gp::Camera, config: &Gphoto2Config) -> Result<O
     let format = radio(camera, FORMAT_KEYS)
         .map(|(key, w)| FormatChoices::from_choices(key, &w.choices_iter().collect::<Vec<_>>()))
         .unwrap_or_default();
+    let formats = format.formats(config.format);
+    tracing::debug!(camera = %id, ?format, ?formats, "image formats");
     let bulb_release = within(
         id,
         BULB_KEY,
@@ -620,6 +709,7 @@ fn read_offer(id: &str, camera: &gp::Camera, config: &Gphoto2Config) -> Result<O
         shutter,
         iso,
         format,
+        formats,
         bulb_release,
         size,
     })
@@ -641,28 +731,108 @@ fn parse_f_number(text: &str) -> Option<f64> {
     t.parse().ok().filter(|f: &f64| *f > 0.0)
 }
 
-/// Decode a downloaded JPEG into an 8-bit RGB frame's size and data.
-fn decode_jpeg(id: &str, file: &DownloadedFile) -> Result<(u32, u32, Vec<u8>), DeviceError> {
-    let format = image::guess_format(&file.data).ok();
-    if format != Some(image::ImageFormat::Jpeg) {
-        return Err(DeviceError::unsupported(
+/// Name of a pixel format as the API and configuration spell it.
+fn pixel_format_name(format: PixelFormat) -> &'static str {
+    match format {
+        PixelFormat::RawLinear => "raw_linear",
+        PixelFormat::Rgb8 => "rgb8",
+    }
+}
+
+/// The camera file format behind a pixel format.
+fn format_name(format: PixelFormat) -> &'static str {
+    match format {
+        PixelFormat::RawLinear => "RAW",
+        PixelFormat::Rgb8 => "JPEG",
+    }
+}
+
+/// A downloaded file decoded into frame data.
+#[derive(Debug)]
+enum Decoded {
+    Jpeg {
+        width: u32,
+        height: u32,
+        data: Vec<u8>,
+    },
+    Raw(LinearRgb16),
+}
+
+/// What a downloaded file holds, by its content: JPEGs start with their SOI marker; anything
+/// else goes to the RAW decoder, which knows CR2, CR3, NEF, ARW, DNG and more by content too.
+fn file_format(file: &DownloadedFile) -> PixelFormat {
+    if file.data.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        PixelFormat::Rgb8
+    } else {
+        PixelFormat::RawLinear
+    }
+}
+
+/// Decode `file`, which must hold the `asked` format; RAW frames are cut to `size` (centred),
+/// or keep the sensor's active area where the size is unknown (0 × 0).
+fn decode(
+    id: &str,
+    file: &DownloadedFile,
+    asked: PixelFormat,
+    size: (u32, u32),
+) -> Result<Decoded, DeviceError> {
+    let held = file_format(file);
+    if held != asked {
+        return Err(DeviceError::new(
+            DeviceErrorKind::Protocol,
             id,
             format!(
-                "downloaded {} is not a JPEG ({format:?}); set the camera's image format to JPEG",
-                file.name
+                "downloaded {} is a {} file, but {} frames were asked for; the camera's image \
+                 format was changed on its body or did not take",
+                file.name,
+                format_name(held),
+                pixel_format_name(asked)
             ),
         ));
     }
-    let image = image::load_from_memory_with_format(&file.data, image::ImageFormat::Jpeg)
-        .map_err(|e| {
-            DeviceError::new(
-                DeviceErrorKind::Corrupted,
-                id,
-                format!("downloaded {} does not decode: {e}", file.name),
-            )
-        })?
-        .to_rgb8();
-    Ok((image.width(), image.height(), image.into_raw()))
+    match held {
+        PixelFormat::Rgb8 => {
+            let image = image::load_from_memory_with_format(&file.data, image::ImageFormat::Jpeg)
+                .map_err(|e| {
+                    DeviceError::new(
+                        DeviceErrorKind::Corrupted,
+                        id,
+                        format!("downloaded {} does not decode: {e}", file.name),
+                    )
+                })?
+                .to_rgb8();
+            Ok(Decoded::Jpeg {
+                width: image.width(),
+                height: image.height(),
+                data: image.into_raw(),
+            })
+        }
+        PixelFormat::RawLinear => {
+            let mosaic = raw::decode_downloaded(file).map_err(|e| {
+                let kind = match e {
+                    RawError::Unsupported { .. } => DeviceErrorKind::Unsupported,
+                    RawError::Corrupt { .. } => DeviceErrorKind::Corrupted,
+                    RawError::Write { .. } => DeviceErrorKind::Other,
+                };
+                DeviceError::new(kind, id, format!("downloaded {e}")).with_source(e)
+            })?;
+            let size = match size {
+                (0, _) | (_, 0) => (mosaic.width, mosaic.height),
+                size => size,
+            };
+            mosaic.linear_rgb16(size).map(Decoded::Raw).ok_or_else(|| {
+                DeviceError::new(
+                    DeviceErrorKind::Protocol,
+                    id,
+                    format!(
+                        "downloaded {}: its RAW image ({}×{}) is smaller than the camera's \
+                         frames ({}×{}); set options `width` and `height` to the RAW size",
+                        file.name, mosaic.width, mosaic.height, size.0, size.1
+                    ),
+                )
+            })
+        }
+    }
 }
 
 impl Device for Gphoto2Camera {
@@ -706,8 +876,13 @@ impl Camera for Gphoto2Camera {
                 Some((_, values)) => values.iter().map(|(_, v)| *v).collect(),
                 None => vec![self.config.iso],
             },
-            formats: vec![PixelFormat::Rgb8],
-            bit_depth: 8,
+            formats: offer.formats.clone(),
+            bit_depth: if offer.formats.contains(&PixelFormat::RawLinear) {
+                self.raw_levels
+                    .map_or(self.config.bit_depth, |l| l.bit_depth)
+            } else {
+                8
+            },
             lens_cap: false,
             noise: None,
         }
@@ -748,13 +923,25 @@ impl Camera for Gphoto2Camera {
         self.set_format(settings.format)?;
         let iso = self.set_iso(settings.iso)?;
         let exposure_s = self.set_shutter(&plan)?;
+        let levels = match settings.format {
+            PixelFormat::RawLinear => self.raw_levels.unwrap_or(RawLevels {
+                black: 0.0,
+                white: f64::from((1u32 << self.config.bit_depth) - 1),
+                bit_depth: self.config.bit_depth,
+            }),
+            PixelFormat::Rgb8 => RawLevels {
+                black: 0.0,
+                white: 255.0,
+                bit_depth: 8,
+            },
+        };
         let frame_settings = FrameSettings {
             exposure_s,
             iso,
-            format: PixelFormat::Rgb8,
-            bit_depth: 8,
-            black_level: 0.0,
-            white_level: 255.0,
+            format: settings.format,
+            bit_depth: levels.bit_depth,
+            black_level: levels.black,
+            white_level: levels.white,
             temperature_c: None,
             lens_capped: false,
         };
@@ -779,15 +966,43 @@ impl Camera for Gphoto2Camera {
         let (folder, name) = self.expose(&applied.plan)?;
         let file = self.download(&folder, &name)?;
         self.drain_events()?;
-        let (width, height, data) = decode_jpeg(&id, &file)?;
+        let mut settings = applied.settings;
+        let (width, height, data) = match decode(&id, &file, settings.format, self.offer.size)? {
+            Decoded::Jpeg {
+                width,
+                height,
+                data,
+            } => (width, height, FrameData::U8(data)),
+            Decoded::Raw(rgb) => {
+                let levels = RawLevels {
+                    black: rgb.black,
+                    white: rgb.white,
+                    bit_depth: rgb.bit_depth,
+                };
+                if levels.bit_depth > self.config.bit_depth {
+                    tracing::warn!(
+                        camera = %id,
+                        "{name} has {} significant bits; set option `bit_depth` to it",
+                        levels.bit_depth
+                    );
+                }
+                (
+                    settings.black_level,
+                    settings.white_level,
+                    settings.bit_depth,
+                ) = (levels.black, levels.white, levels.bit_depth);
+                self.raw_levels = Some(levels);
+                (rgb.width, rgb.height, FrameData::U16(rgb.data))
+            }
+        };
         let sequence = self.sequence;
         self.sequence += 1;
         tracing::debug!(camera = %id, file = %name, width, height, sequence, "frame downloaded");
         Ok(Frame {
             width,
             height,
-            data: FrameData::U8(data),
-            settings: applied.settings,
+            data,
+            settings,
             sequence,
             reference_radiance: None,
             original: Some(file),
@@ -854,23 +1069,230 @@ mod tests {
     use super::*;
 
     #[test]
-    fn sizes_f_numbers_and_formats_parse() {
+    fn sizes_and_f_numbers_parse() {
         assert_eq!(parse_size("6000x4000"), Some((6000, 4000)));
         assert_eq!(parse_size("Large"), None);
         assert_eq!(parse_f_number("f/5.6"), Some(5.6));
         assert_eq!(parse_f_number("8"), Some(8.0));
         assert_eq!(parse_f_number("implicit auto"), None);
-        let choices: Vec<String> = [
-            "RAW",
-            "RAW + Large Fine JPEG",
-            "Large Normal JPEG",
-            "Large Fine JPEG",
-            "Small Fine JPEG",
-        ]
-        .map(String::from)
-        .to_vec();
-        let f = FormatChoices::from_choices("imageformat".into(), &choices);
-        assert_eq!(f.jpeg.as_deref(), Some("Large Fine JPEG"));
+    }
+
+    /// The RAW-only and JPEG-only choices picked from `choices`, and the formats offered.
+    fn check_choices(choices: &[&str], raw: Option<&str>, jpeg: Option<&str>) {
+        let list: Vec<String> = choices.iter().map(|c| c.to_string()).collect();
+        let f = FormatChoices::from_choices("imageformat".into(), &list);
+        assert_eq!(
+            (f.raw.as_deref(), f.jpeg.as_deref()),
+            (raw, jpeg),
+            "{choices:?}"
+        );
+        let mut formats = Vec::new();
+        formats.extend(raw.map(|_| PixelFormat::RawLinear));
+        formats.extend(jpeg.map(|_| PixelFormat::Rgb8));
+        if formats.is_empty() {
+            formats.push(PixelFormat::Rgb8);
+        }
+        assert_eq!(f.formats(PixelFormat::Rgb8), formats, "{choices:?}");
+    }
+
+    #[test]
+    fn raw_only_and_jpeg_only_choices_are_picked_from_what_cameras_report() {
+        // Canon PowerShot / older EOS quality names.
+        check_choices(
+            &[
+                "RAW + Large Fine JPEG",
+                "Large Normal JPEG",
+                "RAW",
+                "Large Fine JPEG",
+                "Small Fine JPEG",
+            ],
+            Some("RAW"),
+            Some("Large Fine JPEG"),
+        );
+        // Canon EOS image formats: sizes, and RAW combinations joined with " + ".
+        check_choices(
+            &[
+                "L", "cL", "M", "S1", "RAW + L", "mRAW", "sRAW", "cRAW", "RAW", "cRAW + L",
+            ],
+            Some("RAW"),
+            Some("L"),
+        );
+        check_choices(
+            &["cL", "mRAW", "cRAW", "cRAW + L"],
+            Some("cRAW"),
+            Some("cL"),
+        );
+        // Nikon image quality.
+        check_choices(
+            &[
+                "JPEG Basic",
+                "JPEG Normal",
+                "JPEG Fine",
+                "TIFF (RGB)",
+                "NEF (Raw)",
+                "NEF+Basic",
+                "NEF+Fine",
+            ],
+            Some("NEF (Raw)"),
+            Some("JPEG Fine"),
+        );
+        // Sony image quality, Fuji and Olympus image formats.
+        check_choices(
+            &[
+                "Standard",
+                "Fine",
+                "Extra Fine",
+                "RAW",
+                "RAW+JPEG (Std)",
+                "RAW+HEIF (Fine)",
+            ],
+            Some("RAW"),
+            Some("Extra Fine"),
+        );
+        check_choices(
+            &[
+                "Fine",
+                "Normal",
+                "RAW",
+                "RAW + JPEG Fine",
+                "RAW + JPEG Normal",
+            ],
+            Some("RAW"),
+            Some("Fine"),
+        );
+        check_choices(
+            &["Large Fine JPEG", "Large Fine JPEG+RAW", "RAW"],
+            Some("RAW"),
+            Some("Large Fine JPEG"),
+        );
+        check_choices(
+            &["RAW & JPEG", "RAW Only", "JPEG Only"],
+            Some("RAW Only"),
+            Some("JPEG Only"),
+        );
+        // Only combinations: no RAW-only choice, and JPEG stays.
+        check_choices(&["NEF+Fine", "JPEG Fine"], None, Some("JPEG Fine"));
+        // Nothing recognised: the option's format.
+        check_choices(&["Mode 1", "Mode 2"], None, None);
+        let none = FormatChoices::default();
+        assert_eq!(
+            none.formats(PixelFormat::RawLinear),
+            [PixelFormat::RawLinear]
+        );
+    }
+
+    /// A small DNG and the sensor it was written from.
+    fn test_dng() -> (crate::raw::tests::Sensor, DownloadedFile) {
+        let sensor = crate::raw::tests::Sensor {
+            width: 12,
+            height: 10,
+            pattern: "RGGB",
+            black: [600; 4],
+            white: 15000,
+            active: None,
+            planes: Some([[100, 30, 7], [400, 11, 50], [900, 3, 3]]),
+        };
+        let data = sensor.dng(false);
+        (
+            sensor,
+            DownloadedFile {
+                name: "DSC_0007.NEF".into(),
+                data,
+            },
+        )
+    }
+
+    fn test_jpeg() -> DownloadedFile {
+        let image =
+            image::RgbImage::from_fn(8, 6, |x, y| image::Rgb([x as u8 * 20, y as u8 * 30, 99]));
+        let mut data = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut data, 100)
+            .encode_image(&image)
+            .unwrap();
+        DownloadedFile {
+            name: "IMG_0001.JPG".into(),
+            data,
+        }
+    }
+
+    #[test]
+    fn downloads_decode_by_their_content_into_the_format_asked() {
+        let (sensor, dng) = test_dng();
+        let Decoded::Raw(rgb) = decode("dslr", &dng, PixelFormat::RawLinear, (0, 0)).unwrap()
+        else {
+            panic!("a DNG decodes as RAW")
+        };
+        assert_eq!((rgb.width, rgb.height), (12, 10));
+        assert_eq!((rgb.black, rgb.white, rgb.bit_depth), (600.0, 15000.0, 14));
+        for (x, y) in [(0, 0), (5, 3), (11, 9)] {
+            let got = rgb.data[(y * 12 + x) * 3 + sensor.color(x, y)];
+            assert_eq!(got, sensor.dn(x, y), "photosite ({x}, {y})");
+        }
+        // Cut to the camera's frame size, centred at an even offset.
+        let Decoded::Raw(cut) = decode("dslr", &dng, PixelFormat::RawLinear, (8, 6)).unwrap()
+        else {
+            panic!("RAW")
+        };
+        assert_eq!((cut.width, cut.height), (8, 6));
+        assert_eq!(
+            cut.data[..3],
+            rgb.data[(2 * 12 + 2) * 3..(2 * 12 + 2) * 3 + 3]
+        );
+        let err = decode("dslr", &dng, PixelFormat::RawLinear, (14, 10)).unwrap_err();
+        assert_eq!(
+            (err.kind, err.device.as_str()),
+            (DeviceErrorKind::Protocol, "dslr")
+        );
+        assert!(
+            err.message.contains("DSC_0007.NEF") && err.message.contains("12×10"),
+            "{}",
+            err.message
+        );
+
+        let jpeg = test_jpeg();
+        let Decoded::Jpeg {
+            width,
+            height,
+            data,
+        } = decode("dslr", &jpeg, PixelFormat::Rgb8, (8, 6)).unwrap()
+        else {
+            panic!("a JPEG decodes as JPEG")
+        };
+        assert_eq!((width, height, data.len()), (8, 6, 8 * 6 * 3));
+        assert!(
+            data[(5 * 8 + 7) * 3].abs_diff(140) <= 4,
+            "{}",
+            data[(5 * 8 + 7) * 3]
+        );
+
+        // The other format than asked: a typed error naming the device and the file.
+        for (file, asked, held) in [
+            (&jpeg, PixelFormat::RawLinear, "JPEG"),
+            (&dng, PixelFormat::Rgb8, "RAW"),
+        ] {
+            let err = decode("dslr", file, asked, (8, 6)).unwrap_err();
+            assert_eq!(
+                (err.kind, err.device.as_str()),
+                (DeviceErrorKind::Protocol, "dslr")
+            );
+            assert!(
+                err.message.contains(&file.name) && err.message.contains(&format!("a {held} file")),
+                "{}",
+                err.message
+            );
+        }
+        // Neither JPEG nor RAW: the RAW decoder's refusal, naming the file.
+        let text = DownloadedFile {
+            name: "NOTES.TXT".into(),
+            data: b"no image".to_vec(),
+        };
+        let err = decode("dslr", &text, PixelFormat::RawLinear, (0, 0)).unwrap_err();
+        assert_eq!(err.device, "dslr");
+        assert!(err.message.contains("NOTES.TXT"), "{}", err.message);
+        let mut cut = dng.clone();
+        cut.data.truncate(cut.data.len() - 10);
+        let err = decode("dslr", &cut, PixelFormat::RawLinear, (0, 0)).unwrap_err();
+        assert_eq!(err.kind, DeviceErrorKind::Corrupted, "{}", err.message);
     }
 
     #[test]

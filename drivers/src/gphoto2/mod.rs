@@ -10,7 +10,14 @@
 //! ISO control, default 100), `width`/`height` (frame size, where the camera has no
 //! `imagesize` setting), `bulb` (true: exposures beyond the longest speed in bulb mode where
 //! the camera has it), `event_timeout_s` (10: longest wait for the camera's file-added event),
-//! `keep_on_camera` (false: delete each file from the camera once downloaded).
+//! `keep_on_camera` (false: delete each file from the camera once downloaded), `format` (`raw`
+//! or `jpeg`: what a camera without an image-format setting is set to on its body, default
+//! `jpeg`), `bit_depth` (significant bits of the camera's RAW files, default 14).
+//!
+//! RAW is preferred: where the image-format setting has a RAW-only choice, capabilities list
+//! `raw_linear` first, and a capture asked without a format gets RAW frames. The feature
+//! enables `raw` (rawler is pure Rust, so it costs no system library): whenever this driver is
+//! built, downloaded RAW files decode into 16-bit linear frames.
 
 pub mod shutter;
 pub mod usb_reset;
@@ -23,7 +30,7 @@ pub use driver::{DetectedCamera, Gphoto2Camera, detect, device_error};
 
 use std::time::Duration;
 
-use lumitexel_protocol::DeviceKind;
+use lumitexel_protocol::{DeviceKind, PixelFormat};
 use toml::Table;
 
 use crate::options::{OptionError, Options};
@@ -74,6 +81,10 @@ pub struct Gphoto2Config {
     pub bulb: bool,
     pub event_timeout: Duration,
     pub keep_on_camera: bool,
+    /// The image format of a camera that has no image-format setting.
+    pub format: PixelFormat,
+    /// Significant bits of RAW files, advertised before the first file tells.
+    pub bit_depth: u32,
 }
 
 impl Gphoto2Config {
@@ -112,6 +123,18 @@ impl Gphoto2Config {
         let bulb = o.bool("bulb", true)?;
         let event_timeout = Duration::from_secs_f64(o.positive_f64("event_timeout_s", 10.0)?);
         let keep_on_camera = o.bool("keep_on_camera", false)?;
+        let format = match o.opt_str("format")?.unwrap_or("jpeg") {
+            "raw" => PixelFormat::RawLinear,
+            "jpeg" => PixelFormat::Rgb8,
+            other => return Err(o.invalid("format", format!("`{other}`: use raw or jpeg"))),
+        };
+        let bit_depth = o.u32("bit_depth", 14)?;
+        if !(8..=16).contains(&bit_depth) {
+            return Err(o.invalid(
+                "bit_depth",
+                format!("{bit_depth}: RAW files have 8 to 16 bits"),
+            ));
+        }
         o.finish()?;
         Ok(Self {
             model,
@@ -123,6 +146,8 @@ impl Gphoto2Config {
             bulb,
             event_timeout,
             keep_on_camera,
+            format,
+            bit_depth,
         })
     }
 }
@@ -179,6 +204,9 @@ mod tests {
             (c.capture_target, c.iso, c.size, c.bulb, c.keep_on_camera),
             (CaptureTarget::Ram, 100, None, true, false)
         );
+        assert_eq!((c.format, c.bit_depth), (PixelFormat::Rgb8, 14));
+        let c = Gphoto2Config::from_options(&table("format = \"raw\"\nbit_depth = 12")).unwrap();
+        assert_eq!((c.format, c.bit_depth), (PixelFormat::RawLinear, 12));
         let c = Gphoto2Config::from_options(&table(
             "model = \"Nikon\"\nport = \"usb:001,004\"\nwidth = 6000\nheight = 4000\ncapture_target = \"card\"",
         ))
@@ -191,6 +219,8 @@ mod tests {
             ("aperture = -2.0", "aperture"),
             ("iso = 0", "iso"),
             ("shutter = 1", "shutter"),
+            ("format = \"tiff\"", "format"),
+            ("bit_depth = 20", "bit_depth"),
         ] {
             let err = Gphoto2Config::from_options(&table(text)).unwrap_err();
             assert_eq!(err.key(), key, "{text}");
