@@ -1,7 +1,7 @@
 //! The libgphoto2 camera: detection, settings through configuration widgets (read back after
-//! every change), capture and download (timed or bulb), the camera's events, decoding of
-//! the downloaded JPEG or RAW file into a frame, and `reset` by re-opening the camera. Every libgphoto2 call is waited for
-//! with a deadline.
+//! every change), capture and download (timed or bulb), the camera's events, decoding of the
+//! downloaded JPEG or RAW file into a frame, and `reset` by re-opening the camera. Every
+//! libgphoto2 call is waited for with a deadline.
 
 use std::future::Future;
 use std::pin::pin;
@@ -258,13 +258,13 @@ pub struct Gphoto2Camera {
     offer: Offer,
     applied: Option<Applied>,
     sequence: u64,
-    /// Black, white and bits of the last RAW file, for the settings of the next RAW frames.
-    raw_levels: Option<RawLevels>,
+    /// Levels of the last RAW file, for the settings of the next RAW frames.
+    raw_levels: Option<Levels>,
 }
 
-/// The levels of a decoded RAW file.
+/// Black and white levels of frames, and the bits the white level needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct RawLevels {
+struct Levels {
     black: f64,
     white: f64,
     bit_depth: u32,
@@ -924,12 +924,12 @@ impl Camera for Gphoto2Camera {
         let iso = self.set_iso(settings.iso)?;
         let exposure_s = self.set_shutter(&plan)?;
         let levels = match settings.format {
-            PixelFormat::RawLinear => self.raw_levels.unwrap_or(RawLevels {
+            PixelFormat::RawLinear => self.raw_levels.unwrap_or(Levels {
                 black: 0.0,
                 white: f64::from((1u32 << self.config.bit_depth) - 1),
                 bit_depth: self.config.bit_depth,
             }),
-            PixelFormat::Rgb8 => RawLevels {
+            PixelFormat::Rgb8 => Levels {
                 black: 0.0,
                 white: 255.0,
                 bit_depth: 8,
@@ -974,7 +974,7 @@ impl Camera for Gphoto2Camera {
                 data,
             } => (width, height, FrameData::U8(data)),
             Decoded::Raw(rgb) => {
-                let levels = RawLevels {
+                let levels = Levels {
                     black: rgb.black,
                     white: rgb.white,
                     bit_depth: rgb.bit_depth,
