@@ -208,7 +208,7 @@ fn a_dng_where_jpeg_frames_were_asked_is_a_typed_error_naming_the_file() {
     };
     assert_eq!(
         (err.kind, err.device.as_str()),
-        (DeviceErrorKind::Protocol, "dslr")
+        (DeviceErrorKind::Unsupported, "dslr")
     );
     // The virtual camera names its captures GPH_nnnn.JPG.
     assert!(

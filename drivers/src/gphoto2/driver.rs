@@ -777,9 +777,10 @@ fn decode(
     size: (u32, u32),
 ) -> Result<Decoded, DeviceError> {
     let held = file_format(file);
+    // Unsupported, not Protocol: resetting the camera would not change its image format.
     if held != asked {
         return Err(DeviceError::new(
-            DeviceErrorKind::Protocol,
+            DeviceErrorKind::Unsupported,
             id,
             format!(
                 "downloaded {} is a {} file, but {} frames were asked for; the camera's image \
@@ -822,7 +823,7 @@ fn decode(
             };
             mosaic.linear_rgb16(size).map(Decoded::Raw).ok_or_else(|| {
                 DeviceError::new(
-                    DeviceErrorKind::Protocol,
+                    DeviceErrorKind::Unsupported,
                     id,
                     format!(
                         "downloaded {}: its RAW image ({}×{}) is smaller than the camera's \
@@ -1241,7 +1242,7 @@ mod tests {
         let err = decode("dslr", &dng, PixelFormat::RawLinear, (14, 10)).unwrap_err();
         assert_eq!(
             (err.kind, err.device.as_str()),
-            (DeviceErrorKind::Protocol, "dslr")
+            (DeviceErrorKind::Unsupported, "dslr")
         );
         assert!(
             err.message.contains("DSC_0007.NEF") && err.message.contains("12×10"),
@@ -1273,7 +1274,7 @@ mod tests {
             let err = decode("dslr", file, asked, (8, 6)).unwrap_err();
             assert_eq!(
                 (err.kind, err.device.as_str()),
-                (DeviceErrorKind::Protocol, "dslr")
+                (DeviceErrorKind::Unsupported, "dslr")
             );
             assert!(
                 err.message.contains(&file.name) && err.message.contains(&format!("a {held} file")),
