@@ -173,9 +173,12 @@ impl FormatChoices {
         }
     }
 
-    /// The formats these choices give, RAW first; `fallback` where the camera has no such
-    /// setting or none of its choices is recognised.
-    fn formats(&self, fallback: PixelFormat) -> Vec<PixelFormat> {
+    /// The formats the camera delivers: `only` where option `format` names one, else these
+    /// choices', RAW first; JPEG where the camera has no such setting or no choice is known.
+    fn formats(&self, only: Option<PixelFormat>) -> Vec<PixelFormat> {
+        if let Some(only) = only {
+            return vec![only];
+        }
         let mut formats = Vec::new();
         if self.raw.is_some() {
             formats.push(PixelFormat::RawLinear);
@@ -184,7 +187,7 @@ impl FormatChoices {
             formats.push(PixelFormat::Rgb8);
         }
         if formats.is_empty() {
-            formats.push(fallback);
+            formats.push(PixelFormat::Rgb8);
         }
         formats
     }
@@ -442,15 +445,20 @@ impl Gphoto2Camera {
     fn set_format(&self, format: PixelFormat) -> Result<(), DeviceError> {
         let id = &self.info.id;
         if !self.offer.formats.contains(&format) {
-            let why = match &self.offer.format.key {
-                Some(key) => format!(
+            let why = match (self.config.format, &self.offer.format.key) {
+                (Some(only), _) => {
+                    format!(
+                        "option `format` says it delivers {} only",
+                        format_name(only)
+                    )
+                }
+                (None, Some(key)) => format!(
                     "its `{key}` setting has no {}-only choice",
                     format_name(format)
                 ),
-                None => format!(
-                    "it has no image-format setting, and option `format` says it delivers {}",
-                    format_name(self.config.format)
-                ),
+                (None, None) => "it has no image-format setting, so it counts as delivering \
+                    JPEG; set option `format = \"raw\"` if its body is set to RAW"
+                    .to_owned(),
             };
             return Err(DeviceError::unsupported(
                 id,
@@ -1093,7 +1101,9 @@ mod tests {
         if formats.is_empty() {
             formats.push(PixelFormat::Rgb8);
         }
-        assert_eq!(f.formats(PixelFormat::Rgb8), formats, "{choices:?}");
+        assert_eq!(f.formats(None), formats, "{choices:?}");
+        // Option `format` keeps the camera to one format (an X-Trans body to JPEG).
+        assert_eq!(f.formats(Some(PixelFormat::Rgb8)), [PixelFormat::Rgb8]);
     }
 
     #[test]
@@ -1176,8 +1186,9 @@ mod tests {
         // Nothing recognised: the option's format.
         check_choices(&["Mode 1", "Mode 2"], None, None);
         let none = FormatChoices::default();
+        assert_eq!(none.formats(None), [PixelFormat::Rgb8]);
         assert_eq!(
-            none.formats(PixelFormat::RawLinear),
+            none.formats(Some(PixelFormat::RawLinear)),
             [PixelFormat::RawLinear]
         );
     }

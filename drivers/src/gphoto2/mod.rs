@@ -11,8 +11,10 @@
 //! `imagesize` setting), `bulb` (true: exposures beyond the longest speed in bulb mode where
 //! the camera has it), `event_timeout_s` (10: longest wait for the camera's file-added event),
 //! `keep_on_camera` (false: delete each file from the camera once downloaded), `format` (`raw`
-//! or `jpeg`: what a camera without an image-format setting is set to on its body, default
-//! `jpeg`), `bit_depth` (significant bits of the camera's RAW files, default 14).
+//! or `jpeg`: the one format the camera delivers, for cameras without an image-format setting,
+//! which deliver what their body is set to, JPEG unless this says RAW, or to keep a camera off
+//! RAW files this build cannot decode, such as X-Trans), `bit_depth` (significant bits of the
+//! camera's RAW files, default 14).
 //!
 //! RAW is preferred: where the image-format setting has a RAW-only choice, capabilities list
 //! `raw_linear` first, and a capture asked without a format gets RAW frames. The feature
@@ -81,8 +83,8 @@ pub struct Gphoto2Config {
     pub bulb: bool,
     pub event_timeout: Duration,
     pub keep_on_camera: bool,
-    /// The image format of a camera that has no image-format setting.
-    pub format: PixelFormat,
+    /// The one format the camera delivers; None: what its image-format setting offers.
+    pub format: Option<PixelFormat>,
     /// Significant bits of RAW files, advertised before the first file tells.
     pub bit_depth: u32,
 }
@@ -123,10 +125,11 @@ impl Gphoto2Config {
         let bulb = o.bool("bulb", true)?;
         let event_timeout = Duration::from_secs_f64(o.positive_f64("event_timeout_s", 10.0)?);
         let keep_on_camera = o.bool("keep_on_camera", false)?;
-        let format = match o.opt_str("format")?.unwrap_or("jpeg") {
-            "raw" => PixelFormat::RawLinear,
-            "jpeg" => PixelFormat::Rgb8,
-            other => return Err(o.invalid("format", format!("`{other}`: use raw or jpeg"))),
+        let format = match o.opt_str("format")? {
+            None => None,
+            Some("raw") => Some(PixelFormat::RawLinear),
+            Some("jpeg") => Some(PixelFormat::Rgb8),
+            Some(other) => return Err(o.invalid("format", format!("`{other}`: use raw or jpeg"))),
         };
         let bit_depth = o.u32("bit_depth", 14)?;
         if !(8..=16).contains(&bit_depth) {
@@ -204,9 +207,9 @@ mod tests {
             (c.capture_target, c.iso, c.size, c.bulb, c.keep_on_camera),
             (CaptureTarget::Ram, 100, None, true, false)
         );
-        assert_eq!((c.format, c.bit_depth), (PixelFormat::Rgb8, 14));
+        assert_eq!((c.format, c.bit_depth), (None, 14));
         let c = Gphoto2Config::from_options(&table("format = \"raw\"\nbit_depth = 12")).unwrap();
-        assert_eq!((c.format, c.bit_depth), (PixelFormat::RawLinear, 12));
+        assert_eq!((c.format, c.bit_depth), (Some(PixelFormat::RawLinear), 12));
         let c = Gphoto2Config::from_options(&table(
             "model = \"Nikon\"\nport = \"usb:001,004\"\nwidth = 6000\nheight = 4000\ncapture_target = \"card\"",
         ))
