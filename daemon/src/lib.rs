@@ -4,6 +4,7 @@
 
 pub mod actor;
 pub mod api;
+pub mod camera_files;
 pub mod capture;
 pub mod config;
 pub mod conform;

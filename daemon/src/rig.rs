@@ -15,6 +15,7 @@ use tokio::sync::broadcast;
 use tokio::task::JoinSet;
 
 use crate::actor::DeviceHandle;
+use crate::capture::register::RigRegistration;
 use crate::config::{Kinematics, RigConfig};
 use crate::darks::DarkPolicy;
 use crate::latch::EstopLatch;
@@ -67,6 +68,8 @@ pub struct Rig {
     dark_policy: DarkPolicy,
     /// Prompts of the devices a person operates (`driver = "manual"`).
     prompts: Arc<PromptQueue>,
+    /// Mesh, intrinsics and arm geometry the configuration gives registrations.
+    registration: RigRegistration,
 }
 
 impl Rig {
@@ -144,6 +147,7 @@ impl Rig {
             latch,
             dark_policy: config.darks,
             prompts,
+            registration: RigRegistration::of_config(config),
         };
         Ok((rig, failures))
     }
@@ -199,6 +203,11 @@ impl Rig {
     /// When stored master darks still stand for a frame (the configuration's `[darks]`).
     pub fn dark_policy(&self) -> DarkPolicy {
         self.dark_policy
+    }
+
+    /// What the configuration gives the registration of captures.
+    pub fn registration(&self) -> &RigRegistration {
+        &self.registration
     }
 
     /// The device with that id, or an error listing the ids there are.

@@ -160,6 +160,7 @@ pub fn stored_files(record: &CaptureRecord) -> impl Iterator<Item = &StoredFile>
             record.hdr.as_ref(),
             record.truth.as_ref(),
             record.merge.as_ref().and_then(|m| m.response.as_ref()),
+            record.registration.as_ref().and_then(|r| r.file.as_ref()),
         ])
         .flatten()
 }

@@ -33,6 +33,92 @@ pub struct CaptureRequest {
     /// Spacing of an automatic bracket in stops (EV); 2 when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ev_step: Option<f64>,
+    /// Register the capture to the object's mesh by its silhouette in the HDR (implies `hdr`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub register: Option<RegisterRequest>,
+}
+
+/// What `register` of a capture request names: the mesh, the intrinsics and the start.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RegisterRequest {
+    /// The object's mesh (.obj or .ply, metres) on the daemon's machine; a simulated camera
+    /// defaults to the simulated object's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh: Option<String>,
+    /// Intrinsics JSON (as `lumitexel calibrate-lens` writes) on the daemon's machine; else the
+    /// camera's configured `intrinsics` file, else the simulated camera's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intrinsics: Option<String>,
+    /// Where the pose search begins; when absent, `commanded` where the rig can tell where the
+    /// camera should stand (simulated rigs), else `auto`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<RegistrationStart>,
+}
+
+/// Where a registration's pose search began.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RegistrationStart {
+    /// The automatic search over 48 orientations.
+    Auto,
+    /// The pose the rig's axis positions call for.
+    Commanded,
+}
+
+/// A registered camera in OpenCV's convention (x_cam = R·x_mesh + t, metres, +z forward, y
+/// down), as `lumitexel register` prints it and `registration.json` stores it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RegistrationResult {
+    /// Rotation, rows.
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    pub t: [f64; 3],
+    /// Focal lengths and principal point, pixels.
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub fov_x_deg: f64,
+    /// Mean distance between the photo's and the mesh's outlines, pixels.
+    pub residual: f64,
+    /// 0..1; below 0.5 the pose should not be trusted.
+    pub confidence: f64,
+    pub start: RegistrationStart,
+    /// Time the search took.
+    pub seconds: f64,
+    pub evaluations: usize,
+    #[serde(default)]
+    pub warnings: Vec<String>,
+}
+
+/// The registration of a capture: its inputs, and its result or why there is none.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct CaptureRegistration {
+    /// The mesh used: its path, or `simulated object <name>`.
+    pub mesh: String,
+    /// Where the intrinsics came from: a path, or `simulated camera <id>`.
+    pub intrinsics: String,
+    /// `registration.json`, holding `result`; absent when the registration failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<StoredFile>,
+    /// The pose found, however good (see its `confidence`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub result: Option<RegistrationResult>,
+    /// Why no pose was found (no silhouette in the HDR, a mesh the search cannot use); the
+    /// frames and the HDR are stored regardless.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<RegistrationFailure>,
+}
+
+/// A registration that found no pose.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct RegistrationFailure {
+    /// `no_silhouette`, `invalid` or `internal`.
+    pub code: String,
+    /// The input at fault, such as `register.mesh` or `hdr`.
+    pub field: String,
+    pub message: String,
 }
 
 /// Role of a frame within a capture.
@@ -127,6 +213,9 @@ pub struct CaptureRecord {
     /// The bracket an automatic capture chose, and the metering that led to it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bracket: Option<BracketRecord>,
+    /// The camera registered from the HDR's silhouette, when `register` was asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub registration: Option<CaptureRegistration>,
     /// Rig state at capture time: axis positions and lamp settings by device id.
     pub rig: Vec<RigDeviceState>,
 }

@@ -27,7 +27,7 @@ pub use operator::{SimOperator, SimOperatorConfig};
 pub use props::PropKind;
 pub use response::ResponseCurve;
 pub use sensor::{Sensor, SensorConfig};
-pub use world::{Joint, SharedWorld, SimError, SimulationConfig, World};
+pub use world::{ArmGeometry, Joint, SharedWorld, SimError, SimulationConfig, World, arm_centre};
 
 /// The simulator's driver factories on `world`, for the daemon's registry.
 pub fn factories(world: SharedWorld) -> Vec<Box<dyn lumitexel_drivers::DriverFactory>> {

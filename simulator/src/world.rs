@@ -195,6 +195,55 @@ impl SimulationConfig {
     }
 }
 
+/// The point the camera and lamp arms turn about for `object`: its bounding-box centre
+/// height on the z axis.
+pub fn arm_centre(object: Option<&Mesh>) -> Point3<f64> {
+    match object {
+        None => Point3::new(0.0, 0.0, EMPTY_CENTRE_HEIGHT_M),
+        Some(mesh) => Point3::new(0.0, 0.0, mesh.bounds().centre().z),
+    }
+}
+
+/// The default rig's arms: the camera sits at `camera_distance_m` from `centre` at azimuth 0,
+/// raised by its elevation; the turntable turns the object about world z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmGeometry {
+    pub centre: Point3<f64>,
+    pub camera_distance_m: f64,
+}
+
+impl ArmGeometry {
+    /// Where the camera's centre of projection is at `elevation`.
+    pub fn camera_position(&self, elevation: f64) -> Point3<f64> {
+        self.centre
+            + self.camera_distance_m * Vector3::new(elevation.cos(), 0.0, elevation.sin())
+    }
+
+    /// The camera at `elevation` in world coordinates, looking at the centre. Its up vector is
+    /// world z projected into the image plane (the same camera as `up = z`, and still defined
+    /// at ±90°).
+    pub fn camera(&self, elevation: f64, intrinsics: &Intrinsics) -> Camera {
+        let up = Vector3::new(-elevation.sin(), 0.0, elevation.cos());
+        Camera::look_at(
+            *intrinsics,
+            &self.camera_position(elevation),
+            &self.centre,
+            &up,
+        )
+    }
+
+    /// The camera at `elevation` in the coordinates of the object on the turntable at
+    /// `turntable` radians: mesh to world, then world to camera.
+    pub fn object_camera(&self, turntable: f64, elevation: f64, intrinsics: &Intrinsics) -> Camera {
+        let camera = self.camera(elevation, intrinsics);
+        Camera {
+            intrinsics: camera.intrinsics,
+            world_to_camera: camera.world_to_camera
+                * Isometry3::rotation(Vector3::z() * turntable),
+        }
+    }
+}
+
 /// The lamp as the world sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LampState {
@@ -272,14 +321,14 @@ impl World {
                 })
             }
         };
-        let (centre, radius) = match &object {
-            None => (Point3::new(0.0, 0.0, EMPTY_CENTRE_HEIGHT_M), EMPTY_RADIUS_M),
+        let centre = arm_centre(object.as_ref().map(|o| o.mesh.as_ref()));
+        let radius = match &object {
+            None => EMPTY_RADIUS_M,
             Some(o) => {
                 let bounds = o.mesh.bounds();
-                let radius = [bounds.min.x, bounds.max.x, bounds.min.y, bounds.max.y]
+                [bounds.min.x, bounds.max.x, bounds.min.y, bounds.max.y]
                     .into_iter()
-                    .fold(0.0f64, |r, v| r.max(v.abs()));
-                (Point3::new(0.0, 0.0, bounds.centre().z), radius)
+                    .fold(0.0f64, |r, v| r.max(v.abs()))
             }
         };
         let props = config
@@ -354,18 +403,34 @@ impl World {
         }
     }
 
-    /// Where the camera's centre of projection truly is.
-    pub fn camera_position(&self) -> Point3<f64> {
-        let e = self.true_position(Joint::CameraElevation);
-        self.centre + self.config.camera_distance_m * Vector3::new(e.cos(), 0.0, e.sin())
+    /// How the arms place the camera from the joints' angles.
+    pub fn arms(&self) -> ArmGeometry {
+        ArmGeometry {
+            centre: self.centre,
+            camera_distance_m: self.config.camera_distance_m,
+        }
     }
 
-    /// The camera at its true pose, looking at the centre. Its up vector is world z projected
-    /// into the image plane (the same camera as `up = z`, and still defined at ±90°).
+    /// Where the camera's centre of projection truly is.
+    pub fn camera_position(&self) -> Point3<f64> {
+        self.arms()
+            .camera_position(self.true_position(Joint::CameraElevation))
+    }
+
+    /// The camera at its true pose, looking at the centre.
     pub fn camera(&self, intrinsics: &Intrinsics) -> Camera {
-        let e = self.true_position(Joint::CameraElevation);
-        let up = Vector3::new(-e.sin(), 0.0, e.cos());
-        Camera::look_at(*intrinsics, &self.camera_position(), &self.centre, &up)
+        self.arms()
+            .camera(self.true_position(Joint::CameraElevation), intrinsics)
+    }
+
+    /// The camera at its true pose in the object's (mesh) coordinates: the pose a
+    /// registration of its frames should find.
+    pub fn object_camera(&self, intrinsics: &Intrinsics) -> Camera {
+        self.arms().object_camera(
+            self.true_position(Joint::Turntable),
+            self.true_position(Joint::CameraElevation),
+            intrinsics,
+        )
     }
 
     /// Where the lamp truly is.

@@ -7,6 +7,7 @@ pub mod darks;
 pub mod hdr;
 pub mod offline;
 pub mod plan;
+pub mod register;
 pub mod verify;
 
 use std::path::PathBuf;
@@ -19,6 +20,7 @@ use lumitexel_protocol::{
     DeviceStatus, Event, FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat,
     StoredFile,
 };
+use lumitexel_core::linear_image::LinearImage;
 use tokio::sync::broadcast;
 
 use crate::actor::{self, DeviceHandle};
@@ -90,6 +92,17 @@ pub async fn run_with_library(
         policy: rig.dark_policy(),
     };
     let mut plan = plan(&rig, &request)?;
+    let registration = match request.register.clone() {
+        Some(asked) => {
+            let (rig, id) = (rig.clone(), request.camera.clone());
+            let size = (plan.capabilities.width, plan.capabilities.height);
+            Some(
+                blocking(move || register::prepare(rig.registration(), &id, size, &asked))
+                    .await?,
+            )
+        }
+        None => None,
+    };
     let camera = plan.camera.clone();
     let _claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
         camera: camera.id().to_string(),
@@ -140,10 +153,23 @@ pub async fn run_with_library(
         truth,
         merge,
         dark_library,
+        radiance,
     } = result.map_err(fail)?;
+    let registration = match (registration, radiance) {
+        (Some(prepared), Some(radiance)) => {
+            let (dir, rig_state) = (dir.clone(), rig_state.clone());
+            Some(
+                blocking(move || prepared.run(&dir, &radiance, &rig_state))
+                    .await
+                    .map_err(fail)?,
+            )
+        }
+        _ => None,
+    };
     let resolved = CaptureRequest {
         iso: Some(plan.iso),
         format: Some(plan.format),
+        hdr: plan.hdr,
         ..request
     };
     let record = CaptureRecord {
@@ -161,6 +187,7 @@ pub async fn run_with_library(
         noise: plan.capabilities.noise,
         dark_library,
         bracket,
+        registration,
         rig: rig_state,
     };
     blocking({
@@ -191,6 +218,8 @@ struct Taken {
     truth: Option<StoredFile>,
     merge: Option<MergeRecord>,
     dark_library: Option<DarkLibraryRecord>,
+    /// The merged radiance, for the registration.
+    radiance: Option<LinearImage>,
 }
 
 /// Frames kept for the merge, by index in the capture.
@@ -236,6 +265,7 @@ async fn take_all(
             truth: None,
             merge: None,
             dark_library,
+            radiance: None,
         });
     }
     let dir = dir.clone();
@@ -246,13 +276,15 @@ async fn take_all(
             None => hdr::Masters::of_frames(&hdr::shots(&darks))
                 .map_err(|e| CaptureError::Hdr(e.into()))?,
         };
-        let (hdr, truth, merge) = merge(&dir, &lights, masters.as_ref(), noise.as_ref())?;
+        let (hdr, truth, merge, radiance) =
+            merge(&dir, &lights, masters.as_ref(), noise.as_ref())?;
         Ok(Taken {
             frames,
             hdr: Some(hdr),
             truth,
             merge: Some(merge),
             dark_library,
+            radiance: Some(radiance),
         })
     })
     .await
@@ -381,6 +413,9 @@ fn unix_now() -> u64 {
         .as_secs()
 }
 
+/// What `merge` stored, and the merged radiance.
+type Merged = (StoredFile, Option<StoredFile>, MergeRecord, LinearImage);
+
 /// Write `hdr.exr` (with its variance layer), `response.json` for 8-bit brackets, and
 /// `truth.exr` when every light frame saw the same known radiance.
 fn merge(
@@ -388,7 +423,7 @@ fn merge(
     lights: &[(u32, Frame)],
     masters: Option<&hdr::Masters>,
     noise: Option<&lumitexel_protocol::SensorNoiseModel>,
-) -> Result<(StoredFile, Option<StoredFile>, MergeRecord), CaptureError> {
+) -> Result<Merged, CaptureError> {
     let merged = hdr::merge(&hdr::shots(lights), masters, noise).map_err(CaptureError::Hdr)?;
     let mut record = merged.record;
     let truth = lights
@@ -413,9 +448,10 @@ fn merge(
         })?;
         record.response = Some(dir.write("response.json", &json)?);
     }
+    let radiance = merged.hdr.radiance;
     let frames: Vec<&Frame> = lights.iter().map(|(_, f)| f).collect();
     let Some(first) = frames.first() else {
-        return Ok((stored, None, record));
+        return Ok((stored, None, record, radiance));
     };
     let steady = frames.iter().all(|f| verify::same_radiance(first, f));
     let truth = match &first.reference_radiance {
@@ -432,7 +468,7 @@ fn merge(
         }
         None => None,
     };
-    Ok((stored, truth, record))
+    Ok((stored, truth, record, radiance))
 }
 
 /// Metering frames (RAW where the camera offers it, not stored), then the bracket they call
@@ -1031,6 +1067,54 @@ mod tests {
         assert_eq!(names, ["frame_000.png", "truth_000.exr"]);
         let folder = dir.path().join("captures").join(&record.id);
         assert!(!folder.join("frame_000.exr").exists());
+    }
+
+    #[tokio::test]
+    async fn a_real_camera_registers_only_with_a_mesh_intrinsics_and_an_automatic_start() {
+        let files = tempfile::tempdir().unwrap();
+        let mesh = files.path().join("tetrahedron.obj");
+        std::fs::write(
+            &mesh,
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+        )
+        .unwrap();
+        let lens = files.path().join("lens.json");
+        std::fs::write(
+            &lens,
+            r#"{"width": 8, "height": 6, "fx": 10, "fy": 10, "cx": 4, "cy": 3}"#,
+        )
+        .unwrap();
+        let body = |register: serde_json::Value| {
+            serde_json::json!({"camera": "camera", "exposures_s": [0.1], "register": register})
+                .to_string()
+        };
+        let (state, _world, _dir) = fake::state(None);
+        for (register, field) in [
+            (serde_json::json!({}), "register.mesh"),
+            (serde_json::json!({"mesh": mesh}), "register.intrinsics"),
+            (
+                serde_json::json!({"mesh": mesh, "intrinsics": lens, "start": "commanded"}),
+                "register.start",
+            ),
+        ] {
+            let (status, answer) = post(&state, "/api/v1/captures", &body(register)).await;
+            assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+            assert_eq!(error_of(&answer).1.as_deref(), Some(field), "{answer}");
+        }
+        // The camera's configured intrinsics serve when the request names none.
+        let rig = fake::FAKE_RIG_TOML.replacen(
+            "timeout_s = 0.5\n",
+            &format!("timeout_s = 0.5\nintrinsics = {:?}\n", lens.display().to_string()),
+            1,
+        );
+        let (state, _world, _dir) = fake::state_of(&rig, None);
+        let record = capture(&state, &body(serde_json::json!({"mesh": mesh}))).await;
+        let registration = record.registration.unwrap();
+        assert_eq!(registration.intrinsics, lens.display().to_string());
+        // The fake scene is a gradient with no dark background: stored as a failure, not raised.
+        let error = registration.error.expect("no silhouette in the fake scene");
+        assert_eq!(error.field, "hdr", "{error:?}");
+        assert!(record.hdr.is_some() && !record.frames.is_empty());
     }
 
     #[tokio::test]

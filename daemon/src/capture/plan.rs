@@ -204,7 +204,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         format,
         darks: request.darks,
         dark_library: request.dark_library,
-        hdr: request.hdr,
+        hdr: request.hdr || request.register.is_some(),
         auto_bracket: request.auto_bracket,
         ev_step,
     })

@@ -9,6 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use lumitexel_daemon::{Rig, Storage, config, motion};
 use lumitexel_protocol::{
     AxisMotion, CaptureRequest, DarkLibraryMode, DeviceKind, DeviceStatus, Event, PixelFormat,
+    RegisterRequest,
 };
 use tokio::sync::broadcast;
 
@@ -82,6 +83,15 @@ pub struct Args {
     /// Switch every lamp on (at its last intensity) or off first
     #[arg(long, value_name = "on|off")]
     pub lamp: Option<LampSwitch>,
+    /// Register the HDR's silhouette to the mesh (implies --hdr); writes registration.json
+    #[arg(long)]
+    pub register: bool,
+    /// Mesh to register to (.obj or .ply); the simulated camera defaults to its object
+    #[arg(long, value_name = "FILE", requires = "register")]
+    pub mesh: Option<PathBuf>,
+    /// Intrinsics JSON for the registration; else the camera's configured or simulated ones
+    #[arg(long, value_name = "FILE", requires = "register")]
+    pub intrinsics: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -127,6 +137,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 Format::Rgb8 => PixelFormat::Rgb8,
             }),
             ev_step: args.ev_step,
+            register: args.register.then(|| RegisterRequest {
+                mesh: args.mesh.as_ref().map(|p| p.display().to_string()),
+                intrinsics: args.intrinsics.as_ref().map(|p| p.display().to_string()),
+                start: None,
+            }),
         };
         let progress = tokio::spawn(show_progress(events.subscribe()));
         let result = lumitexel_daemon::capture::run(rig.clone(), storage.clone(), request).await;

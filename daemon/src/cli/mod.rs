@@ -4,7 +4,6 @@
 pub mod bench;
 pub mod calibrate_lens;
 pub mod calibrate_light;
-mod camera_files;
 pub mod capture;
 pub mod conform;
 pub mod devices;

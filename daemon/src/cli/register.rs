@@ -10,9 +10,7 @@ use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::registration::{
     Registration, RegistrationOptions, Silhouette, SilhouetteMesh, Start, StartKind, register,
 };
-use serde::Serialize;
-
-use crate::cli::camera_files::{IntrinsicsFile, PoseFile};
+use lumitexel_daemon::camera_files::{IntrinsicsFile, PoseFile, registration_result};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -45,44 +43,6 @@ pub struct Args {
     pub seed: u64,
 }
 
-/// The printed result: OpenCV's pose, the intrinsics used, and how far to trust it.
-#[derive(Debug, Serialize)]
-pub struct RegistrationJson {
-    #[serde(flatten)]
-    pub pose: PoseFile,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    pub fov_x_deg: f64,
-    pub residual: f64,
-    pub confidence: f64,
-    pub start: &'static str,
-    pub seconds: f64,
-    pub evaluations: usize,
-    pub warnings: Vec<String>,
-}
-
-impl From<&Registration> for RegistrationJson {
-    fn from(r: &Registration) -> Self {
-        let i = &r.camera.intrinsics;
-        RegistrationJson {
-            pose: PoseFile::from_camera(&r.camera),
-            fx: i.fx,
-            fy: i.fy,
-            cx: i.cx,
-            cy: i.cy,
-            fov_x_deg: i.fov_x().to_degrees(),
-            residual: r.residual_px,
-            confidence: r.confidence,
-            start: start_name(r.start),
-            seconds: r.seconds,
-            evaluations: r.evaluations,
-            warnings: r.warnings.clone(),
-        }
-    }
-}
-
 /// The benchmark's and the JSON's name of a start.
 pub fn start_name(start: StartKind) -> &'static str {
     match start {
@@ -98,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     println!(
         "{}",
-        serde_json::to_string_pretty(&RegistrationJson::from(&result))?
+        serde_json::to_string_pretty(&registration_result(&result))?
     );
     Ok(())
 }

@@ -175,6 +175,38 @@ mod tests {
     }
 
     #[test]
+    fn a_cameras_intrinsics_file_is_read_with_the_configuration() {
+        let files = tempfile::tempdir().unwrap();
+        let lens = files.path().join("lens.json");
+        std::fs::write(
+            &lens,
+            r#"{"width": 640, "height": 480, "fx": 800, "fy": 801, "cx": 320, "cy": 240}"#,
+        )
+        .unwrap();
+        let camera = |path: &std::path::Path| {
+            format!(
+                "[devices.cam]\nkind = \"camera\"\ndriver = \"x\"\nintrinsics = {:?}\n",
+                path.display().to_string()
+            )
+        };
+        let rig = parse(&camera(&lens), "t").unwrap();
+        let configured = rig.devices[0].intrinsics.as_ref().unwrap();
+        assert_eq!(
+            (configured.intrinsics.width, configured.intrinsics.fy),
+            (640, 801.0)
+        );
+        assert!(rig.devices[0].spec.options.is_empty(), "not a driver option");
+        check_error(
+            &camera(&files.path().join("none.json")),
+            &["devices.cam.intrinsics", "none.json"],
+        );
+        check_error(
+            "[devices.a]\nkind = \"axis\"\ndriver = \"x\"\nintrinsics = \"lens.json\"\n",
+            &["devices.a.intrinsics", "this is a axis"],
+        );
+    }
+
+    #[test]
     fn the_darks_table_sets_the_dark_library_policy() {
         let device = "[devices.cam]\nkind = \"camera\"\ndriver = \"x\"\n";
         let rig = parse(

@@ -2,12 +2,14 @@
 
 use std::time::Duration;
 
+use lumitexel_core::camera::Intrinsics;
 use lumitexel_drivers::options::Options;
 use lumitexel_drivers::{DeviceSpec, RecoveryPolicy};
 use lumitexel_protocol::{DeviceKind, SensorNoiseModel};
 
 use super::ConfigError;
 use super::raw::{RawConfig, RawDarks, RawKinematics, RawNoise};
+use crate::camera_files::IntrinsicsFile;
 use crate::darks::{DEFAULT_POLICY, DarkPolicy};
 
 /// Answer time allowed to axes and lamps per command unless `timeout_s` says otherwise.
@@ -39,6 +41,16 @@ pub struct DeviceConfig {
     /// How a camera's wedges are retried and reset (`[devices.<id>.recovery]`); None for
     /// axes and lamps.
     pub recovery: Option<RecoveryPolicy>,
+    /// A camera's calibrated intrinsics (`intrinsics = "FILE"`), read when the file is loaded;
+    /// captures registered without intrinsics of their own use them.
+    pub intrinsics: Option<ConfiguredIntrinsics>,
+}
+
+/// Intrinsics read from the file a camera's `intrinsics` option names.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfiguredIntrinsics {
+    pub path: String,
+    pub intrinsics: Intrinsics,
 }
 
 /// Axis device ids by the joint they move; sessions use them to place camera and lamp.
@@ -140,6 +152,22 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
                     .map_err(|(k, m)| invalid(k, m))?,
             ),
         };
+        let intrinsics = match take_string(&mut table, "intrinsics")
+            .map_err(|m| invalid(format!("{key}.intrinsics"), m))?
+        {
+            None => None,
+            Some(_) if kind != DeviceKind::Camera => {
+                return Err(invalid(
+                    format!("{key}.intrinsics"),
+                    format!("intrinsics describe a camera's lens, this is a {kind}"),
+                ));
+            }
+            Some(path) => {
+                let intrinsics = IntrinsicsFile::read(std::path::Path::new(&path))
+                    .map_err(|e| invalid(format!("{key}.intrinsics"), e.to_string()))?;
+                Some(ConfiguredIntrinsics { path, intrinsics })
+            }
+        };
         devices.push(DeviceConfig {
             spec: DeviceSpec {
                 id,
@@ -150,6 +178,7 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
             timeout,
             noise,
             recovery,
+            intrinsics,
         });
     }
     let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;

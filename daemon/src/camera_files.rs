@@ -1,0 +1,203 @@
+//! Camera files: intrinsics (`lumitexel calibrate-lens` writes them, `register` and captures
+//! read them), poses in OpenCV's convention (x_cam = R·x_world + t, camera looking down +z, y
+//! down, metres), and registration results as `lumitexel register` prints and
+//! `registration.json` stores them.
+
+use std::path::Path;
+
+use lumitexel_core::camera::{Camera, Distortion, Intrinsics};
+use lumitexel_core::registration::{Registration, StartKind};
+use lumitexel_protocol::{RegistrationResult, RegistrationStart};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Why a camera file could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum CameraFileError {
+    #[error("cannot read {what} {path}: {source}")]
+    Read {
+        what: &'static str,
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not {what}: {message}")]
+    Parse {
+        what: &'static str,
+        path: String,
+        message: String,
+    },
+    #[error("R is not a rotation (RᵀR − I up to {error:.2e})")]
+    NotARotation { error: f64 },
+}
+
+/// Intrinsics as stored: image size, focal lengths and principal point in pixels, distortion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IntrinsicsFile {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    #[serde(default)]
+    pub distortion: DistortionFile,
+}
+
+/// OpenCV's (k1, k2, p1, p2, k3).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct DistortionFile {
+    #[serde(default)]
+    pub k1: f64,
+    #[serde(default)]
+    pub k2: f64,
+    #[serde(default)]
+    pub p1: f64,
+    #[serde(default)]
+    pub p2: f64,
+    #[serde(default)]
+    pub k3: f64,
+}
+
+/// A camera pose; `fx`.. are present in results and optional in `--start` files.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PoseFile {
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    pub t: [f64; 3],
+}
+
+/// Read and parse the JSON file at `path`; `what` names it in errors.
+fn read_json<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &'static str,
+) -> Result<T, CameraFileError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| CameraFileError::Read {
+        what,
+        path: shown.clone(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| CameraFileError::Parse {
+        what,
+        path: shown,
+        message: e.to_string(),
+    })
+}
+
+impl IntrinsicsFile {
+    pub fn read(path: &Path) -> Result<Intrinsics, CameraFileError> {
+        let file: IntrinsicsFile = read_json(path, "an intrinsics file")?;
+        Ok(file.into())
+    }
+}
+
+impl From<IntrinsicsFile> for Intrinsics {
+    fn from(f: IntrinsicsFile) -> Self {
+        let d = f.distortion;
+        Intrinsics {
+            width: f.width,
+            height: f.height,
+            fx: f.fx,
+            fy: f.fy,
+            cx: f.cx,
+            cy: f.cy,
+            distortion: Distortion {
+                k1: d.k1,
+                k2: d.k2,
+                p1: d.p1,
+                p2: d.p2,
+                k3: d.k3,
+            },
+        }
+    }
+}
+
+impl From<&Intrinsics> for IntrinsicsFile {
+    fn from(i: &Intrinsics) -> Self {
+        let d = i.distortion;
+        IntrinsicsFile {
+            width: i.width,
+            height: i.height,
+            fx: i.fx,
+            fy: i.fy,
+            cx: i.cx,
+            cy: i.cy,
+            distortion: DistortionFile {
+                k1: d.k1,
+                k2: d.k2,
+                p1: d.p1,
+                p2: d.p2,
+                k3: d.k3,
+            },
+        }
+    }
+}
+
+impl PoseFile {
+    pub fn read(path: &Path) -> Result<Isometry3<f64>, CameraFileError> {
+        let file: PoseFile = read_json(path, "a pose file (needs R and t)")?;
+        file.isometry().map_err(|e| CameraFileError::Parse {
+            what: "a pose file",
+            path: path.display().to_string(),
+            message: format!("field R: {e}"),
+        })
+    }
+
+    /// The rotation must be orthonormal to within 1e-6.
+    pub fn isometry(&self) -> Result<Isometry3<f64>, CameraFileError> {
+        let m = Matrix3::from_fn(|i, j| self.r[i][j]);
+        let error = (m.transpose() * m - Matrix3::identity()).abs().max();
+        if !(error < 1e-6 && m.determinant() > 0.0) {
+            return Err(CameraFileError::NotARotation { error });
+        }
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m));
+        Ok(Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.t)),
+            rotation,
+        ))
+    }
+
+    pub fn from_camera(camera: &Camera) -> Self {
+        let m = camera
+            .world_to_camera
+            .rotation
+            .to_rotation_matrix()
+            .into_inner();
+        let t = camera.world_to_camera.translation.vector;
+        PoseFile {
+            r: [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]),
+            t: [t.x, t.y, t.z],
+        }
+    }
+}
+
+/// The wire name of a registration's start.
+pub fn start_of(start: StartKind) -> RegistrationStart {
+    match start {
+        StartKind::Automatic => RegistrationStart::Auto,
+        StartKind::Commanded => RegistrationStart::Commanded,
+    }
+}
+
+/// A registration as printed and stored: OpenCV's pose, the intrinsics used, how far to trust it.
+pub fn registration_result(r: &Registration) -> RegistrationResult {
+    let i = &r.camera.intrinsics;
+    let pose = PoseFile::from_camera(&r.camera);
+    RegistrationResult {
+        r: pose.r,
+        t: pose.t,
+        fx: i.fx,
+        fy: i.fy,
+        cx: i.cx,
+        cy: i.cy,
+        fov_x_deg: i.fov_x().to_degrees(),
+        residual: r.residual_px,
+        confidence: r.confidence,
+        start: start_of(r.start),
+        seconds: r.seconds,
+        evaluations: r.evaluations,
+        warnings: r.warnings.clone(),
+    }
+}
+

@@ -1,0 +1,175 @@
+//! Registration of captures on the simulated rig: the pose stored in `registration.json`
+//! against the simulator's true camera, a capture without a silhouette recorded with its frames,
+//! and requests naming inputs that are not there refused before anything is taken.
+
+use lumitexel_core::camera::Camera;
+use lumitexel_core::registration::simulated::PoseErrors;
+use lumitexel_daemon::camera_files::PoseFile;
+use lumitexel_protocol::{CaptureRecord, RegistrationResult, RegistrationStart};
+use lumitexel_simulator::world::lock;
+use lumitexel_tests::{TestDaemon, default_rig, small_rig};
+use serde_json::{Value, json};
+
+fn post_ok(daemon: &TestDaemon, path: &str, body: Value) -> Value {
+    let reply = daemon.post(path, &body.to_string());
+    assert!(
+        (200..300).contains(&reply.status),
+        "{path} {body}: {} {:?}",
+        reply.status,
+        reply.body
+    );
+    reply.body
+}
+
+fn place(daemon: &TestDaemon, axis: &str, position: f64) {
+    post_ok(
+        daemon,
+        &format!("/api/v1/devices/{axis}/move"),
+        json!({"position": position, "wait": true}),
+    );
+}
+
+/// A bracket that measures the figurine from its highlights to its dim rims under the lamp.
+const BRACKET: [f64; 3] = [0.004, 0.032, 0.25];
+
+#[test]
+fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
+    let daemon = TestDaemon::start(default_rig());
+    let elevation = 20f64.to_radians();
+    place(&daemon, "turntable", 35f64.to_radians());
+    place(&daemon, "camera_arc", elevation);
+    // The lamp right behind the camera, as the seed's ring flash: it lights all the camera sees.
+    place(&daemon, "lamp_elevation", elevation);
+    post_ok(
+        &daemon,
+        "/api/v1/devices/lamp/lamp",
+        json!({"on": true, "intensity": 1.0}),
+    );
+    let body = post_ok(
+        &daemon,
+        "/api/v1/captures",
+        json!({"camera": "camera", "exposures_s": BRACKET, "register": {}}),
+    );
+    let record: CaptureRecord = serde_json::from_value(body).unwrap();
+    assert!(record.hdr.is_some() && record.request.hdr, "register implies hdr");
+    let registration = record.registration.as_ref().expect("a registration");
+    assert_eq!(registration.error, None);
+    assert_eq!(registration.mesh, "simulated object figurine");
+    assert_eq!(registration.intrinsics, "simulated camera camera");
+    let result = registration.result.as_ref().expect("a pose");
+    assert_eq!(result.start, RegistrationStart::Commanded);
+    // The stored file is the record's result, and downloads like every listed file.
+    let file = registration.file.as_ref().expect("registration.json");
+    assert_eq!(file.name, "registration.json");
+    let (status, _, bytes) = daemon.get_raw(&file.url, &[]);
+    assert_eq!(status, 200);
+    let stored: RegistrationResult = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(&stored, result);
+    let listed: CaptureRecord =
+        serde_json::from_value(daemon.get(&format!("/api/v1/captures/{}", record.id)).body)
+            .unwrap();
+    assert_eq!(listed.registration, record.registration);
+    // Against the simulator's true camera (the axes miss their targets by up to 0.05°).
+    let intrinsics = daemon.intrinsics();
+    let truth = lock(&daemon.world).object_camera(&intrinsics);
+    let found = Camera {
+        intrinsics,
+        world_to_camera: PoseFile {
+            r: result.r,
+            t: result.t,
+        }
+        .isometry()
+        .unwrap(),
+    };
+    let errors = PoseErrors::between(&found, &truth);
+    assert!(
+        errors.rotation_deg <= 0.1 && errors.translation_rel <= 1e-3,
+        "{errors:?}, residual {} px, confidence {}",
+        result.residual,
+        result.confidence
+    );
+    assert!(result.confidence >= 0.5, "{result:?}");
+    assert!((result.fx - intrinsics.fx).abs() < 1e-9);
+}
+
+#[test]
+fn a_capture_without_a_silhouette_keeps_its_frames_and_records_why() {
+    let daemon = TestDaemon::start(small_rig(160, 120));
+    let body = post_ok(
+        &daemon,
+        "/api/v1/captures",
+        json!({"camera": "camera", "exposures_s": [0.01], "register": {"start": "auto"}}),
+    );
+    let record: CaptureRecord = serde_json::from_value(body).unwrap();
+    let registration = record.registration.as_ref().unwrap();
+    let error = registration.error.as_ref().expect("no pose in the dark");
+    assert_eq!(
+        (error.code.as_str(), error.field.as_str()),
+        ("no_silhouette", "hdr"),
+        "{error:?}"
+    );
+    assert!(registration.result.is_none() && registration.file.is_none());
+    let folder = daemon.capture_dir(&serde_json::to_value(&record).unwrap());
+    assert!(folder.join("frame_000.png").is_file() && folder.join("hdr.exr").is_file());
+    assert!(!folder.join("registration.json").exists());
+    let listed = daemon.get("/api/v1/captures").body;
+    assert_eq!(listed.as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
+    let daemon = TestDaemon::start(small_rig(160, 120));
+    let missing = daemon.data_dir().join("no-such-mesh.obj");
+    let intrinsics = daemon.data_dir().join("intrinsics.json");
+    std::fs::write(
+        &intrinsics,
+        r#"{"width": 1000, "height": 660, "fx": 900, "fy": 900, "cx": 500, "cy": 330}"#,
+    )
+    .unwrap();
+    for (register, field) in [
+        (json!({"mesh": missing}), "register.mesh"),
+        (
+            json!({"intrinsics": daemon.data_dir().join("none.json")}),
+            "register.intrinsics",
+        ),
+        (json!({"intrinsics": intrinsics}), "register.intrinsics"),
+    ] {
+        let body = json!({"camera": "camera", "exposures_s": [0.01], "register": register});
+        let reply = daemon.post("/api/v1/captures", &body.to_string());
+        assert_eq!(reply.status, 422, "{body}: {:?}", reply.body);
+        assert_eq!(reply.body["error"]["field"], field, "{:?}", reply.body);
+    }
+    let reply = daemon.post(
+        "/api/v1/captures",
+        r#"{"camera": "camera", "exposures_s": [0.01], "register": {"meshh": "x.obj"}}"#,
+    );
+    assert_eq!(reply.status, 400, "{:?}", reply.body);
+    assert!(reply.error_message().contains("meshh"), "{:?}", reply.body);
+    let empty = TestDaemon::start({
+        let mut rig = small_rig(160, 120);
+        rig["simulation"]
+            .as_table_mut()
+            .unwrap()
+            .insert("object".into(), "none".into());
+        rig
+    });
+    let reply = empty.post(
+        "/api/v1/captures",
+        r#"{"camera": "camera", "exposures_s": [0.01], "register": {}}"#,
+    );
+    assert_eq!(
+        (reply.status, &reply.body["error"]["field"]),
+        (422, &json!("register.mesh")),
+        "{:?}",
+        reply.body
+    );
+    assert_eq!(daemon.get("/api/v1/captures").body, json!([]));
+    assert!(
+        !daemon.data_dir().join("captures").exists()
+            || std::fs::read_dir(daemon.data_dir().join("captures"))
+                .unwrap()
+                .next()
+                .is_none(),
+        "nothing was taken"
+    );
+}
