@@ -200,4 +200,3 @@ pub fn registration_result(r: &Registration) -> RegistrationResult {
         warnings: r.warnings.clone(),
     }
 }
-

@@ -215,8 +215,7 @@ pub struct ArmGeometry {
 impl ArmGeometry {
     /// Where the camera's centre of projection is at `elevation`.
     pub fn camera_position(&self, elevation: f64) -> Point3<f64> {
-        self.centre
-            + self.camera_distance_m * Vector3::new(elevation.cos(), 0.0, elevation.sin())
+        self.centre + self.camera_distance_m * Vector3::new(elevation.cos(), 0.0, elevation.sin())
     }
 
     /// The camera at `elevation` in world coordinates, looking at the centre. Its up vector is
@@ -238,8 +237,7 @@ impl ArmGeometry {
         let camera = self.camera(elevation, intrinsics);
         Camera {
             intrinsics: camera.intrinsics,
-            world_to_camera: camera.world_to_camera
-                * Isometry3::rotation(Vector3::z() * turntable),
+            world_to_camera: camera.world_to_camera * Isometry3::rotation(Vector3::z() * turntable),
         }
     }
 }

@@ -51,7 +51,10 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
         json!({"camera": "camera", "exposures_s": BRACKET, "register": {}}),
     );
     let record: CaptureRecord = serde_json::from_value(body).unwrap();
-    assert!(record.hdr.is_some() && record.request.hdr, "register implies hdr");
+    assert!(
+        record.hdr.is_some() && record.request.hdr,
+        "register implies hdr"
+    );
     let registration = record.registration.as_ref().expect("a registration");
     assert_eq!(registration.error, None);
     assert_eq!(registration.mesh, "simulated object figurine");
@@ -82,6 +85,7 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
         .unwrap(),
     };
     let errors = PoseErrors::between(&found, &truth);
+    eprintln!("REPORT {errors:?} {result:?}");
     assert!(
         errors.rotation_deg <= 0.1 && errors.translation_rel <= 1e-3,
         "{errors:?}, residual {} px, confidence {}",

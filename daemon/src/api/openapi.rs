@@ -100,6 +100,9 @@ mod tests {
         for schema in [
             "CaptureRecord",
             "CaptureRequest",
+            "RegisterRequest",
+            "CaptureRegistration",
+            "RegistrationResult",
             "DeviceDescription",
             "ErrorBody",
             "Event",

@@ -14,13 +14,13 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use lumitexel_core::linear_image::LinearImage;
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame};
 use lumitexel_protocol::{
     CameraStatus, CaptureRecord, CaptureRequest, DarkLibraryRecord, DeviceKind, DeviceState,
     DeviceStatus, Event, FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat,
     StoredFile,
 };
-use lumitexel_core::linear_image::LinearImage;
 use tokio::sync::broadcast;
 
 use crate::actor::{self, DeviceHandle};
@@ -96,10 +96,7 @@ pub async fn run_with_library(
         Some(asked) => {
             let (rig, id) = (rig.clone(), request.camera.clone());
             let size = (plan.capabilities.width, plan.capabilities.height);
-            Some(
-                blocking(move || register::prepare(rig.registration(), &id, size, &asked))
-                    .await?,
-            )
+            Some(blocking(move || register::prepare(rig.registration(), &id, size, &asked)).await?)
         }
         None => None,
     };
@@ -276,8 +273,7 @@ async fn take_all(
             None => hdr::Masters::of_frames(&hdr::shots(&darks))
                 .map_err(|e| CaptureError::Hdr(e.into()))?,
         };
-        let (hdr, truth, merge, radiance) =
-            merge(&dir, &lights, masters.as_ref(), noise.as_ref())?;
+        let (hdr, truth, merge, radiance) = merge(&dir, &lights, masters.as_ref(), noise.as_ref())?;
         Ok(Taken {
             frames,
             hdr: Some(hdr),
@@ -1104,7 +1100,10 @@ mod tests {
         // The camera's configured intrinsics serve when the request names none.
         let rig = fake::FAKE_RIG_TOML.replacen(
             "timeout_s = 0.5\n",
-            &format!("timeout_s = 0.5\nintrinsics = {:?}\n", lens.display().to_string()),
+            &format!(
+                "timeout_s = 0.5\nintrinsics = {:?}\n",
+                lens.display().to_string()
+            ),
             1,
         );
         let (state, _world, _dir) = fake::state_of(&rig, None);

@@ -26,6 +26,10 @@ use crate::storage::{CaptureDir, StorageError};
 
 /// Name of the stored result in a capture folder.
 pub const FILE_NAME: &str = "registration.json";
+/// Fraction of the image border above which a segmentation found no object against a dark
+/// background (noise, a lit backdrop) and registration is not tried: an object cut off by
+/// the frame covers far less of it.
+pub const MAX_BORDER_FRACTION: f64 = 0.5;
 
 /// What a rig's configuration says about registering its cameras' captures.
 #[derive(Debug)]
@@ -157,7 +161,10 @@ pub fn prepare(
 ) -> Result<Prepared, CaptureError> {
     let sources = rig.cameras.iter().find(|c| c.id == camera);
     let simulated_camera = sources.and_then(|c| c.simulated);
-    let simulated_rig = rig.simulated.as_ref().filter(|_| simulated_camera.is_some());
+    let simulated_rig = rig
+        .simulated
+        .as_ref()
+        .filter(|_| simulated_camera.is_some());
     let (mesh, mesh_source) = match (&request.mesh, simulated_rig) {
         (Some(path), _) => {
             let mesh = Mesh::load(Path::new(path))
@@ -298,6 +305,13 @@ impl Prepared {
         };
         let found = std::panic::catch_unwind(AssertUnwindSafe(|| {
             let silhouette = Silhouette::segment(radiance)?;
+            let border = silhouette.border_fraction();
+            if border > MAX_BORDER_FRACTION {
+                return Err(RegistrationError::EmptySilhouette(format!(
+                    "{:.0} % of the image border segments as object: no object against a dark background (is the lamp on?)",
+                    100.0 * border
+                )));
+            }
             register(
                 &SilhouetteMesh::new(&self.mesh),
                 &silhouette,
@@ -355,4 +369,3 @@ fn failure(error: &RegistrationError) -> RegistrationFailure {
         message: error.to_string(),
     }
 }
-

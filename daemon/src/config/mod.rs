@@ -195,7 +195,10 @@ mod tests {
             (configured.intrinsics.width, configured.intrinsics.fy),
             (640, 801.0)
         );
-        assert!(rig.devices[0].spec.options.is_empty(), "not a driver option");
+        assert!(
+            rig.devices[0].spec.options.is_empty(),
+            "not a driver option"
+        );
         check_error(
             &camera(&files.path().join("none.json")),
             &["devices.cam.intrinsics", "none.json"],
