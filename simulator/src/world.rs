@@ -673,6 +673,25 @@ mod tests {
     }
 
     #[test]
+    fn the_object_camera_sees_object_points_where_the_world_camera_sees_them() {
+        let mut w = empty_world();
+        w.place(Joint::Turntable, 0.4);
+        w.place_with_error(Joint::CameraElevation, 0.3, 0.001);
+        let intrinsics = Intrinsics::from_fov(640, 480, 0.5);
+        let p = Point3::new(0.03, -0.02, 0.12);
+        let seen = w.camera(&intrinsics).world_to_camera * (w.object_to_world() * p);
+        let object = w.object_camera(&intrinsics).world_to_camera * p;
+        assert!((seen - object).norm() < 1e-12);
+        // The nominal pose from the commanded angles misses by the placement error only.
+        let nominal = w.arms().object_camera(0.4, 0.3, &intrinsics);
+        let off = nominal
+            .world_to_camera
+            .rotation
+            .angle_to(&w.object_camera(&intrinsics).world_to_camera.rotation);
+        assert!((off - 0.001).abs() < 1e-9, "{off}");
+    }
+
+    #[test]
     fn lights_only_while_the_lamp_is_on() {
         let mut w = empty_world();
         assert!(w.lights().is_empty());

@@ -85,7 +85,6 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
         .unwrap(),
     };
     let errors = PoseErrors::between(&found, &truth);
-    eprintln!("REPORT {errors:?} {result:?}");
     assert!(
         errors.rotation_deg <= 0.1 && errors.translation_rel <= 1e-3,
         "{errors:?}, residual {} px, confidence {}",
