@@ -1,6 +1,7 @@
 //! A capture outside a session: check the request against the camera, then per exposure set,
 //! read back, expose, verify and store each frame before the next; darks; check the rig stood
-//! still; optional HDR merge; the record last. The API and `lumitexel capture` both run this.
+//! still; optional HDR merge and registration; the record last. The API and `lumitexel capture`
+//! both run this.
 
 pub mod bracket;
 pub mod darks;
@@ -101,7 +102,7 @@ pub async fn run_with_library(
         None => None,
     };
     let camera = plan.camera.clone();
-    let _claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
+    let claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
         camera: camera.id().to_string(),
     })?;
     let started = SystemTime::now();
@@ -152,6 +153,8 @@ pub async fn run_with_library(
         dark_library,
         radiance,
     } = result.map_err(fail)?;
+    // The frames are taken: the camera is free for the next capture while this one registers.
+    drop(claim);
     let registration = match (registration, radiance) {
         (Some(prepared), Some(radiance)) => {
             let (dir, rig_state) = (dir.clone(), rig_state.clone());
