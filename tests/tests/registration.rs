@@ -129,8 +129,14 @@ fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
         r#"{"width": 1000, "height": 660, "fx": 900, "fy": 900, "cx": 500, "cy": 330}"#,
     )
     .unwrap();
+    let not_a_mesh = daemon.data_dir().join("notes.obj");
+    std::fs::write(&not_a_mesh, "this is no mesh\n").unwrap();
+    let a_point = daemon.data_dir().join("point.obj");
+    std::fs::write(&a_point, "v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n").unwrap();
     for (register, field) in [
         (json!({"mesh": missing}), "register.mesh"),
+        (json!({"mesh": not_a_mesh}), "register.mesh"),
+        (json!({"mesh": a_point}), "register.mesh"),
         (
             json!({"intrinsics": daemon.data_dir().join("none.json")}),
             "register.intrinsics",

@@ -169,6 +169,12 @@ pub fn prepare(
         (Some(path), _) => {
             let mesh = Mesh::load(Path::new(path))
                 .map_err(|e| invalid("register.mesh", format!("{path}: {e}")))?;
+            if mesh.bounds().size().norm() <= 0.0 {
+                return Err(invalid(
+                    "register.mesh",
+                    format!("{path}: every vertex lies at one point; the mesh has no extent"),
+                ));
+            }
             (Arc::new(mesh), path.clone())
         }
         (None, Some(sim)) => {
