@@ -92,6 +92,15 @@ pub struct RegistrationResult {
     pub warnings: Vec<String>,
 }
 
+/// A camera pose in OpenCV's convention (x_cam = R·x_mesh + t, metres).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct CameraPose {
+    /// Rotation, rows.
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    pub t: [f64; 3],
+}
+
 /// The registration of a capture: its inputs, and its result or why there is none.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct CaptureRegistration {
@@ -99,6 +108,10 @@ pub struct CaptureRegistration {
     pub mesh: String,
     /// Where the intrinsics came from: a path, or `simulated camera <id>`.
     pub intrinsics: String,
+    /// The pose the rig's axis positions call for, where the search started from it: how far
+    /// `result` lies from it is how far the rig stood from where it was told to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub commanded: Option<CameraPose>,
     /// `registration.json`, holding `result`; absent when the registration failed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub file: Option<StoredFile>,

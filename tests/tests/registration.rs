@@ -85,6 +85,20 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
         .unwrap(),
     };
     let errors = PoseErrors::between(&found, &truth);
+    // The start came from the commanded axis positions: off the truth by the axes' placement
+    // errors (0.02° and 0.05° in the default rig), where a wrong arm geometry is degrees off.
+    let commanded = registration.commanded.as_ref().expect("a commanded pose");
+    let nominal = Camera {
+        intrinsics,
+        world_to_camera: PoseFile {
+            r: commanded.r,
+            t: commanded.t,
+        }
+        .isometry()
+        .unwrap(),
+    };
+    let placed = PoseErrors::between(&nominal, &truth);
+    assert!(placed.rotation_deg < 0.2, "{placed:?}");
     assert!(
         errors.rotation_deg <= 0.1 && errors.translation_rel <= 1e-3,
         "{errors:?}, residual {} px, confidence {}",

@@ -14,13 +14,13 @@ use lumitexel_core::registration::{
     RegistrationError, RegistrationOptions, Silhouette, SilhouetteMesh, Start, register,
 };
 use lumitexel_protocol::{
-    CaptureRegistration, DeviceKind, DeviceStatus, RegisterRequest, RegistrationFailure,
-    RegistrationStart, RigDeviceState,
+    CameraPose, CaptureRegistration, DeviceKind, DeviceStatus, RegisterRequest,
+    RegistrationFailure, RegistrationStart, RigDeviceState,
 };
 use lumitexel_simulator::{ArmGeometry, Joint, SimCameraConfig, SimulationConfig, arm_centre};
 
 use super::CaptureError;
-use crate::camera_files::{IntrinsicsFile, registration_result};
+use crate::camera_files::{IntrinsicsFile, PoseFile, registration_result};
 use crate::config::RigConfig;
 use crate::storage::{CaptureDir, StorageError};
 
@@ -302,9 +302,20 @@ impl Prepared {
     ) -> Result<CaptureRegistration, CaptureError> {
         let mut notes = self.notes.clone();
         let start = self.start(rig_state, &mut notes);
+        let commanded = match &start {
+            Start::Commanded(camera) => {
+                let pose = PoseFile::from_camera(camera);
+                Some(CameraPose {
+                    r: pose.r,
+                    t: pose.t,
+                })
+            }
+            Start::Automatic => None,
+        };
         let mut record = CaptureRegistration {
             mesh: self.mesh_source.clone(),
             intrinsics: self.intrinsics_source.clone(),
+            commanded,
             file: None,
             result: None,
             error: None,
