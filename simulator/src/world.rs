@@ -195,6 +195,53 @@ impl SimulationConfig {
     }
 }
 
+/// The point the camera and lamp arms turn about for `object`: its bounding-box centre
+/// height on the z axis.
+pub fn arm_centre(object: Option<&Mesh>) -> Point3<f64> {
+    match object {
+        None => Point3::new(0.0, 0.0, EMPTY_CENTRE_HEIGHT_M),
+        Some(mesh) => Point3::new(0.0, 0.0, mesh.bounds().centre().z),
+    }
+}
+
+/// The default rig's arms: the camera sits at `camera_distance_m` from `centre` at azimuth 0,
+/// raised by its elevation; the turntable turns the object about world z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmGeometry {
+    pub centre: Point3<f64>,
+    pub camera_distance_m: f64,
+}
+
+impl ArmGeometry {
+    /// Where the camera's centre of projection is at `elevation`.
+    pub fn camera_position(&self, elevation: f64) -> Point3<f64> {
+        self.centre + self.camera_distance_m * Vector3::new(elevation.cos(), 0.0, elevation.sin())
+    }
+
+    /// The camera at `elevation` in world coordinates, looking at the centre. Its up vector is
+    /// world z projected into the image plane (the same camera as `up = z`, and still defined
+    /// at ±90°).
+    pub fn camera(&self, elevation: f64, intrinsics: &Intrinsics) -> Camera {
+        let up = Vector3::new(-elevation.sin(), 0.0, elevation.cos());
+        Camera::look_at(
+            *intrinsics,
+            &self.camera_position(elevation),
+            &self.centre,
+            &up,
+        )
+    }
+
+    /// The camera at `elevation` in the coordinates of the object on the turntable at
+    /// `turntable` radians: mesh to world, then world to camera.
+    pub fn object_camera(&self, turntable: f64, elevation: f64, intrinsics: &Intrinsics) -> Camera {
+        let camera = self.camera(elevation, intrinsics);
+        Camera {
+            intrinsics: camera.intrinsics,
+            world_to_camera: camera.world_to_camera * Isometry3::rotation(Vector3::z() * turntable),
+        }
+    }
+}
+
 /// The lamp as the world sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LampState {
@@ -272,14 +319,14 @@ impl World {
                 })
             }
         };
-        let (centre, radius) = match &object {
-            None => (Point3::new(0.0, 0.0, EMPTY_CENTRE_HEIGHT_M), EMPTY_RADIUS_M),
+        let centre = arm_centre(object.as_ref().map(|o| o.mesh.as_ref()));
+        let radius = match &object {
+            None => EMPTY_RADIUS_M,
             Some(o) => {
                 let bounds = o.mesh.bounds();
-                let radius = [bounds.min.x, bounds.max.x, bounds.min.y, bounds.max.y]
+                [bounds.min.x, bounds.max.x, bounds.min.y, bounds.max.y]
                     .into_iter()
-                    .fold(0.0f64, |r, v| r.max(v.abs()));
-                (Point3::new(0.0, 0.0, bounds.centre().z), radius)
+                    .fold(0.0f64, |r, v| r.max(v.abs()))
             }
         };
         let props = config
@@ -354,18 +401,34 @@ impl World {
         }
     }
 
-    /// Where the camera's centre of projection truly is.
-    pub fn camera_position(&self) -> Point3<f64> {
-        let e = self.true_position(Joint::CameraElevation);
-        self.centre + self.config.camera_distance_m * Vector3::new(e.cos(), 0.0, e.sin())
+    /// How the arms place the camera from the joints' angles.
+    pub fn arms(&self) -> ArmGeometry {
+        ArmGeometry {
+            centre: self.centre,
+            camera_distance_m: self.config.camera_distance_m,
+        }
     }
 
-    /// The camera at its true pose, looking at the centre. Its up vector is world z projected
-    /// into the image plane (the same camera as `up = z`, and still defined at ±90°).
+    /// Where the camera's centre of projection truly is.
+    pub fn camera_position(&self) -> Point3<f64> {
+        self.arms()
+            .camera_position(self.true_position(Joint::CameraElevation))
+    }
+
+    /// The camera at its true pose, looking at the centre.
     pub fn camera(&self, intrinsics: &Intrinsics) -> Camera {
-        let e = self.true_position(Joint::CameraElevation);
-        let up = Vector3::new(-e.sin(), 0.0, e.cos());
-        Camera::look_at(*intrinsics, &self.camera_position(), &self.centre, &up)
+        self.arms()
+            .camera(self.true_position(Joint::CameraElevation), intrinsics)
+    }
+
+    /// The camera at its true pose in the object's (mesh) coordinates: the pose a
+    /// registration of its frames should find.
+    pub fn object_camera(&self, intrinsics: &Intrinsics) -> Camera {
+        self.arms().object_camera(
+            self.true_position(Joint::Turntable),
+            self.true_position(Joint::CameraElevation),
+            intrinsics,
+        )
     }
 
     /// Where the lamp truly is.
@@ -607,6 +670,25 @@ mod tests {
         w.place(Joint::LampAzimuth, std::f64::consts::FRAC_PI_2);
         w.place(Joint::LampElevation, 0.0);
         assert!((w.lamp_position() - (c + Vector3::new(0.0, 1.2, 0.0))).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_object_camera_sees_object_points_where_the_world_camera_sees_them() {
+        let mut w = empty_world();
+        w.place(Joint::Turntable, 0.4);
+        w.place_with_error(Joint::CameraElevation, 0.3, 0.001);
+        let intrinsics = Intrinsics::from_fov(640, 480, 0.5);
+        let p = Point3::new(0.03, -0.02, 0.12);
+        let seen = w.camera(&intrinsics).world_to_camera * (w.object_to_world() * p);
+        let object = w.object_camera(&intrinsics).world_to_camera * p;
+        assert!((seen - object).norm() < 1e-12);
+        // The nominal pose from the commanded angles misses by the placement error only.
+        let nominal = w.arms().object_camera(0.4, 0.3, &intrinsics);
+        let off = nominal
+            .world_to_camera
+            .rotation
+            .angle_to(&w.object_camera(&intrinsics).world_to_camera.rotation);
+        assert!((off - 0.001).abs() < 1e-9, "{off}");
     }
 
     #[test]
