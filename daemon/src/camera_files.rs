@@ -88,7 +88,50 @@ fn read_json<T: serde::de::DeserializeOwned>(
 impl IntrinsicsFile {
     pub fn read(path: &Path) -> Result<Intrinsics, CameraFileError> {
         let file: IntrinsicsFile = read_json(path, "an intrinsics file")?;
+        file.check().map_err(|message| CameraFileError::Parse {
+            what: "an intrinsics file",
+            path: path.display().to_string(),
+            message,
+        })?;
         Ok(file.into())
+    }
+
+    /// Whether the numbers describe a camera: a positive image size and focal lengths, the
+    /// principal point on the image, finite distortion; the message names the key at fault.
+    fn check(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 {
+            return Err(format!(
+                "width and height must be positive, got {}×{}",
+                self.width, self.height
+            ));
+        }
+        for (key, value) in [("fx", self.fx), ("fy", self.fy)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(format!(
+                    "{key} must be a positive focal length in pixels, got {value}"
+                ));
+            }
+        }
+        for (key, value, size) in [("cx", self.cx, self.width), ("cy", self.cy, self.height)] {
+            if !(value.is_finite() && (-0.5..f64::from(size)).contains(&value)) {
+                return Err(format!(
+                    "{key} must lie on the image (0..{size} px), got {value}"
+                ));
+            }
+        }
+        let d = &self.distortion;
+        for (key, value) in [
+            ("k1", d.k1),
+            ("k2", d.k2),
+            ("p1", d.p1),
+            ("p2", d.p2),
+            ("k3", d.k3),
+        ] {
+            if !value.is_finite() {
+                return Err(format!("distortion.{key} must be finite, got {value}"));
+            }
+        }
+        Ok(())
     }
 }
 

@@ -38,6 +38,9 @@ pub enum Event {
         /// Frames the capture takes, as far as known (exact once its darks are planned).
         of: u32,
     },
+    /// A capture's frames are taken and merged and its pose is being registered to the mesh
+    /// (seconds of computation before `capture_done`).
+    CaptureRegistering { capture: String },
     /// A capture is complete and its record stored.
     CaptureDone { capture: String },
     /// A capture failed; frames stored so far stay on disk.

@@ -43,6 +43,8 @@ pub struct TestDaemon {
     pub world: SharedWorld,
     pub config: toml::Table,
     pub data: tempfile::TempDir,
+    /// The daemon's event stream, as the WebSocket serves it.
+    pub events: tokio::sync::broadcast::Sender<lumitexel_protocol::Event>,
     agent: ureq::Agent,
     runtime: Option<tokio::runtime::Runtime>,
 }
@@ -99,7 +101,7 @@ impl TestDaemon {
         let storage = Arc::new(Storage::open(data.path()).expect("storage"));
         let (events, _) = tokio::sync::broadcast::channel(1024);
         let address = runtime.block_on(async {
-            let rig = Arc::new(Rig::open(&parsed, &registry, events).expect("rig opens"));
+            let rig = Arc::new(Rig::open(&parsed, &registry, events.clone()).expect("rig opens"));
             let state = AppState::new(rig, storage, token.map(str::to_string));
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
                 .await
@@ -117,6 +119,7 @@ impl TestDaemon {
             world,
             config: rig,
             data,
+            events,
             agent,
             runtime: Some(runtime),
         }

@@ -5,7 +5,7 @@
 use lumitexel_core::camera::Camera;
 use lumitexel_core::registration::simulated::PoseErrors;
 use lumitexel_daemon::camera_files::PoseFile;
-use lumitexel_protocol::{CaptureRecord, RegistrationResult, RegistrationStart};
+use lumitexel_protocol::{CaptureRecord, Event, RegistrationResult, RegistrationStart};
 use lumitexel_simulator::world::lock;
 use lumitexel_tests::{TestDaemon, default_rig, small_rig};
 use serde_json::{Value, json};
@@ -34,7 +34,16 @@ const BRACKET: [f64; 3] = [0.004, 0.032, 0.25];
 
 #[test]
 fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
-    let daemon = TestDaemon::start(default_rig());
+    // The camera further out than the built-in rig's 1 m, so a wrong arm geometry shows.
+    let daemon = TestDaemon::start({
+        let mut rig = default_rig();
+        rig["simulation"]
+            .as_table_mut()
+            .unwrap()
+            .insert("camera_distance_m".into(), 1.25.into());
+        rig
+    });
+    let mut events = daemon.events.subscribe();
     let elevation = 20f64.to_radians();
     place(&daemon, "turntable", 35f64.to_radians());
     place(&daemon, "camera_arc", elevation);
@@ -51,6 +60,17 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
         json!({"camera": "camera", "exposures_s": BRACKET, "register": {}}),
     );
     let record: CaptureRecord = serde_json::from_value(body).unwrap();
+    let announced: Vec<Event> = std::iter::from_fn(|| events.try_recv().ok()).collect();
+    let registering = announced
+        .iter()
+        .position(|e| matches!(e, Event::CaptureRegistering { capture } if *capture == record.id));
+    let done = announced
+        .iter()
+        .position(|e| matches!(e, Event::CaptureDone { .. }));
+    assert!(
+        matches!((registering, done), (Some(r), Some(d)) if r < d),
+        "{announced:?}"
+    );
     assert!(
         record.hdr.is_some() && record.request.hdr,
         "register implies hdr"
@@ -98,7 +118,10 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
         .unwrap(),
     };
     let placed = PoseErrors::between(&nominal, &truth);
-    assert!(placed.rotation_deg < 0.2, "{placed:?}");
+    assert!(
+        placed.rotation_deg < 0.2 && placed.translation_rel < 2e-3,
+        "{placed:?}"
+    );
     assert!(
         errors.rotation_deg <= 0.1 && errors.translation_rel <= 1e-3,
         "{errors:?}, residual {} px, confidence {}",
@@ -145,6 +168,12 @@ fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
     .unwrap();
     let not_a_mesh = daemon.data_dir().join("notes.obj");
     std::fs::write(&not_a_mesh, "this is no mesh\n").unwrap();
+    let no_focal_length = daemon.data_dir().join("no-focal-length.json");
+    std::fs::write(
+        &no_focal_length,
+        r#"{"width": 160, "height": 120, "fx": 0, "fy": 150, "cx": 80, "cy": 60}"#,
+    )
+    .unwrap();
     let a_point = daemon.data_dir().join("point.obj");
     std::fs::write(&a_point, "v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n").unwrap();
     for (register, field) in [
@@ -156,12 +185,19 @@ fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
             "register.intrinsics",
         ),
         (json!({"intrinsics": intrinsics}), "register.intrinsics"),
+        (
+            json!({"intrinsics": no_focal_length}),
+            "register.intrinsics",
+        ),
     ] {
         let body = json!({"camera": "camera", "exposures_s": [0.01], "register": register});
         let reply = daemon.post("/api/v1/captures", &body.to_string());
         assert_eq!(reply.status, 422, "{body}: {:?}", reply.body);
         assert_eq!(reply.body["error"]["field"], field, "{:?}", reply.body);
     }
+    let body = json!({"camera": "camera", "exposures_s": [0.01], "register": {"intrinsics": no_focal_length}});
+    let reply = daemon.post("/api/v1/captures", &body.to_string());
+    assert!(reply.error_message().contains("fx"), "{:?}", reply.body);
     let reply = daemon.post(
         "/api/v1/captures",
         r#"{"camera": "camera", "exposures_s": [0.01], "register": {"meshh": "x.obj"}}"#,
@@ -195,4 +231,29 @@ fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
                 .is_none(),
         "nothing was taken"
     );
+}
+
+#[test]
+fn a_commanded_start_without_the_arms_position_is_refused_not_quietly_automatic() {
+    let daemon = TestDaemon::start(small_rig(160, 120));
+    post_ok(
+        &daemon,
+        "/api/v1/devices/turntable/faults",
+        json!({"fault": "disconnect"}),
+    );
+    let body = post_ok(
+        &daemon,
+        "/api/v1/captures",
+        json!({"camera": "camera", "exposures_s": [0.01], "register": {"start": "commanded"}}),
+    );
+    let record: CaptureRecord = serde_json::from_value(body).unwrap();
+    let registration = record.registration.as_ref().unwrap();
+    let error = registration.error.as_ref().expect("no commanded pose");
+    assert_eq!(
+        (error.code.as_str(), error.field.as_str()),
+        ("invalid", "register.start"),
+        "{error:?}"
+    );
+    assert!(error.message.contains("position"), "{error:?}");
+    assert!(registration.result.is_none() && registration.commanded.is_none());
 }

@@ -157,6 +157,9 @@ pub async fn run_with_library(
     drop(claim);
     let registration = match (registration, radiance) {
         (Some(prepared), Some(radiance)) => {
+            let _ = events.send(Event::CaptureRegistering {
+                capture: dir.id.clone(),
+            });
             let (dir, rig_state) = (dir.clone(), rig_state.clone());
             Some(
                 blocking(move || prepared.run(&dir, &radiance, &rig_state))

@@ -129,6 +129,8 @@ pub struct Prepared {
     intrinsics: Intrinsics,
     intrinsics_source: String,
     start: StartPlan,
+    /// The request asked for the commanded start: no quiet fall-back to the automatic one.
+    commanded_asked: bool,
     notes: Vec<String>,
 }
 
@@ -257,21 +259,27 @@ pub fn prepare(
         intrinsics,
         intrinsics_source,
         start,
+        commanded_asked: request.start == Some(RegistrationStart::Commanded),
         notes,
     })
 }
 
 impl Prepared {
-    /// The start for a capture taken with the rig in `rig_state`; automatic, with a note, when
-    /// an axis the commanded pose needs did not report its position.
-    fn start(&self, rig_state: &[RigDeviceState], notes: &mut Vec<String>) -> Start {
+    /// The start for a capture taken with the rig in `rig_state`. When an axis the commanded
+    /// pose needs did not report its position: automatic with a note, or a refusal where the
+    /// request asked for the commanded start.
+    fn start(
+        &self,
+        rig_state: &[RigDeviceState],
+        notes: &mut Vec<String>,
+    ) -> Result<Start, RegistrationFailure> {
         let StartPlan::Commanded {
             arms,
             turntable,
             elevation,
         } = &self.start
         else {
-            return Start::Automatic;
+            return Ok(Start::Automatic);
         };
         let position = |axis: &Option<String>| match axis {
             None => Some(0.0),
@@ -280,14 +288,17 @@ impl Prepared {
                 _ => None,
             }),
         };
+        let missing = "an arm's axis did not report its position at capture time";
         match (position(turntable), position(elevation)) {
-            (Some(t), Some(e)) => Start::Commanded(arms.object_camera(t, e, &self.intrinsics)),
+            (Some(t), Some(e)) => Ok(Start::Commanded(arms.object_camera(t, e, &self.intrinsics))),
+            _ if self.commanded_asked => Err(RegistrationFailure {
+                code: "invalid".into(),
+                field: "register.start".into(),
+                message: format!("no commanded pose: {missing}"),
+            }),
             _ => {
-                notes.push(
-                    "automatic start: an arm's axis did not report its position at capture time"
-                        .to_owned(),
-                );
-                Start::Automatic
+                notes.push(format!("automatic start: {missing}"));
+                Ok(Start::Automatic)
             }
         }
     }
@@ -301,8 +312,23 @@ impl Prepared {
         rig_state: &[RigDeviceState],
     ) -> Result<CaptureRegistration, CaptureError> {
         let mut notes = self.notes.clone();
-        let start = self.start(rig_state, &mut notes);
-        let commanded = match &start {
+        let mut record = CaptureRegistration {
+            mesh: self.mesh_source.clone(),
+            intrinsics: self.intrinsics_source.clone(),
+            commanded: None,
+            file: None,
+            result: None,
+            error: None,
+        };
+        let start = match self.start(rig_state, &mut notes) {
+            Ok(start) => start,
+            Err(failure) => {
+                tracing::warn!(capture = %dir.id, "registration not tried: {}", failure.message);
+                record.error = Some(failure);
+                return Ok(record);
+            }
+        };
+        record.commanded = match &start {
             Start::Commanded(camera) => {
                 let pose = PoseFile::from_camera(camera);
                 Some(CameraPose {
@@ -311,14 +337,6 @@ impl Prepared {
                 })
             }
             Start::Automatic => None,
-        };
-        let mut record = CaptureRegistration {
-            mesh: self.mesh_source.clone(),
-            intrinsics: self.intrinsics_source.clone(),
-            commanded,
-            file: None,
-            result: None,
-            error: None,
         };
         let found = std::panic::catch_unwind(AssertUnwindSafe(|| {
             let silhouette = Silhouette::segment(radiance)?;

@@ -210,6 +210,10 @@ async fn show_progress(mut events: broadcast::Receiver<Event>) {
                 bar.set_length(u64::from(of));
                 bar.set_position(u64::from(index) + 1);
             }
+            Ok(Event::CaptureRegistering { capture }) => {
+                bar.set_message(format!("{capture}: registering to the mesh"));
+                bar.enable_steady_tick(std::time::Duration::from_millis(200));
+            }
             Ok(Event::CaptureDone { .. }) | Ok(Event::CaptureFailed { .. }) => {
                 bar.finish_and_clear();
                 return;

@@ -30,12 +30,18 @@ pub enum ConfigError {
 }
 
 /// Parse and check configuration text; `origin` names it in errors (a path, or `built-in rig`).
+/// Relative file paths in it are taken from the working directory.
 pub fn parse(text: &str, origin: &str) -> Result<RigConfig, ConfigError> {
+    parse_in(text, origin, None)
+}
+
+/// As [`parse`], relative file paths taken from `dir` (the configuration file's folder).
+fn parse_in(text: &str, origin: &str, dir: Option<&Path>) -> Result<RigConfig, ConfigError> {
     let raw = raw::parse(text).map_err(|e| ConfigError::Parse {
         origin: origin.to_string(),
         message: e.to_string(),
     })?;
-    rig::validate(raw, origin)
+    rig::validate(raw, origin, dir)
 }
 
 /// Load the file at `path`, or the built-in rig when there is none.
@@ -47,7 +53,7 @@ pub fn load(path: Option<&Path>) -> Result<RigConfig, ConfigError> {
                 path: path.display().to_string(),
                 source,
             })?;
-            parse(&text, &path.display().to_string())
+            parse_in(&text, &path.display().to_string(), path.parent())
         }
     }
 }
@@ -206,6 +212,44 @@ mod tests {
         check_error(
             "[devices.a]\nkind = \"axis\"\ndriver = \"x\"\nintrinsics = \"lens.json\"\n",
             &["devices.a.intrinsics", "this is a axis"],
+        );
+    }
+
+    #[test]
+    fn a_relative_intrinsics_path_is_taken_from_the_configuration_files_folder() {
+        let files = tempfile::tempdir().unwrap();
+        std::fs::write(
+            files.path().join("lens.json"),
+            r#"{"width": 640, "height": 480, "fx": 800, "fy": 801, "cx": 320, "cy": 240}"#,
+        )
+        .unwrap();
+        let rig_file = files.path().join("rig.toml");
+        std::fs::write(
+            &rig_file,
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"x\"\nintrinsics = \"lens.json\"\n",
+        )
+        .unwrap();
+        let rig = load(Some(&rig_file)).unwrap();
+        let configured = rig.devices[0].intrinsics.as_ref().unwrap();
+        assert_eq!(configured.intrinsics.fy, 801.0);
+        assert_eq!(
+            configured.path,
+            files.path().join("lens.json").display().to_string()
+        );
+        std::fs::write(
+            files.path().join("bad-lens.json"),
+            r#"{"width": 640, "height": 480, "fx": 800, "fy": -1, "cx": 320, "cy": 240}"#,
+        )
+        .unwrap();
+        std::fs::write(
+            &rig_file,
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"x\"\nintrinsics = \"bad-lens.json\"\n",
+        )
+        .unwrap();
+        let error = load(Some(&rig_file)).unwrap_err().to_string();
+        assert!(
+            error.contains("devices.cam.intrinsics") && error.contains("fy"),
+            "{error}"
         );
     }
 

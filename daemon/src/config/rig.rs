@@ -1,5 +1,6 @@
 //! The validated rig: device specs ready for the driver registry, timeouts and kinematics.
 
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use lumitexel_core::camera::Intrinsics;
@@ -70,7 +71,12 @@ impl RigConfig {
 }
 
 /// Check the raw file: kinds known, drivers named, timeouts positive, kinematics naming axes.
-pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> {
+/// Relative file paths (a camera's `intrinsics`) are taken from `dir` where given.
+pub fn validate(
+    raw: RawConfig,
+    origin: &str,
+    dir: Option<&Path>,
+) -> Result<RigConfig, ConfigError> {
     let invalid = |key: String, message: String| ConfigError::Invalid {
         origin: origin.to_string(),
         key,
@@ -163,9 +169,16 @@ pub fn validate(raw: RawConfig, origin: &str) -> Result<RigConfig, ConfigError> 
                 ));
             }
             Some(path) => {
-                let intrinsics = IntrinsicsFile::read(std::path::Path::new(&path))
+                let path = match dir {
+                    Some(dir) if Path::new(&path).is_relative() => dir.join(path),
+                    _ => PathBuf::from(path),
+                };
+                let intrinsics = IntrinsicsFile::read(&path)
                     .map_err(|e| invalid(format!("{key}.intrinsics"), e.to_string()))?;
-                Some(ConfiguredIntrinsics { path, intrinsics })
+                Some(ConfiguredIntrinsics {
+                    path: path.display().to_string(),
+                    intrinsics,
+                })
             }
         };
         devices.push(DeviceConfig {
