@@ -5,7 +5,9 @@
 use std::f64::consts::PI;
 use std::time::Instant;
 
-use nalgebra::{DVector, Isometry3, Point2, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Point2, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
@@ -42,9 +44,12 @@ pub struct RegistrationOptions {
     pub supersampling: u32,
     /// Gaussian blur of the blurred-silhouette measure, in pixels of each level.
     pub blur_sigma_px: f64,
-    /// Search the field of view too (seed section 5.5.3); otherwise it stays the one of the
-    /// intrinsics. Off by default: silhouettes barely constrain it (see ARCHITECTURE.md).
+    /// Fit the field of view too, as a seventh least-squares parameter; otherwise it stays the
+    /// one of the intrinsics. Off by default: silhouettes barely constrain it (ARCHITECTURE.md).
     pub fit_fov: bool,
+    /// With `fit_fov`, first the seed's line search over the field of view (section 5.5.3).
+    /// Off by default: it wandered further from the truth than the joint fit alone.
+    pub fov_line_search: bool,
     /// Seed of the annealing steps: same inputs and seed, same result.
     pub seed: u64,
     /// Orientations of the automatic start kept for refinement.
@@ -73,6 +78,7 @@ impl Default for RegistrationOptions {
             supersampling: 2,
             blur_sigma_px: 1.0,
             fit_fov: false,
+            fov_line_search: false,
             seed: 1,
             keep_best: 5,
         }
@@ -98,6 +104,8 @@ const FOV_SEARCH_START: f64 = 0.02;
 const FOV_SEARCH_END: f64 = 1e-3;
 /// How far from its start the search may take the field of view, relative.
 const FOV_SEARCH_RANGE: f64 = 0.05;
+/// Least-squares iterations that fit the field of view with the pose at the finest level.
+const FOV_LEAST_SQUARES_ITERATIONS: usize = 12;
 /// Relative gain of the measure that a field-of-view step must bring to be kept: smaller gains
 /// are within what re-fitting the pose changes by itself.
 const FOV_SIGNIFICANT_GAIN: f64 = 0.01;
@@ -111,6 +119,13 @@ const FALLBACK_STARTS: usize = 12;
 struct Candidate {
     pose: Pose,
     refined: bool,
+}
+
+/// Whether and how `finish` fits the field of view.
+#[derive(Debug, Clone, Copy)]
+struct FovFit {
+    fit: bool,
+    line_search: bool,
 }
 
 /// Rotation about the object's centre of gravity, its position in camera coordinates, field of view.
@@ -168,14 +183,24 @@ impl Pose {
         )
     }
 
-    /// `x` = (ω, Δt / distance): a rotation about camera axes through the object's centre.
+    /// `x` = (ω, Δt / distance[, s]): a rotation about camera axes through the object's centre,
+    /// and optionally the focal length scaled by 1 + s with the object moved as far away, so
+    /// that its image keeps its size and only the perspective changes.
     fn perturbed(&self, x: &DVector<f64>) -> Pose {
         let omega = Vector3::new(x[0], x[1], x[2]);
         let distance = self.t.norm();
+        let t = self.t + Vector3::new(x[3], x[4], x[5]) * distance;
+        let (t, fov_x) = match x.get(6) {
+            Some(&s) => (
+                t * (1.0 + s),
+                2.0 * ((0.5 * self.fov_x).tan() / (1.0 + s)).atan(),
+            ),
+            None => (t, self.fov_x),
+        };
         Pose {
             rotation: Rotation3::new(omega) * self.rotation,
-            t: self.t + Vector3::new(x[3], x[4], x[5]) * distance,
-            fov_x: self.fov_x,
+            t,
+            fov_x,
         }
     }
 
@@ -308,37 +333,43 @@ impl Problem<'_> {
 
     /// Levenberg–Marquardt on the blurred difference image (the residual vector of the blurred
     /// measure), its Jacobian by central differences of steps that move the outline by half a
-    /// pixel: far fewer evaluations than the simplex for the last sub-pixel.
+    /// pixel: far fewer evaluations than the simplex for the last sub-pixel. With `fit_fov` the
+    /// field of view is a seventh parameter, kept within `FOV_SEARCH_RANGE` of the intrinsics'.
     fn least_squares(
         &self,
         level: usize,
         pose: &Pose,
         iterations: usize,
+        fit_fov: bool,
         scratch: &mut Scratch,
     ) -> (Pose, f64, usize) {
-        let intrinsics = self.level_intrinsics(level, pose.fov_x);
         let target = &self.levels[level].target;
+        let parameters = if fit_fov { 7 } else { 6 };
         let mut best = *pose;
         let mut value = self.objective(level, &best, scratch);
         let mut evaluations = 1;
         let mut damping = 1e-3;
         for _ in 0..iterations {
+            let intrinsics = self.level_intrinsics(level, best.fov_x);
             let distance = best.t.norm();
             let radius_px = intrinsics.fx * self.mesh.radius / distance;
             let h_rotation = 0.5 / radius_px;
             let h_lateral = 0.5 / intrinsics.fx;
+            // A focal change s with the distance scaled alike moves the outline by about
+            // s · radius_px · radius / distance (the perspective's share).
+            let h_focal = (0.5 * distance / (radius_px * self.mesh.radius)).min(0.02);
             let steps = [
-                h_rotation, h_rotation, h_rotation, h_lateral, h_lateral, h_rotation,
+                h_rotation, h_rotation, h_rotation, h_lateral, h_lateral, h_rotation, h_focal,
             ];
             self.rasterise(level, &best, scratch);
             let region = target.region(&scratch.coverage, LEAST_SQUARES_MARGIN_PX);
             target.blurred_difference(&scratch.coverage, &region, &mut scratch.similarity);
             let residual = scratch.similarity.blurred.clone();
-            let mut jacobian: Vec<Vec<f32>> = Vec::with_capacity(6);
-            for (i, &h) in steps.iter().enumerate() {
+            let mut jacobian: Vec<Vec<f32>> = Vec::with_capacity(parameters);
+            for (i, &h) in steps.iter().enumerate().take(parameters) {
                 let mut column = Vec::new();
                 for sign in [1.0, -1.0] {
-                    let mut x = DVector::zeros(6);
+                    let mut x = DVector::zeros(parameters);
                     x[i] = sign * h;
                     self.rasterise(level, &best.perturbed(&x), scratch);
                     target.blurred_difference(&scratch.coverage, &region, &mut scratch.similarity);
@@ -354,33 +385,33 @@ impl Problem<'_> {
                 }
                 jacobian.push(column);
             }
-            evaluations += 12;
-            let normal = nalgebra::Matrix6::from_fn(|a, b| {
-                jacobian[a]
-                    .iter()
-                    .zip(&jacobian[b])
+            evaluations += 2 * parameters;
+            let dot = |a: &[f32], b: &[f32]| {
+                a.iter()
+                    .zip(b)
                     .map(|(&p, &q)| f64::from(p) * f64::from(q))
                     .sum::<f64>()
+            };
+            let normal = DMatrix::from_fn(parameters, parameters, |a, b| {
+                dot(&jacobian[a], &jacobian[b])
             });
-            let gradient = nalgebra::Vector6::from_fn(|a, _| {
-                jacobian[a]
-                    .iter()
-                    .zip(&residual)
-                    .map(|(&p, &r)| f64::from(p) * f64::from(r))
-                    .sum::<f64>()
-            });
+            let gradient = DVector::from_fn(parameters, |a, _| dot(&jacobian[a], &residual));
             let mut accepted = false;
             for _ in 0..LEAST_SQUARES_TRIES {
-                let mut damped = normal;
-                for d in 0..6 {
+                let mut damped = normal.clone();
+                for d in 0..parameters {
                     damped[(d, d)] += damping * normal[(d, d)].max(1e-12);
                 }
-                let Some(step) = damped.cholesky().map(|c| c.solve(&(-gradient))) else {
+                let Some(step) = damped.cholesky().map(|c| c.solve(&(-&gradient))) else {
                     damping *= 10.0;
                     continue;
                 };
-                let trial = best.perturbed(&DVector::from_iterator(6, step.iter().copied()));
-                let trial_value = self.objective(level, &trial, scratch);
+                let trial = best.perturbed(&step);
+                let trial_value = if self.fov_within_range(&trial) {
+                    self.objective(level, &trial, scratch)
+                } else {
+                    f64::INFINITY
+                };
                 evaluations += 1;
                 if trial_value < value {
                     let gain = (value - trial_value) / value.max(1e-12);
@@ -396,6 +427,11 @@ impl Problem<'_> {
             }
         }
         (best, value, evaluations)
+    }
+
+    /// Whether the pose's field of view is within `FOV_SEARCH_RANGE` of the intrinsics'.
+    fn fov_within_range(&self, pose: &Pose) -> bool {
+        (pose.fov_x / self.intrinsics.fov_x() - 1.0).abs() <= FOV_SEARCH_RANGE
     }
 
     /// Distance and lateral offset that give `rotation` the photo's silhouette area and centroid.
@@ -443,7 +479,7 @@ impl Problem<'_> {
         &self,
         start: &Pose,
         outline: f64,
-        fit_fov: bool,
+        fov: FovFit,
         rng: &mut Pcg64,
         scratch: &mut Scratch,
     ) -> (Pose, f64, usize) {
@@ -452,19 +488,23 @@ impl Problem<'_> {
         let mut evaluations = 0;
         for level in 1..=finest {
             let (refined, _, used) =
-                self.least_squares(level, &pose, LEAST_SQUARES_ITERATIONS, scratch);
+                self.least_squares(level, &pose, LEAST_SQUARES_ITERATIONS, false, scratch);
             pose = refined;
             evaluations += used;
         }
-        if fit_fov {
-            // The search re-fits the pose at every step: one level below the finest keeps it cheap.
-            let level = finest.saturating_sub(1);
-            let value = self.objective(level, &pose, scratch);
-            let (fitted, _, used) = self.search_fov(level, &pose, value, rng, scratch);
-            let (polished, _, polish) =
-                self.least_squares(finest, &fitted, LEAST_SQUARES_ITERATIONS, scratch);
-            pose = polished;
-            evaluations += used + polish;
+        if fov.fit {
+            if fov.line_search {
+                // The search re-fits the pose at every step: a level below the finest keeps it cheap.
+                let level = finest.saturating_sub(1);
+                let value = self.objective(level, &pose, scratch);
+                let used;
+                (pose, _, used) = self.search_fov(level, &pose, value, rng, scratch);
+                evaluations += used;
+            }
+            let (fitted, _, used) =
+                self.least_squares(finest, &pose, FOV_LEAST_SQUARES_ITERATIONS, true, scratch);
+            pose = fitted;
+            evaluations += used;
         }
         self.rasterise(finest, &pose, scratch);
         let score = self.levels[finest]
@@ -704,8 +744,12 @@ pub fn register(
         }
     };
     let outline = silhouette.outline_length().max(1) as f64;
+    let fov = FovFit {
+        fit: options.fit_fov,
+        line_search: options.fov_line_search,
+    };
     let (mut pose, mut residual_px, used) =
-        problem.finish(&first, outline, options.fit_fov, &mut rng, &mut scratch);
+        problem.finish(&first, outline, fov, &mut rng, &mut scratch);
     evaluations += used;
     // An untrusted fit sat in a wrong basin: try the other refined orientations, and after a
     // commanded start the automatic one, keeping the closest outline.
@@ -726,7 +770,7 @@ pub fn register(
             evaluations += used;
         }
         let (refined, residual, used) =
-            problem.finish(&start, outline, options.fit_fov, &mut rng, &mut scratch);
+            problem.finish(&start, outline, fov, &mut rng, &mut scratch);
         evaluations += used;
         if residual < residual_px {
             (pose, residual_px) = (refined, residual);
@@ -845,6 +889,47 @@ mod tests {
         assert!(errors.rotation_deg < 0.2, "{errors:?}");
         assert!(errors.translation_rel < 0.003, "{errors:?}");
         assert_eq!(result.start, StartKind::Commanded);
+    }
+
+    #[test]
+    fn the_field_of_view_fit_moves_a_wrong_field_of_view_towards_the_truth() {
+        let (truth, silhouette) = view("figurine", 1, &ViewRange::standard());
+        let wrong = truth.intrinsics.with_fov_x(truth.intrinsics.fov_x() * 1.03);
+        let options = RegistrationOptions {
+            fit_fov: true,
+            ..RegistrationOptions::default()
+        };
+        let result = register(
+            &figurine(),
+            &silhouette.unwrap(),
+            &wrong,
+            &Start::Automatic,
+            &options,
+        )
+        .unwrap();
+        let errors = PoseErrors::between(&result.camera, &truth);
+        assert!(errors.fov_rel < 0.02, "{errors:?}");
+        assert!(errors.rotation_deg < 0.2, "{errors:?}");
+        assert!(result.confidence > 0.9, "{result:?}");
+        // The seed's line search first: bounded to its range around the starting field of view.
+        let options = RegistrationOptions {
+            fov_line_search: true,
+            ..options
+        };
+        let result = register(
+            &figurine(),
+            &view("figurine", 1, &ViewRange::standard()).1.unwrap(),
+            &wrong,
+            &Start::Automatic,
+            &options,
+        )
+        .unwrap();
+        let moved = result.camera.intrinsics.fov_x() / wrong.fov_x() - 1.0;
+        assert!(moved.abs() <= FOV_SEARCH_RANGE + 1e-9, "{moved}");
+        assert!(
+            moved.abs() > 1e-4,
+            "the search moved the field of view: {moved}"
+        );
     }
 
     #[test]

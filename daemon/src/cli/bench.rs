@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use lumitexel_core::camera::Camera;
+use lumitexel_core::camera::{Camera, Intrinsics};
 use lumitexel_core::lens::simulated::calibrate_rendered_boards;
 use lumitexel_core::light::simulated::calibrate_random_lamps;
 use lumitexel_core::objects;
@@ -19,7 +19,9 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use serde::Serialize;
 
-use crate::cli::register::start_name;
+use lumitexel_protocol::RegistrationStart;
+
+use lumitexel_daemon::camera_files::start_of;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -44,6 +46,15 @@ pub struct RegistrationArgs {
     /// Number of random lamp positions located with the sphere bar
     #[arg(long, default_value_t = 10)]
     pub lamps: usize,
+    /// Search the field of view too (seed section 5.5.3), from intrinsics off by --fov-error
+    #[arg(long)]
+    pub fit_fov: bool,
+    /// With --fit-fov, first the seed's line search over the field of view (section 5.5.3)
+    #[arg(long, requires = "fit_fov")]
+    pub fov_line_search: bool,
+    /// Relative error of the field of view the registration starts from, either sign at random
+    #[arg(long, default_value_t = 0.0, value_name = "REL")]
+    pub fov_error: f64,
     /// Also write the JSON here
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
@@ -60,7 +71,7 @@ struct PoseReport {
     translation_error_rel: f64,
     fov_error_rel: f64,
     seconds: f64,
-    start: &'static str,
+    start: RegistrationStart,
     residual_px: f64,
     confidence: f64,
 }
@@ -137,11 +148,18 @@ fn registration(args: &RegistrationArgs) -> anyhow::Result<RegistrationReport> {
         let silhouette = Silhouette::segment(&photo).with_context(|| format!("pose {index}"))?;
         let options = RegistrationOptions {
             seed: args.seed.wrapping_add(index as u64),
+            fit_fov: args.fit_fov,
+            fov_line_search: args.fov_line_search,
             ..RegistrationOptions::default()
         };
-        let start = Start::Commanded(perturbed(&truth, &mesh.centre_of_gravity, &mut rng));
-        for (start, out) in [(Start::Automatic, &mut auto), (start, &mut commanded)] {
-            let result = register(&mesh, &silhouette, &truth.intrinsics, &start, &options)?;
+        let intrinsics = off_by(&truth.intrinsics, args.fov_error, args.seed, index);
+        let mut start = perturbed(&truth, &mesh.centre_of_gravity, &mut rng);
+        start.intrinsics = intrinsics;
+        for (start, out) in [
+            (Start::Automatic, &mut auto),
+            (Start::Commanded(start), &mut commanded),
+        ] {
+            let result = register(&mesh, &silhouette, &intrinsics, &start, &options)?;
             out.push(report(&result, &truth));
         }
         bar.inc(1);
@@ -206,7 +224,7 @@ fn report(result: &Registration, truth: &Camera) -> PoseReport {
         translation_error_rel: errors.translation_rel,
         fov_error_rel: errors.fov_rel,
         seconds: result.seconds,
-        start: start_name(result.start),
+        start: start_of(result.start),
         residual_px: result.residual_px,
         confidence: result.confidence,
     }
@@ -241,6 +259,17 @@ fn perturbed(truth: &Camera, centre: &Point3<f64>, rng: &mut Pcg64) -> Camera {
         intrinsics: truth.intrinsics,
         world_to_camera: Isometry3::from_parts(Translation3::from(translation), rotation),
     }
+}
+
+/// `intrinsics` with the field of view `error` off, its sign drawn from the pose's own stream so
+/// that the poses stay those of a run without the error.
+fn off_by(intrinsics: &Intrinsics, error: f64, seed: u64, index: usize) -> Intrinsics {
+    if error == 0.0 {
+        return *intrinsics;
+    }
+    let mut rng = Pcg64::seed_from_u64(seed ^ 0x5eed_f0f0 ^ index as u64);
+    let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    intrinsics.with_fov_x(intrinsics.fov_x() * (1.0 + sign * error))
 }
 
 fn median(mut values: Vec<f64>) -> f64 {

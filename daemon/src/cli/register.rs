@@ -8,7 +8,7 @@ use lumitexel_core::camera::{Camera, Intrinsics};
 use lumitexel_core::geometry::Mesh;
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::registration::{
-    Registration, RegistrationOptions, Silhouette, SilhouetteMesh, Start, StartKind, register,
+    Registration, RegistrationOptions, Silhouette, SilhouetteMesh, Start, register,
 };
 use lumitexel_daemon::camera_files::{IntrinsicsFile, PoseFile, registration_result};
 
@@ -35,20 +35,15 @@ pub struct Args {
     /// Search the field of view as well (weakly constrained by silhouettes)
     #[arg(long)]
     pub fit_fov: bool,
+    /// With --fit-fov, first the seed's line search over the field of view (section 5.5.3)
+    #[arg(long, requires = "fit_fov")]
+    pub fov_line_search: bool,
     /// Start from this pose (JSON with R and t) instead of the automatic search
     #[arg(long, value_name = "POSE.json")]
     pub start: Option<PathBuf>,
     /// Seed of the search's random steps
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-}
-
-/// The benchmark's and the JSON's name of a start.
-pub fn start_name(start: StartKind) -> &'static str {
-    match start {
-        StartKind::Automatic => "auto",
-        StartKind::Commanded => "commanded",
-    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -98,6 +93,7 @@ pub fn register_files(args: &Args) -> anyhow::Result<Registration> {
     };
     let options = RegistrationOptions {
         fit_fov: args.fit_fov,
+        fov_line_search: args.fov_line_search,
         seed: args.seed,
         ..RegistrationOptions::default()
     };
