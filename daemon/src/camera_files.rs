@@ -78,10 +78,15 @@ fn read_json<T: serde::de::DeserializeOwned>(
         path: shown.clone(),
         source,
     })?;
-    serde_json::from_str(&text).map_err(|e| CameraFileError::Parse {
-        what,
-        path: shown,
-        message: e.to_string(),
+    serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text)).map_err(|e| {
+        CameraFileError::Parse {
+            what,
+            path: shown,
+            message: match e.path().to_string().as_str() {
+                "." => e.inner().to_string(),
+                key => format!("`{key}`: {}", e.inner()),
+            },
+        }
     })
 }
 

@@ -7,7 +7,8 @@ use std::sync::Arc;
 use lumitexel_core::camera::Intrinsics;
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_daemon::{AppState, Rig, Storage, config, router};
-use lumitexel_drivers::Registry;
+use lumitexel_drivers::{AnyDevice, Camera, DeviceSpec, Registry};
+use lumitexel_protocol::DeviceKind;
 use lumitexel_simulator::camera::SimCameraConfig;
 use lumitexel_simulator::world::lock;
 use lumitexel_simulator::{Sensor, SensorConfig, SharedWorld, SimFactory, World};
@@ -144,6 +145,18 @@ impl TestDaemon {
         reply(response)
     }
 
+    /// POST `body` and insist on a 2xx answer; its JSON body.
+    pub fn post_ok(&self, path: &str, body: Value) -> Value {
+        let reply = self.post(path, &body.to_string());
+        assert!(
+            (200..300).contains(&reply.status),
+            "{path} {body}: {} {:?}",
+            reply.status,
+            reply.body
+        );
+        reply.body
+    }
+
     /// DELETE, returning the status code.
     pub fn delete(&self, path: &str) -> u16 {
         self.agent
@@ -244,6 +257,21 @@ fn reply(mut response: ureq::http::Response<ureq::Body>) -> Reply {
 }
 
 /// Median of a list of values (NaN-free).
+/// Open camera `id` through the built-in drivers' registry, as the daemon would.
+pub fn open_camera(id: &str, driver: &str, options: toml::Table) -> Box<dyn Camera> {
+    let spec = DeviceSpec {
+        id: id.into(),
+        kind: DeviceKind::Camera,
+        driver: driver.into(),
+        options,
+    };
+    match Registry::with_builtin_drivers().open(&spec) {
+        Ok(AnyDevice::Camera(camera)) => camera,
+        Ok(_) => panic!("driver {driver} opened something else than a camera"),
+        Err(e) => panic!("opening camera {id} ({driver}): {e}"),
+    }
+}
+
 pub fn median(mut values: Vec<f64>) -> f64 {
     assert!(!values.is_empty(), "median of nothing");
     values.sort_by(f64::total_cmp);

@@ -11,9 +11,9 @@ use std::sync::Mutex;
 use lumitexel_drivers::gphoto2::{
     DRIVER_NAME, VIRTUAL_CAMERA_SETUP, detect, virtual_camera_missing,
 };
-use lumitexel_drivers::{AnyDevice, Camera, DeviceSpec, ExposureSettings, FrameData, Registry};
-use lumitexel_protocol::{DeviceKind, PixelFormat};
-use lumitexel_tests::TestDaemon;
+use lumitexel_drivers::{Camera, ExposureSettings, FrameData};
+use lumitexel_protocol::PixelFormat;
+use lumitexel_tests::{TestDaemon, open_camera};
 
 /// The one virtual camera: tests take turns.
 static VIRTUAL_CAMERA: Mutex<()> = Mutex::new(());
@@ -77,17 +77,7 @@ fn open_virtual_camera() -> Box<dyn Camera> {
     let mut options = toml::Table::new();
     options.insert("model".into(), virtual_camera.model.clone().into());
     options.insert("port".into(), virtual_camera.port.clone().into());
-    let spec = DeviceSpec {
-        id: "dslr".into(),
-        kind: DeviceKind::Camera,
-        driver: DRIVER_NAME.into(),
-        options,
-    };
-    match Registry::with_builtin_drivers().open(&spec) {
-        Ok(AnyDevice::Camera(camera)) => camera,
-        Ok(_) => panic!("the gphoto2 driver opened something else than a camera"),
-        Err(e) => panic!("opening the virtual camera: {e}"),
-    }
+    open_camera("dslr", DRIVER_NAME, options)
 }
 
 #[test]

@@ -12,11 +12,9 @@ use lumitexel_drivers::gphoto2::{
     DRIVER_NAME, VIRTUAL_CAMERA_SETUP, detect, virtual_camera_missing,
 };
 use lumitexel_drivers::raw::{DngMosaic, write_dng};
-use lumitexel_drivers::{
-    AnyDevice, Camera, DeviceErrorKind, DeviceSpec, ExposureSettings, FrameData, Registry,
-};
-use lumitexel_protocol::{DeviceKind, PixelFormat};
-use lumitexel_tests::TestDaemon;
+use lumitexel_drivers::{Camera, DeviceErrorKind, ExposureSettings, FrameData};
+use lumitexel_protocol::PixelFormat;
+use lumitexel_tests::{TestDaemon, open_camera};
 
 /// Set in the child process that runs a test against its own camera folder.
 const CHILD: &str = "LUMITEXEL_VCAMERA_RAW_CHILD";
@@ -99,17 +97,7 @@ fn open_virtual_camera(format: &str) -> Box<dyn Camera> {
     let mut options = toml::Table::new();
     options.insert("port".into(), camera.port.clone().into());
     options.insert("format".into(), format.into());
-    let spec = DeviceSpec {
-        id: "dslr".into(),
-        kind: DeviceKind::Camera,
-        driver: DRIVER_NAME.into(),
-        options,
-    };
-    match Registry::with_builtin_drivers().open(&spec) {
-        Ok(AnyDevice::Camera(camera)) => camera,
-        Ok(_) => panic!("the gphoto2 driver opened something else than a camera"),
-        Err(e) => panic!("opening the virtual camera: {e}"),
-    }
+    open_camera("dslr", DRIVER_NAME, options)
 }
 
 fn settings(camera: &dyn Camera, format: PixelFormat) -> ExposureSettings {

@@ -16,35 +16,22 @@ fn daemon() -> TestDaemon {
     TestDaemon::start(small_rig(WIDTH, HEIGHT))
 }
 
-fn post_ok(daemon: &TestDaemon, path: &str, body: Value) -> Value {
-    let reply = daemon.post(path, &body.to_string());
-    assert!(
-        (200..300).contains(&reply.status),
-        "{path} {body}: {} {:?}",
-        reply.status,
-        reply.body
-    );
-    reply.body
-}
-
 fn lamp(daemon: &TestDaemon, intensity: f64) {
-    post_ok(
-        daemon,
+    daemon.post_ok(
         "/api/v1/devices/lamp/lamp",
         json!({"on": true, "intensity": intensity}),
     );
 }
 
 fn place(daemon: &TestDaemon, axis: &str, position: f64) {
-    post_ok(
-        daemon,
+    daemon.post_ok(
         &format!("/api/v1/devices/{axis}/move"),
         json!({"position": position, "wait": true}),
     );
 }
 
 fn capture(daemon: &TestDaemon, body: Value) -> Value {
-    post_ok(daemon, "/api/v1/captures", body)
+    daemon.post_ok("/api/v1/captures", body)
 }
 
 /// Values (pixel · 3 + channel) of an image, flattened.
@@ -471,8 +458,7 @@ fn another_iso_or_a_warmer_sensor_needs_new_darks() {
 fn a_stale_exposure_in_a_bracket_is_detected_and_retaken() {
     let daemon = daemon();
     lamp(&daemon, 1.0);
-    post_ok(
-        &daemon,
+    daemon.post_ok(
         "/api/v1/devices/camera/faults",
         json!({"fault": "stale_exposure", "count": 1}),
     );

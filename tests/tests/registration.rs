@@ -8,22 +8,10 @@ use lumitexel_daemon::camera_files::PoseFile;
 use lumitexel_protocol::{CaptureRecord, Event, RegistrationResult, RegistrationStart};
 use lumitexel_simulator::world::lock;
 use lumitexel_tests::{TestDaemon, default_rig, small_rig};
-use serde_json::{Value, json};
-
-fn post_ok(daemon: &TestDaemon, path: &str, body: Value) -> Value {
-    let reply = daemon.post(path, &body.to_string());
-    assert!(
-        (200..300).contains(&reply.status),
-        "{path} {body}: {} {:?}",
-        reply.status,
-        reply.body
-    );
-    reply.body
-}
+use serde_json::json;
 
 fn place(daemon: &TestDaemon, axis: &str, position: f64) {
-    post_ok(
-        daemon,
+    daemon.post_ok(
         &format!("/api/v1/devices/{axis}/move"),
         json!({"position": position, "wait": true}),
     );
@@ -49,13 +37,11 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
     place(&daemon, "camera_arc", elevation);
     // The lamp right behind the camera, as the seed's ring flash: it lights all the camera sees.
     place(&daemon, "lamp_elevation", elevation);
-    post_ok(
-        &daemon,
+    daemon.post_ok(
         "/api/v1/devices/lamp/lamp",
         json!({"on": true, "intensity": 1.0}),
     );
-    let body = post_ok(
-        &daemon,
+    let body = daemon.post_ok(
         "/api/v1/captures",
         json!({"camera": "camera", "exposures_s": BRACKET, "register": {}}),
     );
@@ -135,8 +121,7 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
 #[test]
 fn a_capture_without_a_silhouette_keeps_its_frames_and_records_why() {
     let daemon = TestDaemon::start(small_rig(160, 120));
-    let body = post_ok(
-        &daemon,
+    let body = daemon.post_ok(
         "/api/v1/captures",
         json!({"camera": "camera", "exposures_s": [0.01], "register": {"start": "auto"}}),
     );
@@ -236,13 +221,11 @@ fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
 #[test]
 fn a_commanded_start_without_the_arms_position_is_refused_not_quietly_automatic() {
     let daemon = TestDaemon::start(small_rig(160, 120));
-    post_ok(
-        &daemon,
+    daemon.post_ok(
         "/api/v1/devices/turntable/faults",
         json!({"fault": "disconnect"}),
     );
-    let body = post_ok(
-        &daemon,
+    let body = daemon.post_ok(
         "/api/v1/captures",
         json!({"camera": "camera", "exposures_s": [0.01], "register": {"start": "commanded"}}),
     );

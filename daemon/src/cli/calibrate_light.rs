@@ -4,11 +4,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use lumitexel_core::camera::{Distortion, Intrinsics};
 use lumitexel_core::light::{BarSpec, CalibrationOptions, PixelRect, calibrate};
 use lumitexel_core::linear_image::LinearImage;
+use lumitexel_daemon::camera_files::IntrinsicsFile;
 use nalgebra::Point3;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -66,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// Read the three files and calibrate.
 pub fn calibrate_files(args: &Args) -> anyhow::Result<Report> {
-    let intrinsics = LocalIntrinsicsFile::read(&args.intrinsics)?;
+    let intrinsics = IntrinsicsFile::read(&args.intrinsics)?;
     let read = |path: &Path| {
         LinearImage::read(path).with_context(|| format!("reading {}", path.display()))
     };
@@ -95,71 +95,6 @@ pub fn calibrate_files(args: &Args) -> anyhow::Result<Report> {
         flash_highlights: pixels(&fit.flash_highlights),
         lamp_highlights: pixels(&fit.lamp_highlights),
     })
-}
-
-/// The intrinsics file, read here until the shared parser of the lens module takes over.
-#[derive(Debug, Deserialize)]
-struct LocalIntrinsicsFile {
-    width: u32,
-    height: u32,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    #[serde(default)]
-    distortion: LocalDistortion,
-}
-
-#[derive(Debug, Default, Deserialize)]
-struct LocalDistortion {
-    #[serde(default)]
-    k1: f64,
-    #[serde(default)]
-    k2: f64,
-    #[serde(default)]
-    p1: f64,
-    #[serde(default)]
-    p2: f64,
-    #[serde(default)]
-    k3: f64,
-}
-
-impl LocalIntrinsicsFile {
-    fn read(path: &Path) -> anyhow::Result<Intrinsics> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading intrinsics {}", path.display()))?;
-        let file: Self =
-            serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(&text))
-                .with_context(|| format!("intrinsics {}", path.display()))?;
-        for (field, value) in [("fx", file.fx), ("fy", file.fy)] {
-            anyhow::ensure!(
-                value.is_finite() && value > 0.0,
-                "intrinsics {}: `{field}` {value} must be positive",
-                path.display()
-            );
-        }
-        anyhow::ensure!(
-            file.width > 0 && file.height > 0,
-            "intrinsics {}: `width` and `height` must be positive",
-            path.display()
-        );
-        let d = file.distortion;
-        Ok(Intrinsics {
-            width: file.width,
-            height: file.height,
-            fx: file.fx,
-            fy: file.fy,
-            cx: file.cx,
-            cy: file.cy,
-            distortion: Distortion {
-                k1: d.k1,
-                k2: d.k2,
-                p1: d.p1,
-                p2: d.p2,
-                k3: d.k3,
-            },
-        })
-    }
 }
 
 fn parse_region(text: &str) -> Result<PixelRect, String> {
@@ -301,7 +236,7 @@ mod tests {
         )
         .unwrap();
         let err = format!("{:#}", calibrate_files(&args).unwrap_err());
-        assert!(err.contains("`fx` 0 must be positive"), "{err}");
+        assert!(err.contains("fx must be a positive focal length"), "{err}");
         std::fs::write(
             &intrinsics,
             r#"{"width": 10, "height": 10, "fx": 9, "fy": 9, "cx": 5, "cy": 5}"#,
