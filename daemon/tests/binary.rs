@@ -426,3 +426,55 @@ fn register_finds_the_pose_of_a_rendered_photo_from_a_commanded_start() {
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("--image"));
 }
+
+#[test]
+fn capture_asks_on_the_terminal_to_cap_a_lens_the_camera_cannot_cover() {
+    let data = tempfile::tempdir().unwrap();
+    let mut rig: toml::Table = lumitexel_daemon::DEFAULT_RIG_TOML.parse().unwrap();
+    let camera = rig["devices"]["camera"].as_table_mut().unwrap();
+    for (key, value) in [("width", 32), ("height", 24)] {
+        camera.insert(key.into(), value.into());
+    }
+    camera.insert("lens_cap".into(), false.into());
+    let config = data.path().join("rig.toml");
+    std::fs::write(&config, toml::to_string(&rig).unwrap()).unwrap();
+    // Nobody covers the simulated lens: confirming gives a frame that is not dark, cancelling
+    // stops the capture; both fail naming the camera after the prompt was shown.
+    for (typed, expected) in [
+        ("\n", "is the lens really covered"),
+        ("cancel\n", "cancelled"),
+    ] {
+        let mut child = lumitexel()
+            .args([
+                "capture",
+                "--lamp",
+                "on",
+                "--exposure",
+                "0.5",
+                "--darks",
+                "1",
+            ])
+            .arg("--config")
+            .arg(&config)
+            .arg("--data")
+            .arg(data.path())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("runs");
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(typed.as_bytes())
+            .unwrap();
+        let output = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{stderr}");
+        assert!(
+            stderr.contains("cover the lens of camera `camera`") && stderr.contains(expected),
+            "{typed:?}: {stderr}"
+        );
+    }
+}

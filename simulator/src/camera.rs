@@ -6,7 +6,9 @@
 //! (14, or 12), `iso_values` ([100, 200, 400, 800, 1600]), `exposure_min_s` (1/8000),
 //! `exposure_max_s` (30), `exposure_steps` ("continuous", or "third_stops": 2^(k/3) s up to
 //! 30 s, longer times in bulb mode), `bulb` (true), `supersampling` (1: samples per pixel along
-//! each axis), `seed` (the world's), `temperature_c` (25), `faults` (see `faults`).
+//! each axis), `seed` (the world's), `temperature_c` (25), `faults` (see `faults`), `lens_cap`
+//! (true: the camera covers its own lens for darks; false: like a DSLR it cannot, and a frame
+//! is dark only while the world's lens cap is on, see `World::cover_lens`).
 //! The camera starts at 1/60 s (snapped into range), ISO = the first of `iso_values`, RAW.
 
 use std::sync::Arc;
@@ -55,6 +57,8 @@ pub struct SimCameraConfig {
     pub seed: Option<u64>,
     pub temperature_c: f64,
     pub faults: FaultConfig,
+    /// The camera takes darks by itself (a shutter or cap it closes).
+    pub lens_cap: bool,
 }
 
 impl SimCameraConfig {
@@ -108,6 +112,7 @@ impl SimCameraConfig {
         let seed = o.opt_u64("seed")?;
         let temperature_c = o.f64("temperature_c", 25.0)?;
         let faults = FaultConfig::from_table(o.table("faults")?, "faults of a sim camera")?;
+        let lens_cap = o.bool("lens_cap", true)?;
         o.finish()?;
         let config = Self {
             width,
@@ -123,6 +128,7 @@ impl SimCameraConfig {
             seed,
             temperature_c,
             faults,
+            lens_cap,
         };
         if config.exposure_steps == ExposureSteps::ThirdStops
             && config.exposure_steps_s().is_empty()
@@ -366,7 +372,7 @@ impl Camera for SimCamera {
             iso_values: self.config.iso_values.clone(),
             formats: vec![PixelFormat::RawLinear, PixelFormat::Rgb8],
             bit_depth: self.config.bit_depth,
-            lens_cap: true,
+            lens_cap: self.config.lens_cap,
             noise: Some(SensorNoiseModel {
                 electrons_per_dn_iso100: self.sensor.electrons_per_dn(100),
                 read_noise_e: READ_NOISE_E,
@@ -430,12 +436,24 @@ impl Camera for SimCamera {
 
     fn capture(&mut self) -> Result<Frame, DeviceError> {
         self.faults.before_command(&self.info.id)?;
+        if lock(&self.world).lens_covered() {
+            // Dark, but the camera cannot tell: only the person knows the cap is on.
+            let mut frame = self.expose(None)?;
+            frame.settings.lens_capped = false;
+            return Ok(frame);
+        }
         let radiance = self.radiance();
         self.expose(Some(&radiance))
     }
 
     fn capture_dark(&mut self) -> Result<Frame, DeviceError> {
         self.faults.before_command(&self.info.id)?;
+        if !self.config.lens_cap {
+            return Err(DeviceError::unsupported(
+                &self.info.id,
+                "this camera cannot cover its own lens (lens_cap = false)",
+            ));
+        }
         self.expose(None)
     }
 

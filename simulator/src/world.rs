@@ -292,6 +292,9 @@ pub struct World {
     props: Vec<Prop>,
     joints: [JointState; 4],
     lamp: LampState,
+    /// A cap (or a hand) over the camera's lens: what a person does for a camera that cannot
+    /// take darks by itself.
+    lens_covered: bool,
     clock: Clock,
 }
 
@@ -350,6 +353,7 @@ impl World {
                 level: 1.0,
                 intensity_w_sr: [20.0; 3],
             },
+            lens_covered: false,
             clock: Clock::real(),
         })
     }
@@ -438,6 +442,16 @@ impl World {
         self.centre
             + self.config.lamp_distance_m
                 * Vector3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin())
+    }
+
+    /// Whether a cap covers the camera's lens.
+    pub fn lens_covered(&self) -> bool {
+        self.lens_covered
+    }
+
+    /// Put the lens cap on (`true`) or take it off, as the person at the rig does.
+    pub fn cover_lens(&mut self, covered: bool) {
+        self.lens_covered = covered;
     }
 
     /// The lights of the scene: the lamp when it is on.

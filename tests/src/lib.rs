@@ -256,7 +256,6 @@ fn reply(mut response: ureq::http::Response<ureq::Body>) -> Reply {
     Reply { status, body }
 }
 
-/// Median of a list of values (NaN-free).
 /// Open camera `id` through the built-in drivers' registry, as the daemon would.
 pub fn open_camera(id: &str, driver: &str, options: toml::Table) -> Box<dyn Camera> {
     let spec = DeviceSpec {
@@ -272,6 +271,7 @@ pub fn open_camera(id: &str, driver: &str, options: toml::Table) -> Box<dyn Came
     }
 }
 
+/// Median of a list of values (NaN-free).
 pub fn median(mut values: Vec<f64>) -> f64 {
     assert!(!values.is_empty(), "median of nothing");
     values.sort_by(f64::total_cmp);

@@ -1,12 +1,15 @@
 //! Manual placement end to end: a move on a `manual` axis opens a prompt that the test answers
 //! over HTTP, as a person at the dashboard would; the move ends with what they reported, a
-//! cancel is a typed error, and a prompt nobody answers times out cleanly.
+//! cancel is a typed error, and a prompt nobody answers times out cleanly. A camera that cannot
+//! cover its own lens gets its darks with the lens capped by the person, checked to be dark.
 
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
+use lumitexel_core::linear_image::LinearImage;
 use lumitexel_protocol::{Event, Prompt, PromptOutcome};
-use lumitexel_tests::{Reply, TestDaemon};
+use lumitexel_simulator::world::lock;
+use lumitexel_tests::{Reply, TestDaemon, small_rig};
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
@@ -300,4 +303,137 @@ fn the_emergency_stop_withdraws_an_open_prompt() {
     let device = daemon.get("/api/v1/devices/turntable");
     assert_eq!(device.body["status"]["position"].as_f64(), Some(0.0));
     assert_eq!(device.body["status"]["moving"], false);
+}
+
+/// The built-in rig with a camera that, like a DSLR, cannot cover its own lens.
+fn capless_rig() -> toml::Table {
+    let mut rig = small_rig(64, 48);
+    rig["devices"]["camera"]
+        .as_table_mut()
+        .unwrap()
+        .insert("lens_cap".into(), false.into());
+    rig
+}
+
+/// Mean of an image's first channel, in DN of a range of `white` DN.
+fn mean_dn(image: &LinearImage, white: f64) -> f64 {
+    let values: Vec<f64> = (0..image.height)
+        .flat_map(|y| (0..image.width).map(move |x| (x, y)))
+        .map(|(x, y)| f64::from(image.get(x, y)[0]) * white)
+        .collect();
+    values.iter().sum::<f64>() / values.len() as f64
+}
+
+#[test]
+fn a_camera_that_cannot_cover_its_lens_has_its_darks_capped_by_the_person() {
+    let daemon = TestDaemon::start(capless_rig());
+    daemon.post_ok(
+        "/api/v1/devices/lamp/lamp",
+        json!({"on": true, "intensity": 1.0}),
+    );
+    let body = json!({"camera": "camera", "exposures_s": [1.0], "darks": 1});
+    let reply = std::thread::scope(|scope| {
+        let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
+        let cover = prompts(&daemon, 1).remove(0);
+        assert!(cover.id.ends_with("cover-lens"), "{cover:?}");
+        assert_eq!(cover.device.as_deref(), Some("camera"));
+        assert!(
+            cover.message.contains("cover the lens"),
+            "{}",
+            cover.message
+        );
+        lock(&daemon.world).cover_lens(true);
+        assert_eq!(
+            answer(&daemon, &cover.id, json!({"done": true})).status,
+            200
+        );
+        let uncover = prompts(&daemon, 1).remove(0);
+        assert!(uncover.id.ends_with("uncover-lens"), "{uncover:?}");
+        assert!(
+            lock(&daemon.world).lens_covered(),
+            "asked only after the darks"
+        );
+        lock(&daemon.world).cover_lens(false);
+        assert_eq!(
+            answer(&daemon, &uncover.id, json!({"done": true})).status,
+            200
+        );
+        capture.join().unwrap()
+    });
+    assert_eq!(reply.status, 201, "{:?}", reply.body);
+    let record = reply.body;
+    let frames = record["frames"].as_array().unwrap();
+    let (light, dark) = (&frames[0], &frames[1]);
+    assert_eq!(
+        (&light["role"], &dark["role"]),
+        (&json!("light"), &json!("dark"))
+    );
+    assert_eq!(light["settings"]["lens_capped"], false);
+    assert_eq!(dark["settings"]["lens_capped"], true);
+    let white = dark["settings"]["white_level"].as_f64().unwrap()
+        - dark["settings"]["black_level"].as_f64().unwrap();
+    let image = |frame: &Value| daemon.read_exr(&record, frame["exr"]["name"].as_str().unwrap());
+    let (light, dark) = (image(light), image(dark));
+    // The lit figurine in the light frame; in the dark only the sensor's own signal: every hot
+    // pixel of the simulated sensor shows, the mean stays at the level of the dark current.
+    assert!(
+        mean_dn(&light, white) > 0.02 * white,
+        "the light frame is lit"
+    );
+    assert!(
+        mean_dn(&dark, white) < 0.002 * white,
+        "the dark frame is dark"
+    );
+    for pixel in daemon.sensor().hot_pixels() {
+        let c = (0..3)
+            .max_by(|&a, &b| pixel.rate_e_s[a].total_cmp(&pixel.rate_e_s[b]))
+            .unwrap();
+        let dn = f64::from(dark.get(pixel.x, pixel.y)[c]) * white;
+        assert!(
+            dn > 20.0,
+            "hot pixel ({}, {}) shows {dn} DN",
+            pixel.x,
+            pixel.y
+        );
+    }
+}
+
+#[test]
+fn a_lens_said_to_be_covered_but_not_fails_the_capture_naming_the_camera() {
+    let daemon = TestDaemon::start(capless_rig());
+    daemon.post_ok(
+        "/api/v1/devices/lamp/lamp",
+        json!({"on": true, "intensity": 1.0}),
+    );
+    let body = json!({"camera": "camera", "exposures_s": [1.0], "darks": 1});
+    let reply = std::thread::scope(|scope| {
+        let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
+        let cover = prompts(&daemon, 1).remove(0);
+        assert_eq!(
+            answer(&daemon, &cover.id, json!({"done": true})).status,
+            200
+        );
+        capture.join().unwrap()
+    });
+    assert_eq!(reply.status, 409, "{:?}", reply.body);
+    assert_eq!(reply.error_code(), "lens_uncovered");
+    assert!(
+        reply.error_message().contains("`camera`") && reply.error_message().contains("covered"),
+        "{:?}",
+        reply.body
+    );
+    assert!(
+        prompts(&daemon, 0).is_empty(),
+        "no uncover prompt after a failure"
+    );
+    let cancelled = std::thread::scope(|scope| {
+        let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
+        let cover = prompts(&daemon, 1).remove(0);
+        assert_eq!(
+            answer(&daemon, &cover.id, json!({"cancel": true})).status,
+            200
+        );
+        capture.join().unwrap()
+    });
+    assert_eq!(cancelled.error_code(), "cancelled", "{:?}", cancelled.body);
 }

@@ -196,6 +196,9 @@ impl From<CaptureError> for ApiError {
                 Self::new(StatusCode::CONFLICT, "busy", message).device(camera)
             }
             CaptureError::Device(e) => e.into(),
+            CaptureError::LensUncovered { camera, .. } => {
+                Self::new(StatusCode::CONFLICT, "lens_uncovered", message).device(camera)
+            }
             CaptureError::Verify { camera, .. } => {
                 Self::new(StatusCode::BAD_GATEWAY, "verify_failed", message).device(camera)
             }

@@ -6,6 +6,7 @@
 pub mod bracket;
 pub mod darks;
 pub mod hdr;
+pub mod lens_by_hand;
 pub mod offline;
 pub mod plan;
 pub mod register;
@@ -16,7 +17,7 @@ use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use lumitexel_core::linear_image::LinearImage;
-use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame};
+use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame, Operator};
 use lumitexel_protocol::{
     CameraStatus, CaptureRecord, CaptureRequest, DarkLibraryRecord, DeviceKind, DeviceState,
     DeviceStatus, Event, FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat,
@@ -28,6 +29,7 @@ use crate::actor::{self, DeviceHandle};
 use crate::darks::DarkPolicy;
 use crate::rig::{Rig, RigError};
 use crate::storage::{self, CaptureDir, Storage, StorageError};
+use lens_by_hand::Lens;
 
 pub use plan::{EXPOSURE_TOLERANCE, MAX_DARKS, MAX_EXPOSURES, Plan, plan};
 
@@ -49,6 +51,9 @@ pub enum CaptureError {
     Busy { camera: String },
     #[error(transparent)]
     Device(DeviceError),
+    /// A dark frame of a camera capped by hand is not dark: the cap is not on.
+    #[error("camera `{camera}`: {message}")]
+    LensUncovered { camera: String, message: String },
     /// A frame still came out wrong after one retake.
     #[error("camera `{camera}`: {message} (after one retake)")]
     Verify { camera: String, message: String },
@@ -245,7 +250,8 @@ async fn take_all(
     estops: u64,
     library: &Library,
 ) -> Result<Taken, CaptureError> {
-    let shots = take_frames(plan, dir, rig.events(), library).await?;
+    let operator = rig.prompts().operator(None);
+    let shots = take_frames(plan, dir, rig.events(), library, operator).await?;
     let after = rig.snapshot().await;
     let changes = verify::rig_changes(rig, before, &after, rig.latch().trips() != estops);
     if !changes.is_empty() {
@@ -300,6 +306,7 @@ async fn take_frames(
     dir: &CaptureDir,
     events: &broadcast::Sender<Event>,
     library: &Library,
+    operator: Arc<dyn Operator>,
 ) -> Result<Shots, CaptureError> {
     let mut shots = Shots {
         records: Vec::with_capacity(plan.frame_count() as usize),
@@ -346,6 +353,13 @@ async fn take_frames(
         .as_ref()
         .map_or_else(|| plan.exposures_s.clone(), |p| p.missing.clone());
     counter.of = counter.next + dark_exposures.len() as u32 * plan.darks;
+    let dark_count = dark_exposures.len() * plan.darks as usize;
+    let by_hand = plan.darks_by_hand && dark_count > 0;
+    let camera_id = plan.camera.id().to_string();
+    if by_hand {
+        let operator = operator.clone();
+        lens_by_hand::ask(operator, &camera_id, &dir.id, Lens::Cover, dark_count).await?;
+    }
     for exposure_s in dark_exposures {
         for _ in 0..plan.darks {
             let (index, frame) = shoot(
@@ -362,6 +376,9 @@ async fn take_frames(
                 shots.darks.push((index, frame));
             }
         }
+    }
+    if by_hand {
+        lens_by_hand::ask(operator, &camera_id, &dir.id, Lens::Uncover, dark_count).await?;
     }
     if let Some(looked_up) = looked_up {
         let darks = std::mem::take(&mut shots.darks);
@@ -570,6 +587,12 @@ async fn take_once(
                 .with_camera("capture", timeout, |c| c.capture())
                 .await
         }
+        // The person capped the lens: the camera takes an ordinary frame.
+        FrameRole::Dark if plan.darks_by_hand => {
+            camera
+                .with_camera("capture", timeout, |c| c.capture())
+                .await
+        }
         FrameRole::Dark => {
             camera
                 .with_camera("capture_dark", timeout, |c| c.capture_dark())
@@ -577,6 +600,16 @@ async fn take_once(
         }
     }
     .map_err(device_attempt)?;
+    let frame = if role == FrameRole::Dark && plan.darks_by_hand {
+        lens_by_hand::confirm_dark(frame).map_err(|message| {
+            Attempt::Fail(CaptureError::LensUncovered {
+                camera: camera.id().to_string(),
+                message,
+            })
+        })?
+    } else {
+        frame
+    };
     verify::check_frame(&plan.capabilities, &asked, role, after, &frame)
         .map_err(Attempt::Retake)?;
     Ok(frame)

@@ -47,6 +47,8 @@ pub struct Plan {
     pub auto_bracket: bool,
     /// Spacing of an automatic bracket, stops.
     pub ev_step: f64,
+    /// The camera cannot cover its own lens: a person is asked to cap it for the darks.
+    pub darks_by_hand: bool,
 }
 
 impl Plan {
@@ -178,15 +180,6 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
             ),
         ));
     }
-    if request.darks > 0 && !capabilities.lens_cap {
-        return Err(invalid(
-            "darks",
-            "invalid",
-            format!(
-                "camera `{id}` cannot cover its lens; cap it by hand and take the darks as light frames"
-            ),
-        ));
-    }
     if request.hdr && format == PixelFormat::Rgb8 && !request.auto_bracket {
         let mut distinct = request.exposures_s.clone();
         distinct.sort_by(f64::total_cmp);
@@ -196,6 +189,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
             return Err(invalid("hdr", "invalid", e.to_string()));
         }
     }
+    let darks_by_hand = request.darks > 0 && !capabilities.lens_cap;
     Ok(Plan {
         camera,
         capabilities,
@@ -207,6 +201,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         hdr: request.hdr || request.register.is_some(),
         auto_bracket: request.auto_bracket,
         ev_step,
+        darks_by_hand,
     })
 }
 

@@ -19,7 +19,33 @@ pub const NOISE_SIGMAS: f64 = 6.0;
 pub const ALTERNATION_FRACTION: f64 = 0.9;
 /// An 8-bit jump (3/4 of the range) that only hard edges make.
 pub const JUMP: u8 = 192;
+/// Mean signal above black, as a fraction of black to white, that a dark frame may have.
+pub const DARK_FRACTION: f64 = 0.05;
 
+/// Mean of every value of the frame, DN.
+pub fn mean_value(frame: &Frame) -> f64 {
+    let (sum, n) = match &frame.data {
+        FrameData::U16(v) => (v.iter().map(|x| f64::from(*x)).sum::<f64>(), v.len()),
+        FrameData::U8(v) => (v.iter().map(|x| f64::from(*x)).sum::<f64>(), v.len()),
+    };
+    sum / n.max(1) as f64
+}
+
+/// A frame that should be dark is: its mean within `DARK_FRACTION` of the range above black.
+pub fn check_dark_signal(frame: &Frame) -> Result<(), String> {
+    let s = &frame.settings;
+    let mean = mean_value(frame);
+    let range = (s.white_level - s.black_level).max(1.0);
+    if mean - s.black_level > DARK_FRACTION * range {
+        return Err(format!(
+            "dark frame is not dark: mean {mean:.1} DN against black {} and white {}",
+            s.black_level, s.white_level
+        ));
+    }
+    Ok(())
+}
+
+/// Settings as the camera reports them against those asked for.
 pub fn check_settings(
     what: &str,
     asked: &ExposureSettings,

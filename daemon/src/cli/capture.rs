@@ -1,12 +1,15 @@
 //! `lumitexel capture`: place axes and lamp, then take one capture in-process with the same
-//! code as `POST /api/v1/captures`, showing a progress bar; prints the capture folder.
+//! code as `POST /api/v1/captures`, showing a progress bar and asking the operator's prompts
+//! (manual devices, a lens to cap by hand) on the terminal; prints the capture folder.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, bail};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use lumitexel_daemon::prompts::PromptQueue;
 use lumitexel_daemon::{Rig, Storage, config, motion};
+use lumitexel_drivers::OperatorAnswer;
 use lumitexel_protocol::{
     AxisMotion, CaptureRequest, DarkLibraryMode, DeviceKind, DeviceStatus, Event, PixelFormat,
     RegisterRequest,
@@ -100,6 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let record = super::runtime()?.block_on(async {
         let (events, _) = broadcast::channel(1024);
         let rig = super::open_rig(&config, events.clone()).await?;
+        let progress = tokio::spawn(follow(events.subscribe(), rig.prompts().clone()));
         for spec in &args.moves {
             place(&rig, spec).await?;
         }
@@ -143,7 +147,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 start: None,
             }),
         };
-        let progress = tokio::spawn(show_progress(events.subscribe()));
         let result = lumitexel_daemon::capture::run(rig.clone(), storage.clone(), request).await;
         progress.abort();
         anyhow::Ok(result?)
@@ -172,6 +175,16 @@ async fn place(rig: &Rig, spec: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The operator's answer from standard input: Enter for done, `cancel` (or the end of the
+/// input) to cancel.
+fn read_answer() -> OperatorAnswer {
+    let mut line = String::new();
+    match std::io::stdin().read_line(&mut line) {
+        Ok(n) if n > 0 && line.trim() != "cancel" => OperatorAnswer::Done { reported: None },
+        _ => OperatorAnswer::Cancelled,
+    }
+}
+
 fn only_camera(rig: &Rig) -> anyhow::Result<String> {
     let cameras: Vec<&str> = rig
         .devices()
@@ -189,8 +202,9 @@ fn only_camera(rig: &Rig) -> anyhow::Result<String> {
     }
 }
 
-async fn show_progress(mut events: broadcast::Receiver<Event>) {
-    let bar = ProgressBar::new(0);
+/// Show the capture's progress and put each operator prompt to the person at the terminal.
+async fn follow(mut events: broadcast::Receiver<Event>, prompts: Arc<PromptQueue>) {
+    let bar = ProgressBar::hidden();
     bar.set_style(
         ProgressStyle::with_template(
             "{spinner} capture {msg} [{bar:30}] {pos}/{len} frames ({elapsed})",
@@ -200,9 +214,24 @@ async fn show_progress(mut events: broadcast::Receiver<Event>) {
     );
     loop {
         match events.recv().await {
+            Ok(Event::PromptOpened { prompt }) => {
+                bar.suspend(|| {
+                    eprint!(
+                        "{} — press Enter when done, or type cancel: ",
+                        prompt.message
+                    )
+                });
+                let answer = tokio::task::spawn_blocking(read_answer)
+                    .await
+                    .unwrap_or(OperatorAnswer::Cancelled);
+                if let Err(e) = prompts.answer(&prompt.id, answer) {
+                    tracing::warn!("prompt `{}`: {e}", prompt.id);
+                }
+            }
             Ok(Event::CaptureStarted {
                 capture, frames, ..
             }) => {
+                bar.set_draw_target(ProgressDrawTarget::stderr());
                 bar.set_length(u64::from(frames));
                 bar.set_message(capture);
             }

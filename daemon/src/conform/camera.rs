@@ -8,13 +8,12 @@ use lumitexel_protocol::{CameraCapabilities, Capabilities, FrameSettings};
 
 use super::Checks;
 use crate::actor::DeviceHandle;
+use crate::capture::verify::{DARK_FRACTION, mean_value};
 
 /// The exposure the checks ask for, where the camera offers it.
 const EXPOSURE_S: f64 = 0.01;
 /// How far a read-back exposure may be from the one asked (beyond snapping to a step).
 const EXPOSURE_TOLERANCE: f64 = 0.01;
-/// Mean dark signal above black, as a fraction of the range, a dark frame may have.
-const DARK_FRACTION: f64 = 0.05;
 
 pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
     let Capabilities::Camera(caps) = device.capabilities() else {
@@ -162,7 +161,7 @@ async fn frame(
             s.exposure_s, s.iso, s.format, read_back.exposure_s, read_back.iso, read_back.format
         ));
     }
-    let mean = mean(&frame);
+    let mean = mean_value(&frame);
     if dark {
         let range = (s.white_level - s.black_level).max(1.0);
         if !s.lens_capped || mean - s.black_level > DARK_FRACTION * range {
@@ -208,12 +207,4 @@ async fn refuse(
             caps.exposure_max_s, back.exposure_s
         )),
     }
-}
-
-fn mean(frame: &Frame) -> f64 {
-    let (sum, n) = match &frame.data {
-        FrameData::U16(v) => (v.iter().map(|x| f64::from(*x)).sum::<f64>(), v.len()),
-        FrameData::U8(v) => (v.iter().map(|x| f64::from(*x)).sum::<f64>(), v.len()),
-    };
-    sum / n.max(1) as f64
 }

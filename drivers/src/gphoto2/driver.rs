@@ -1021,7 +1021,7 @@ impl Camera for Gphoto2Camera {
     fn capture_dark(&mut self) -> Result<Frame, DeviceError> {
         Err(DeviceError::unsupported(
             &self.info.id,
-            "a gphoto2 camera cannot cover its own lens; cap it and capture lights as darks",
+            "a gphoto2 camera cannot cover its own lens; the daemon asks a person to cap it",
         ))
     }
 
