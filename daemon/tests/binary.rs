@@ -473,7 +473,7 @@ fn capture_asks_on_the_terminal_to_cap_a_lens_the_camera_cannot_cover() {
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(!output.status.success(), "{stderr}");
         assert!(
-            stderr.contains("cover the lens of camera `camera`") && stderr.contains(expected),
+            stderr.contains("press Enter when done") && stderr.contains(expected),
             "{typed:?}: {stderr}"
         );
     }

@@ -1,6 +1,7 @@
 //! `lumitexel conform` as users run it: the real binary against the built-in simulated rig,
-//! against the GRBL and DMX emulators over pseudo-terminals, against a device with an injected
-//! fault (which must fail, naming the check), and on manual devices (skipped with a reason).
+//! against the GRBL and DMX emulators over pseudo-terminals and the Tic's USB emulator, against
+//! a device with an injected fault (which must fail, naming the check), and on manual devices
+//! (skipped with a reason).
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -182,6 +183,36 @@ max = 360
         "no target beyond the travel was sent: {:?}",
         truth.lines
     );
+}
+
+#[test]
+fn the_tic_driver_passes_against_its_usb_emulator() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = r#"
+[devices.turntable]
+kind = "axis"
+driver = "tic"
+usb = "emulator"
+rotary = true
+steps_per_turn = 9600
+min = -12.566370614359172
+max = 12.566370614359172
+speed = 2.0
+acceleration = 4.0
+"#;
+    let (output, rows) = conform_rig(dir.path(), rig, &["turntable"]);
+    assert!(output.status.success(), "{}", text(&output));
+    for check in [
+        "capabilities",
+        "status",
+        "move up",
+        "move down",
+        "limits",
+        "stop",
+    ] {
+        let r = row(&rows, "turntable", check);
+        assert_eq!(r.result, "pass", "{r:?}");
+    }
 }
 
 #[test]

@@ -332,10 +332,11 @@ fn a_camera_that_cannot_cover_its_lens_has_its_darks_capped_by_the_person() {
         json!({"on": true, "intensity": 1.0}),
     );
     let body = json!({"camera": "camera", "exposures_s": [1.0], "darks": 1});
+    let mut events = daemon.events.subscribe();
     let reply = std::thread::scope(|scope| {
         let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
         let cover = prompts(&daemon, 1).remove(0);
-        assert!(cover.id.ends_with("cover-lens"), "{cover:?}");
+        assert!(cover.id.ends_with("-cover-lens"), "{cover:?}");
         assert_eq!(cover.device.as_deref(), Some("camera"));
         assert!(
             cover.message.contains("cover the lens"),
@@ -349,10 +350,6 @@ fn a_camera_that_cannot_cover_its_lens_has_its_darks_capped_by_the_person() {
         );
         let uncover = prompts(&daemon, 1).remove(0);
         assert!(uncover.id.ends_with("uncover-lens"), "{uncover:?}");
-        assert!(
-            lock(&daemon.world).lens_covered(),
-            "asked only after the darks"
-        );
         lock(&daemon.world).cover_lens(false);
         assert_eq!(
             answer(&daemon, &uncover.id, json!({"done": true})).status,
@@ -361,6 +358,15 @@ fn a_camera_that_cannot_cover_its_lens_has_its_darks_capped_by_the_person() {
         capture.join().unwrap()
     });
     assert_eq!(reply.status, 201, "{:?}", reply.body);
+    let announced: Vec<Event> = std::iter::from_fn(|| events.try_recv().ok()).collect();
+    let at = |found: &dyn Fn(&Event) -> bool| announced.iter().position(found);
+    let dark_stored = at(&|e| matches!(e, Event::FrameStored { index: 1, .. }));
+    let uncover_asked =
+        at(&|e| matches!(e, Event::PromptOpened { prompt } if prompt.id.ends_with("uncover-lens")));
+    assert!(
+        matches!((dark_stored, uncover_asked), (Some(d), Some(u)) if d < u),
+        "the cap comes off after the dark: {announced:?}"
+    );
     let record = reply.body;
     let frames = record["frames"].as_array().unwrap();
     let (light, dark) = (&frames[0], &frames[1]);
@@ -405,12 +411,20 @@ fn a_lens_said_to_be_covered_but_not_fails_the_capture_naming_the_camera() {
         "/api/v1/devices/lamp/lamp",
         json!({"on": true, "intensity": 1.0}),
     );
-    let body = json!({"camera": "camera", "exposures_s": [1.0], "darks": 1});
+    // A short exposure: the scene is dim, so the dark must be judged against the light frame.
+    let body = json!({"camera": "camera", "exposures_s": [0.01], "darks": 1});
     let reply = std::thread::scope(|scope| {
         let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
         let cover = prompts(&daemon, 1).remove(0);
         assert_eq!(
             answer(&daemon, &cover.id, json!({"done": true})).status,
+            200
+        );
+        // The failed dark still ends with the cap off.
+        let uncover = prompts(&daemon, 1).remove(0);
+        assert!(uncover.id.ends_with("-uncover-lens"), "{uncover:?}");
+        assert_eq!(
+            answer(&daemon, &uncover.id, json!({"done": true})).status,
             200
         );
         capture.join().unwrap()
@@ -422,9 +436,16 @@ fn a_lens_said_to_be_covered_but_not_fails_the_capture_naming_the_camera() {
         "{:?}",
         reply.body
     );
+    let folder = std::fs::read_dir(daemon.data_dir().join("captures"))
+        .unwrap()
+        .next()
+        .expect("the failed capture's folder")
+        .unwrap()
+        .path();
+    let light = LinearImage::read_exr(&folder.join("frame_000.exr")).unwrap();
     assert!(
-        prompts(&daemon, 0).is_empty(),
-        "no uncover prompt after a failure"
+        mean_dn(&light, 1.0) < 0.05,
+        "dim enough that a bar on the dark's mean alone would have passed it"
     );
     let cancelled = std::thread::scope(|scope| {
         let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
@@ -436,4 +457,8 @@ fn a_lens_said_to_be_covered_but_not_fails_the_capture_naming_the_camera() {
         capture.join().unwrap()
     });
     assert_eq!(cancelled.error_code(), "cancelled", "{:?}", cancelled.body);
+    assert!(
+        prompts(&daemon, 0).is_empty(),
+        "nothing was covered, nothing to uncover"
+    );
 }

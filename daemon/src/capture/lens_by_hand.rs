@@ -1,15 +1,13 @@
 //! Darks for a camera that cannot cover its own lens (a DSLR): the person at the rig is asked
-//! to cap the lens before the darks and to uncap it after, and each such dark is checked to be
-//! dark, since only the person knows the cap is on.
+//! to cap the lens before the darks and to uncap it after (`take_frames` checks each such dark
+//! against the light frames, since only the person knows the cap is on).
 
 use std::sync::Arc;
 use std::time::Duration;
 
-use lumitexel_drivers::{
-    DeviceError, DeviceErrorKind, Frame, Operator, OperatorAnswer, OperatorRequest,
-};
+use lumitexel_drivers::{DeviceError, DeviceErrorKind, Operator, OperatorAnswer, OperatorRequest};
 
-use super::{CaptureError, blocking, verify};
+use super::{CaptureError, blocking};
 
 /// How long the capture waits for the person to cap or uncap the lens.
 pub const PROMPT_TIMEOUT: Duration = Duration::from_secs(600);
@@ -64,15 +62,18 @@ pub async fn ask(
                 request.id
             ),
         ))),
+        Err(e) if e.kind == DeviceErrorKind::Timeout => {
+            Err(CaptureError::Device(DeviceError::new(
+                DeviceErrorKind::Timeout,
+                camera,
+                format!(
+                    "nobody answered prompt `{}` within {} s; the capture stopped",
+                    request.id,
+                    PROMPT_TIMEOUT.as_secs()
+                ),
+            )))
+        }
         Err(e) => Err(CaptureError::Device(e)),
     })
     .await
-}
-
-/// A frame the camera took while the person said its lens was covered: a dark frame if it is
-/// dark, else the reason it is not one.
-pub fn confirm_dark(mut frame: Frame) -> Result<Frame, String> {
-    verify::check_dark_signal(&frame).map_err(|e| format!("{e}; is the lens really covered?"))?;
-    frame.settings.lens_capped = true;
-    Ok(frame)
 }

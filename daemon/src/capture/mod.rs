@@ -320,6 +320,8 @@ async fn take_frames(
         sequence: None,
     };
     let mut seen = Vec::new();
+    // By exposure, the most signal a dark capped by hand may show (from the light frames).
+    let mut dark_limits = Vec::new();
     for &exposure_s in &plan.exposures_s {
         let (index, frame) = shoot(
             plan,
@@ -333,6 +335,9 @@ async fn take_frames(
         .await?;
         if plan.uses_dark_library() {
             seen.push(darks::Light::of(plan.camera.info(), index, &frame));
+        }
+        if plan.darks_by_hand {
+            dark_limits.push((exposure_s, verify::dark_limit(&frame, read_noise_dn(plan))));
         }
         if plan.hdr {
             shots.lights.push((index, frame));
@@ -360,26 +365,47 @@ async fn take_frames(
         let operator = operator.clone();
         lens_by_hand::ask(operator, &camera_id, &dir.id, Lens::Cover, dark_count).await?;
     }
-    for exposure_s in dark_exposures {
-        for _ in 0..plan.darks {
-            let (index, frame) = shoot(
-                plan,
-                dir,
-                events,
-                &mut counter,
-                exposure_s,
-                FrameRole::Dark,
-                &mut shots.records,
-            )
-            .await?;
-            if plan.hdr || looked_up.is_some() {
-                shots.darks.push((index, frame));
+    let taken = async {
+        for exposure_s in dark_exposures {
+            for _ in 0..plan.darks {
+                let (index, frame) = shoot(
+                    plan,
+                    dir,
+                    events,
+                    &mut counter,
+                    exposure_s,
+                    FrameRole::Dark,
+                    &mut shots.records,
+                )
+                .await?;
+                if by_hand {
+                    let limit = dark_limits
+                        .iter()
+                        .find(|(e, _)| plan::close(*e, exposure_s))
+                        .map_or(f64::INFINITY, |(_, limit)| *limit);
+                    verify::check_dark_signal(&frame, limit).map_err(|message| {
+                        CaptureError::LensUncovered {
+                            camera: camera_id.clone(),
+                            message: format!("{message}; is the lens really covered?"),
+                        }
+                    })?;
+                }
+                if plan.hdr || looked_up.is_some() {
+                    shots.darks.push((index, frame));
+                }
             }
         }
+        Ok::<(), CaptureError>(())
     }
-    if by_hand {
-        lens_by_hand::ask(operator, &camera_id, &dir.id, Lens::Uncover, dark_count).await?;
+    .await;
+    // Whatever became of the darks, the cap comes off again before the next capture.
+    if by_hand
+        && let Err(e) =
+            lens_by_hand::ask(operator, &camera_id, &dir.id, Lens::Uncover, dark_count).await
+    {
+        tracing::warn!(camera = %camera_id, "the lens may still be covered: {e}");
     }
+    taken?;
     if let Some(looked_up) = looked_up {
         let darks = std::mem::take(&mut shots.darks);
         let shown = library.shown.clone();
@@ -504,12 +530,7 @@ async fn meter(plan: &Plan) -> Result<lumitexel_protocol::BracketRecord, Capture
         darks: 0,
         ..plan.clone()
     };
-    let sigma_dn = match &caps.noise {
-        Some(n) if n.electrons_per_dn_iso100 > 0.0 => {
-            n.read_noise_e / (n.electrons_per_dn_iso100 * 100.0 / f64::from(plan.iso.max(1)))
-        }
-        _ => verify::MIN_READ_NOISE_DN,
-    };
+    let sigma_dn = read_noise_dn(plan);
     let mut frames = Vec::new();
     let mut sequence = None;
     while let Some(exposure_s) = bracket::next_metering(&frames, caps) {
@@ -534,6 +555,16 @@ enum Attempt {
 }
 
 /// One frame, retaken once when it comes out wrong; with the number of retakes.
+/// The camera's RAW read noise at the plan's ISO, DN: from its noise model, else a typical floor.
+fn read_noise_dn(plan: &Plan) -> f64 {
+    match &plan.capabilities.noise {
+        Some(n) if n.electrons_per_dn_iso100 > 0.0 => {
+            n.read_noise_e / (n.electrons_per_dn_iso100 * 100.0 / f64::from(plan.iso.max(1)))
+        }
+        _ => verify::MIN_READ_NOISE_DN,
+    }
+}
+
 async fn take(
     plan: &Plan,
     exposure_s: f64,
@@ -600,16 +631,11 @@ async fn take_once(
         }
     }
     .map_err(device_attempt)?;
-    let frame = if role == FrameRole::Dark && plan.darks_by_hand {
-        lens_by_hand::confirm_dark(frame).map_err(|message| {
-            Attempt::Fail(CaptureError::LensUncovered {
-                camera: camera.id().to_string(),
-                message,
-            })
-        })?
-    } else {
-        frame
-    };
+    let mut frame = frame;
+    if role == FrameRole::Dark && plan.darks_by_hand {
+        // The person said so; `take_frames` checks the frame against the lights.
+        frame.settings.lens_capped = true;
+    }
     verify::check_frame(&plan.capabilities, &asked, role, after, &frame)
         .map_err(Attempt::Retake)?;
     Ok(frame)

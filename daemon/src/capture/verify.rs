@@ -31,15 +31,61 @@ pub fn mean_value(frame: &Frame) -> f64 {
     sum / n.max(1) as f64
 }
 
-/// A frame that should be dark is: its mean within `DARK_FRACTION` of the range above black.
-pub fn check_dark_signal(frame: &Frame) -> Result<(), String> {
-    let s = &frame.settings;
-    let mean = mean_value(frame);
+/// The value below which `fraction` of the frame's values lie, DN above its black level: with
+/// 0.99, the bright part of a scene, and in a dark frame the ordinary pixels (hot pixels are
+/// 0.1 % of a sensor).
+pub fn percentile_above_black(frame: &Frame, fraction: f64) -> f64 {
+    let mut histogram = vec![0usize; 1 << 16];
+    let count = match &frame.data {
+        FrameData::U16(v) => {
+            v.iter().for_each(|&x| histogram[usize::from(x)] += 1);
+            v.len()
+        }
+        FrameData::U8(v) => {
+            v.iter().for_each(|&x| histogram[usize::from(x)] += 1);
+            v.len()
+        }
+    };
+    let wanted = (fraction.clamp(0.0, 1.0) * count as f64).ceil() as usize;
+    let mut seen = 0;
+    let value = histogram
+        .iter()
+        .position(|&n| {
+            seen += n;
+            seen >= wanted.max(1)
+        })
+        .unwrap_or(0);
+    value as f64 - frame.settings.black_level
+}
+
+/// Share of the values below the statistic a dark frame is judged by.
+const DARK_PERCENTILE: f64 = 0.99;
+/// Read-noise standard deviations a dark frame's statistic may reach on its own.
+const DARK_NOISE_SIGMAS: f64 = 6.0;
+/// Share of the light frame's signal a dark frame at the same exposure may show.
+const DARK_LIGHT_SHARE: f64 = 0.1;
+
+/// The most a dark frame capped by hand may show at the exposure of `light` (its 99th percentile
+/// above black): a tenth of the light's, or six read-noise sigmas (`read_noise_dn` for RAW
+/// frames, one DN for 8-bit ones) for a dim scene, and never beyond `DARK_FRACTION` of the range.
+pub fn dark_limit(light: &Frame, read_noise_dn: f64) -> f64 {
+    let s = &light.settings;
+    let noise = match light.data {
+        FrameData::U16(_) => read_noise_dn,
+        FrameData::U8(_) => 1.0,
+    };
     let range = (s.white_level - s.black_level).max(1.0);
-    if mean - s.black_level > DARK_FRACTION * range {
+    (DARK_LIGHT_SHARE * percentile_above_black(light, DARK_PERCENTILE))
+        .max(DARK_NOISE_SIGMAS * noise)
+        .min(DARK_FRACTION * range)
+}
+
+/// A frame that should be dark is: its 99th percentile at most `limit` DN above black.
+pub fn check_dark_signal(frame: &Frame, limit: f64) -> Result<(), String> {
+    let signal = percentile_above_black(frame, DARK_PERCENTILE);
+    if signal > limit {
         return Err(format!(
-            "dark frame is not dark: mean {mean:.1} DN against black {} and white {}",
-            s.black_level, s.white_level
+            "dark frame is not dark: 99 % of its values within {signal:.0} DN above black, at most {limit:.0} DN expected"
         ));
     }
     Ok(())

@@ -9,12 +9,13 @@ use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use lumitexel_daemon::prompts::PromptQueue;
 use lumitexel_daemon::{Rig, Storage, config, motion};
-use lumitexel_drivers::OperatorAnswer;
 use lumitexel_protocol::{
     AxisMotion, CaptureRequest, DarkLibraryMode, DeviceKind, DeviceStatus, Event, PixelFormat,
     RegisterRequest,
 };
 use tokio::sync::broadcast;
+
+use super::terminal_prompts::TerminalPrompts;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LampSwitch {
@@ -175,16 +176,6 @@ async fn place(rig: &Rig, spec: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The operator's answer from standard input: Enter for done, `cancel` (or the end of the
-/// input) to cancel.
-fn read_answer() -> OperatorAnswer {
-    let mut line = String::new();
-    match std::io::stdin().read_line(&mut line) {
-        Ok(n) if n > 0 && line.trim() != "cancel" => OperatorAnswer::Done { reported: None },
-        _ => OperatorAnswer::Cancelled,
-    }
-}
-
 fn only_camera(rig: &Rig) -> anyhow::Result<String> {
     let cameras: Vec<&str> = rig
         .devices()
@@ -212,43 +203,47 @@ async fn follow(mut events: broadcast::Receiver<Event>, prompts: Arc<PromptQueue
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
+    let mut terminal = TerminalPrompts::default();
+    let mut started = false;
     loop {
-        match events.recv().await {
-            Ok(Event::PromptOpened { prompt }) => {
-                bar.suspend(|| {
-                    eprint!(
-                        "{} — press Enter when done, or type cancel: ",
-                        prompt.message
-                    )
-                });
-                let answer = tokio::task::spawn_blocking(read_answer)
-                    .await
-                    .unwrap_or(OperatorAnswer::Cancelled);
-                if let Err(e) = prompts.answer(&prompt.id, answer) {
-                    tracing::warn!("prompt `{}`: {e}", prompt.id);
-                }
+        let event = tokio::select! {
+            line = terminal.next_line(), if terminal.waiting() => {
+                terminal.answer(&prompts, line);
+                None
             }
-            Ok(Event::CaptureStarted {
+            event = events.recv() => Some(event),
+        };
+        match event {
+            None => {}
+            Some(Ok(Event::PromptOpened { prompt })) => {
+                bar.set_draw_target(ProgressDrawTarget::hidden());
+                terminal.opened(prompt);
+            }
+            Some(Ok(Event::PromptClosed { closed })) => terminal.closed(&closed),
+            Some(Ok(Event::CaptureStarted {
                 capture, frames, ..
-            }) => {
-                bar.set_draw_target(ProgressDrawTarget::stderr());
+            })) => {
+                started = true;
                 bar.set_length(u64::from(frames));
                 bar.set_message(capture);
             }
-            Ok(Event::FrameStored { index, of, .. }) => {
+            Some(Ok(Event::FrameStored { index, of, .. })) => {
                 bar.set_length(u64::from(of));
                 bar.set_position(u64::from(index) + 1);
             }
-            Ok(Event::CaptureRegistering { capture }) => {
+            Some(Ok(Event::CaptureRegistering { capture })) => {
                 bar.set_message(format!("{capture}: registering to the mesh"));
                 bar.enable_steady_tick(std::time::Duration::from_millis(200));
             }
-            Ok(Event::CaptureDone { .. }) | Ok(Event::CaptureFailed { .. }) => {
+            Some(Ok(Event::CaptureDone { .. }) | Ok(Event::CaptureFailed { .. })) => {
                 bar.finish_and_clear();
                 return;
             }
-            Ok(_) | Err(broadcast::error::RecvError::Lagged(_)) => {}
-            Err(broadcast::error::RecvError::Closed) => return,
+            Some(Ok(_) | Err(broadcast::error::RecvError::Lagged(_))) => {}
+            Some(Err(broadcast::error::RecvError::Closed)) => return,
+        }
+        if started && !terminal.waiting() && bar.is_hidden() {
+            bar.set_draw_target(ProgressDrawTarget::stderr());
         }
     }
 }

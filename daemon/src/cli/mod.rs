@@ -12,6 +12,7 @@ pub mod objects;
 pub mod register;
 pub mod serve;
 mod table;
+mod terminal_prompts;
 
 use std::sync::Arc;
 
