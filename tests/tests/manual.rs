@@ -305,14 +305,19 @@ fn the_emergency_stop_withdraws_an_open_prompt() {
     assert_eq!(device.body["status"]["moving"], false);
 }
 
-/// The built-in rig with a camera that, like a DSLR, cannot cover its own lens.
-fn capless_rig() -> toml::Table {
+/// The built-in rig, its lamp on, with a camera that like a DSLR cannot cover its own lens.
+fn capless_daemon() -> TestDaemon {
     let mut rig = small_rig(64, 48);
     rig["devices"]["camera"]
         .as_table_mut()
         .unwrap()
         .insert("lens_cap".into(), false.into());
-    rig
+    let daemon = TestDaemon::start(rig);
+    daemon.post_ok(
+        "/api/v1/devices/lamp/lamp",
+        json!({"on": true, "intensity": 1.0}),
+    );
+    daemon
 }
 
 /// Mean of an image's first channel, in DN of a range of `white` DN.
@@ -326,11 +331,7 @@ fn mean_dn(image: &LinearImage, white: f64) -> f64 {
 
 #[test]
 fn a_camera_that_cannot_cover_its_lens_has_its_darks_capped_by_the_person() {
-    let daemon = TestDaemon::start(capless_rig());
-    daemon.post_ok(
-        "/api/v1/devices/lamp/lamp",
-        json!({"on": true, "intensity": 1.0}),
-    );
+    let daemon = capless_daemon();
     let body = json!({"camera": "camera", "exposures_s": [1.0], "darks": 1});
     let mut events = daemon.events.subscribe();
     let reply = std::thread::scope(|scope| {
@@ -406,11 +407,7 @@ fn a_camera_that_cannot_cover_its_lens_has_its_darks_capped_by_the_person() {
 
 #[test]
 fn a_lens_said_to_be_covered_but_not_fails_the_capture_naming_the_camera() {
-    let daemon = TestDaemon::start(capless_rig());
-    daemon.post_ok(
-        "/api/v1/devices/lamp/lamp",
-        json!({"on": true, "intensity": 1.0}),
-    );
+    let daemon = capless_daemon();
     // A short exposure: the scene is dim, so the dark must be judged against the light frame.
     let body = json!({"camera": "camera", "exposures_s": [0.01], "darks": 1});
     let reply = std::thread::scope(|scope| {
