@@ -1,4 +1,5 @@
-//! `GET /`: a small dashboard page listing the devices and the live event stream.
+//! `GET /`: a small dashboard page: open operator prompts with their answers, the devices,
+//! captures and the live event stream.
 
 use axum::response::Html;
 

@@ -294,7 +294,11 @@ mod tests {
                 .starts_with("text/html")
         );
         let html = String::from_utf8(body).unwrap();
-        assert!(html.contains("/api/v1/devices") && html.contains("/api/v1/events"));
+        assert!(
+            html.contains("/api/v1/devices")
+                && html.contains("/api/v1/events")
+                && html.contains("/api/v1/prompts")
+        );
     }
 
     #[tokio::test]
