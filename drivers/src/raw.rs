@@ -25,10 +25,12 @@ pub enum RawError {
     /// The file is truncated or its contents are inconsistent.
     #[error("{file}: corrupt RAW file: {message}")]
     Corrupt { file: String, message: String },
-    /// `write_dng` could not write the mosaic.
-    #[error("writing a DNG: {message}")]
-    Write { message: String },
 }
+
+/// Why `write_dng` could not write a mosaic.
+#[derive(Debug, thiserror::Error)]
+#[error("writing a DNG: {0}")]
+pub struct DngWriteError(pub String);
 
 /// Colour of the filter over one photosite.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -466,7 +468,7 @@ pub struct DngMosaic<'a> {
 }
 
 /// Write `mosaic` as a DNG 1.4 with rawler's writer (make "Lumitexel", model "Synthetic").
-pub fn write_dng(mosaic: &DngMosaic) -> Result<Vec<u8>, RawError> {
+pub fn write_dng(mosaic: &DngMosaic) -> Result<Vec<u8>, DngWriteError> {
     use rawler::decoders::Camera;
     use rawler::dng::writer::DngWriter;
     use rawler::dng::{CropMode, DNG_VERSION_V1_4, DngCompression, DngPhotometricConversion};
@@ -474,9 +476,7 @@ pub fn write_dng(mosaic: &DngMosaic) -> Result<Vec<u8>, RawError> {
     use rawler::rawimage::{BlackLevel, CFAConfig, WhiteLevel};
     use rawler::{Orientation, cfa::PlaneColor};
 
-    let failed = |e: &dyn std::fmt::Display| RawError::Write {
-        message: e.to_string(),
-    };
+    let failed = |e: &dyn std::fmt::Display| DngWriteError(e.to_string());
     if mosaic.data.len() != mosaic.width * mosaic.height {
         return Err(failed(&format!(
             "{} photosites for a {}×{} sensor",

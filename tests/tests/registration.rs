@@ -8,7 +8,7 @@ use lumitexel_daemon::camera_files::PoseFile;
 use lumitexel_protocol::{CaptureRecord, Event, RegistrationResult, RegistrationStart};
 use lumitexel_simulator::world::lock;
 use lumitexel_tests::{TestDaemon, default_rig, small_rig};
-use serde_json::json;
+use serde_json::{Value, json};
 
 fn place(daemon: &TestDaemon, axis: &str, position: f64) {
     daemon.post_ok(
@@ -118,21 +118,34 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
     assert!((result.fx - intrinsics.fx).abs() < 1e-9);
 }
 
+/// A capture of one short frame asking for `register`, stored with a registration that found no
+/// pose: its error has `code` and names `field`.
+fn failed_registration(
+    daemon: &TestDaemon,
+    register: Value,
+    code: &str,
+    field: &str,
+) -> CaptureRecord {
+    let body = daemon.post_ok(
+        "/api/v1/captures",
+        json!({"camera": "camera", "exposures_s": [0.01], "register": register}),
+    );
+    let record: CaptureRecord = serde_json::from_value(body).unwrap();
+    let registration = record.registration.as_ref().expect("a registration");
+    let error = registration.error.as_ref().expect("a registration error");
+    assert_eq!(
+        (error.code.as_str(), error.field.as_str()),
+        (code, field),
+        "{error:?}"
+    );
+    record
+}
+
 #[test]
 fn a_capture_without_a_silhouette_keeps_its_frames_and_records_why() {
     let daemon = TestDaemon::start(small_rig(160, 120));
-    let body = daemon.post_ok(
-        "/api/v1/captures",
-        json!({"camera": "camera", "exposures_s": [0.01], "register": {"start": "auto"}}),
-    );
-    let record: CaptureRecord = serde_json::from_value(body).unwrap();
+    let record = failed_registration(&daemon, json!({"start": "auto"}), "no_silhouette", "hdr");
     let registration = record.registration.as_ref().unwrap();
-    let error = registration.error.as_ref().expect("no pose in the dark");
-    assert_eq!(
-        (error.code.as_str(), error.field.as_str()),
-        ("no_silhouette", "hdr"),
-        "{error:?}"
-    );
     assert!(registration.result.is_none() && registration.file.is_none());
     let folder = daemon.capture_dir(&serde_json::to_value(&record).unwrap());
     assert!(folder.join("frame_000.png").is_file() && folder.join("hdr.exr").is_file());
@@ -225,18 +238,14 @@ fn a_commanded_start_without_the_arms_position_is_refused_not_quietly_automatic(
         "/api/v1/devices/turntable/faults",
         json!({"fault": "disconnect"}),
     );
-    let body = daemon.post_ok(
-        "/api/v1/captures",
-        json!({"camera": "camera", "exposures_s": [0.01], "register": {"start": "commanded"}}),
+    let record = failed_registration(
+        &daemon,
+        json!({"start": "commanded"}),
+        "invalid",
+        "register.start",
     );
-    let record: CaptureRecord = serde_json::from_value(body).unwrap();
     let registration = record.registration.as_ref().unwrap();
-    let error = registration.error.as_ref().expect("no commanded pose");
-    assert_eq!(
-        (error.code.as_str(), error.field.as_str()),
-        ("invalid", "register.start"),
-        "{error:?}"
-    );
+    let error = registration.error.as_ref().unwrap();
     assert!(error.message.contains("position"), "{error:?}");
     assert!(registration.result.is_none() && registration.commanded.is_none());
 }

@@ -6,6 +6,8 @@
 
 use std::collections::HashMap;
 
+use super::raster::off_grid;
+
 /// Every undirected edge of a mesh with the triangles that use it and in which direction.
 #[derive(Debug, Clone, Default)]
 pub struct EdgeFaces {
@@ -79,9 +81,7 @@ impl EdgeFaces {
         let mut outside = false;
         let mut cross = |a: u32, b: u32, multiplicity: [i32; 2]| {
             let (p, q) = (projected[a as usize], projected[b as usize]);
-            outside |= [p, q].iter().any(|v| {
-                v[0] < -0.5 || v[1] < -0.5 || v[0] > sw as f64 - 0.5 || v[1] > sh as f64 - 0.5
-            });
+            outside |= off_grid(p, (sw, sh)) || off_grid(q, (sw, sh));
             // Rows whose centre y satisfies min ≤ y < max: a vertex shared by two edges counts once.
             let (lo, hi, sign) = if p[1] < q[1] {
                 (p, q, multiplicity)

@@ -102,7 +102,7 @@ const LEAST_SQUARES_TOLERANCE: f64 = 1e-4;
 /// First step of the field-of-view search and the step it stops at, relative to the field of view.
 const FOV_SEARCH_START: f64 = 0.02;
 const FOV_SEARCH_END: f64 = 1e-3;
-/// How far from its start the search may take the field of view, relative.
+/// How far from the intrinsics' field of view its fit and search may go, relative.
 const FOV_SEARCH_RANGE: f64 = 0.05;
 /// Least-squares iterations that fit the field of view with the pose at the finest level.
 const FOV_LEAST_SQUARES_ITERATIONS: usize = 12;
@@ -119,13 +119,6 @@ const FALLBACK_STARTS: usize = 12;
 struct Candidate {
     pose: Pose,
     refined: bool,
-}
-
-/// Whether and how `finish` fits the field of view.
-#[derive(Debug, Clone, Copy)]
-struct FovFit {
-    fit: bool,
-    line_search: bool,
 }
 
 /// Rotation about the object's centre of gravity, its position in camera coordinates, field of view.
@@ -479,7 +472,7 @@ impl Problem<'_> {
         &self,
         start: &Pose,
         outline: f64,
-        fov: FovFit,
+        options: &RegistrationOptions,
         rng: &mut Pcg64,
         scratch: &mut Scratch,
     ) -> (Pose, f64, usize) {
@@ -492,8 +485,8 @@ impl Problem<'_> {
             pose = refined;
             evaluations += used;
         }
-        if fov.fit {
-            if fov.line_search {
+        if options.fit_fov {
+            if options.fov_line_search {
                 // The search re-fits the pose at every step: a level below the finest keeps it cheap.
                 let level = finest.saturating_sub(1);
                 let value = self.objective(level, &pose, scratch);
@@ -618,8 +611,9 @@ impl Problem<'_> {
                 let (fitted, fitted_value, used) =
                     self.refine(level, &trial, steps, 50, rng, scratch);
                 evaluations += used;
-                let within = (fov_x / pose.fov_x - 1.0).abs() <= FOV_SEARCH_RANGE;
-                if within && fitted_value < best_value * (1.0 - FOV_SIGNIFICANT_GAIN) {
+                if self.fov_within_range(&trial)
+                    && fitted_value < best_value * (1.0 - FOV_SIGNIFICANT_GAIN)
+                {
                     (best, best_value) = (fitted, fitted_value);
                     improved = true;
                     break;
@@ -744,12 +738,8 @@ pub fn register(
         }
     };
     let outline = silhouette.outline_length().max(1) as f64;
-    let fov = FovFit {
-        fit: options.fit_fov,
-        line_search: options.fov_line_search,
-    };
     let (mut pose, mut residual_px, used) =
-        problem.finish(&first, outline, fov, &mut rng, &mut scratch);
+        problem.finish(&first, outline, options, &mut rng, &mut scratch);
     evaluations += used;
     // An untrusted fit sat in a wrong basin: try the other refined orientations, and after a
     // commanded start the automatic one, keeping the closest outline.
@@ -770,7 +760,7 @@ pub fn register(
             evaluations += used;
         }
         let (refined, residual, used) =
-            problem.finish(&start, outline, fov, &mut rng, &mut scratch);
+            problem.finish(&start, outline, options, &mut rng, &mut scratch);
         evaluations += used;
         if residual < residual_px {
             (pose, residual_px) = (refined, residual);

@@ -16,11 +16,20 @@ pub struct SilhouetteMesh {
     /// Unnormalised face normals, for drawing only one side of closed meshes.
     face_normals: Vec<Vector3<f64>>,
     closed: bool,
-    /// Edge-to-triangle incidence for the contour fill; None only to test the triangle fill.
-    edge_faces: Option<EdgeFaces>,
+    /// Edge-to-triangle incidence for the contour fill.
+    edge_faces: EdgeFaces,
     pub centre_of_gravity: Point3<f64>,
     /// Largest distance of a vertex from `g`.
     pub radius: f64,
+}
+
+/// How `rasterise` fills the silhouette.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fill {
+    /// Scan lines between the crossings of the outline edges (`contour.rs`).
+    Contour,
+    /// Every front-facing triangle.
+    Triangles,
 }
 
 /// Coverage in [0, 1] of the rendered silhouette and the pixel box that holds all of it.
@@ -59,7 +68,7 @@ impl SilhouetteMesh {
         let closed = mesh.is_closed();
         Self {
             vertices,
-            edge_faces: Some(EdgeFaces::new(&mesh.triangles)),
+            edge_faces: EdgeFaces::new(&mesh.triangles),
             triangles: mesh.triangles.clone(),
             face_normals,
             closed,
@@ -104,7 +113,7 @@ impl SilhouetteMesh {
         let face_normals = face_normals(&vertices, &triangles);
         SilhouetteMesh {
             vertices,
-            edge_faces: Some(EdgeFaces::new(&triangles)),
+            edge_faces: EdgeFaces::new(&triangles),
             triangles,
             face_normals,
             closed: self.closed,
@@ -127,6 +136,20 @@ impl SilhouetteMesh {
         scratch: &mut RasterScratch,
         out: &mut Coverage,
     ) {
+        self.rasterise_filling(pose, intrinsics, supersampling, Fill::Contour, scratch, out);
+    }
+
+    /// `rasterise` with the fill chosen: from the outline edges, or every triangle (which
+    /// the contour fill falls back to while a vertex lies behind the camera).
+    fn rasterise_filling(
+        &self,
+        pose: &Isometry3<f64>,
+        intrinsics: &Intrinsics,
+        supersampling: u32,
+        fill: Fill,
+        scratch: &mut RasterScratch,
+        out: &mut Coverage,
+    ) {
         let s = supersampling.max(1) as usize;
         let (width, height) = (intrinsics.width as usize, intrinsics.height as usize);
         let (sw, sh) = (width * s, height * s);
@@ -140,8 +163,10 @@ impl SilhouetteMesh {
         }
         let behind = self.project(pose, intrinsics, s as f64, scratch);
         let eye = pose.inverse_transform_point(&Point3::origin()).coords;
-        let (bounds, clipped) = match &self.edge_faces {
-            Some(edges) if !behind => {
+        // Outline edges behind the camera do not project: fill triangle by triangle then.
+        let fill = if behind { Fill::Triangles } else { fill };
+        let (bounds, clipped) = match fill {
+            Fill::Contour => {
                 scratch.front.clear();
                 scratch.front.extend(
                     self.triangles
@@ -149,7 +174,7 @@ impl SilhouetteMesh {
                         .zip(&self.face_normals)
                         .map(|(t, n)| n.dot(&(eye - self.vertices[t[0] as usize])) > 0.0),
                 );
-                edges.fill(
+                self.edge_faces.fill(
                     &scratch.front,
                     &scratch.projected,
                     &mut scratch.samples,
@@ -157,7 +182,7 @@ impl SilhouetteMesh {
                     &mut scratch.contour,
                 )
             }
-            _ => {
+            Fill::Triangles => {
                 let (bounds, clipped) = self.fill_triangles(&eye, (sw, sh), scratch);
                 (bounds, clipped || behind)
             }
@@ -227,7 +252,11 @@ impl SilhouetteMesh {
                         Some(b) => (b.0.min(x0), b.1.min(y0), b.2.max(x1), b.3.max(y1)),
                     });
                 }
-                None => clipped |= triangle_outside(&scratch.projected, triangle, sw, sh),
+                None => {
+                    clipped |= triangle
+                        .iter()
+                        .any(|&i| off_grid(scratch.projected[i as usize], (sw, sh)));
+                }
             }
         }
         (bounds, clipped)
@@ -288,12 +317,10 @@ fn face_normals(vertices: &[Vector3<f64>], triangles: &[[u32; 3]]) -> Vec<Vector
         .collect()
 }
 
-/// Whether a triangle that drew no sample lies (partly) outside the sample grid.
-fn triangle_outside(projected: &[[f64; 2]], triangle: &[u32; 3], sw: usize, sh: usize) -> bool {
-    triangle.iter().any(|&i| {
-        let [x, y] = projected[i as usize];
-        x < -0.5 || y < -0.5 || x > sw as f64 - 0.5 || y > sh as f64 - 0.5
-    })
+/// Whether a projected vertex lies outside the `sw`×`sh` sample grid (beyond its outer
+/// sample centres by more than half a sample): the mesh is clipped.
+pub(super) fn off_grid([x, y]: [f64; 2], (sw, sh): (usize, usize)) -> bool {
+    x < -0.5 || y < -0.5 || x > sw as f64 - 0.5 || y > sh as f64 - 0.5
 }
 
 /// Set every sample whose centre lies in the triangle; returns the box of rows and columns
@@ -431,11 +458,6 @@ mod tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
         for (view, cell) in [0.0, 0.002, 0.008].into_iter().cycle().take(6).enumerate() {
             let simplified = mesh.simplified(cell);
-            assert!(simplified.edge_faces.is_some());
-            let by_triangles = SilhouetteMesh {
-                edge_faces: None,
-                ..simplified.clone()
-            };
             let camera =
                 ViewRange::standard().random_camera(&mesh.centre_of_gravity, mesh.radius, &mut rng);
             let intrinsics = camera.intrinsics;
@@ -445,12 +467,13 @@ mod tests {
                     .into(),
                 camera.world_to_camera.rotation,
             );
-            let [contour, triangles] = [&simplified, &by_triangles].map(|m| {
+            let [contour, triangles] = [Fill::Contour, Fill::Triangles].map(|fill| {
                 let mut coverage = Coverage::default();
-                m.rasterise(
+                simplified.rasterise_filling(
                     &pose,
                     &intrinsics,
                     2,
+                    fill,
                     &mut RasterScratch::default(),
                     &mut coverage,
                 );

@@ -612,27 +612,19 @@ async fn take_once(
         .map_err(device_attempt)?;
     verify::check_settings("read back", &asked, &read_back).map_err(Attempt::Retake)?;
     let timeout = Duration::from_secs_f64(exposure_s) + camera.timeout();
-    let frame = match role {
-        FrameRole::Light => {
-            camera
-                .with_camera("capture", timeout, |c| c.capture())
-                .await
-        }
-        // The person capped the lens: the camera takes an ordinary frame.
-        FrameRole::Dark if plan.darks_by_hand => {
-            camera
-                .with_camera("capture", timeout, |c| c.capture())
-                .await
-        }
-        FrameRole::Dark => {
-            camera
-                .with_camera("capture_dark", timeout, |c| c.capture_dark())
-                .await
-        }
+    // A dark of a camera that cannot cover its lens is an ordinary frame, the lens capped by hand.
+    let by_hand = role == FrameRole::Dark && plan.darks_by_hand;
+    let mut frame = if role == FrameRole::Dark && !by_hand {
+        camera
+            .with_camera("capture_dark", timeout, |c| c.capture_dark())
+            .await
+    } else {
+        camera
+            .with_camera("capture", timeout, |c| c.capture())
+            .await
     }
     .map_err(device_attempt)?;
-    let mut frame = frame;
-    if role == FrameRole::Dark && plan.darks_by_hand {
+    if by_hand {
         // The person said so; `take_frames` checks the frame against the lights.
         frame.settings.lens_capped = true;
     }

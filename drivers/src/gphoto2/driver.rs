@@ -262,7 +262,7 @@ pub struct Gphoto2Camera {
     applied: Option<Applied>,
     sequence: u64,
     /// Levels of the last RAW file, for the settings of the next RAW frames.
-    raw_levels: Option<Levels>,
+    last_raw_levels: Option<Levels>,
 }
 
 /// Black and white levels of frames, and the bits the white level needs.
@@ -274,6 +274,15 @@ struct Levels {
 }
 
 impl Gphoto2Camera {
+    /// Levels of the next RAW frames: the last RAW file's, else the configured `bit_depth`'s.
+    fn raw_levels(&self) -> Levels {
+        self.last_raw_levels.unwrap_or(Levels {
+            black: 0.0,
+            white: f64::from((1u32 << self.config.bit_depth) - 1),
+            bit_depth: self.config.bit_depth,
+        })
+    }
+
     /// Detect, pick (by `model` and `port`) and open the camera, then apply the configured
     /// capture target and aperture.
     pub fn open(id: &str, config: Gphoto2Config) -> Result<Self, DeviceError> {
@@ -301,7 +310,7 @@ impl Gphoto2Camera {
             offer,
             applied: None,
             sequence: 0,
-            raw_levels: None,
+            last_raw_levels: None,
         };
         this.apply_fixed_settings()?;
         tracing::info!(camera = %this.info.id, model = %this.info.model, "gphoto2 camera opened");
@@ -821,7 +830,6 @@ fn decode(
                 let kind = match e {
                     RawError::Unsupported { .. } => DeviceErrorKind::Unsupported,
                     RawError::Corrupt { .. } => DeviceErrorKind::Corrupted,
-                    RawError::Write { .. } => DeviceErrorKind::Other,
                 };
                 DeviceError::new(kind, id, format!("downloaded {e}")).with_source(e)
             })?;
@@ -887,8 +895,7 @@ impl Camera for Gphoto2Camera {
             },
             formats: offer.formats.clone(),
             bit_depth: if offer.formats.contains(&PixelFormat::RawLinear) {
-                self.raw_levels
-                    .map_or(self.config.bit_depth, |l| l.bit_depth)
+                self.raw_levels().bit_depth
             } else {
                 8
             },
@@ -933,11 +940,7 @@ impl Camera for Gphoto2Camera {
         let iso = self.set_iso(settings.iso)?;
         let exposure_s = self.set_shutter(&plan)?;
         let levels = match settings.format {
-            PixelFormat::RawLinear => self.raw_levels.unwrap_or(Levels {
-                black: 0.0,
-                white: f64::from((1u32 << self.config.bit_depth) - 1),
-                bit_depth: self.config.bit_depth,
-            }),
+            PixelFormat::RawLinear => self.raw_levels(),
             PixelFormat::Rgb8 => Levels {
                 black: 0.0,
                 white: 255.0,
@@ -995,12 +998,10 @@ impl Camera for Gphoto2Camera {
                         levels.bit_depth
                     );
                 }
-                (
-                    settings.black_level,
-                    settings.white_level,
-                    settings.bit_depth,
-                ) = (levels.black, levels.white, levels.bit_depth);
-                self.raw_levels = Some(levels);
+                settings.black_level = levels.black;
+                settings.white_level = levels.white;
+                settings.bit_depth = levels.bit_depth;
+                self.last_raw_levels = Some(levels);
                 (rgb.width, rgb.height, FrameData::U16(rgb.data))
             }
         };
