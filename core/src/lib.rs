@@ -3,6 +3,7 @@
 //! built-in objects with ground truth, and image files.
 //! Pure and synchronous: no device I/O, no tokio.
 
+pub mod atlas;
 pub mod brdf;
 pub mod camera;
 pub mod export;
@@ -11,6 +12,8 @@ pub mod hdr;
 pub mod lens;
 pub mod light;
 pub mod linear_image;
+pub mod material;
 pub mod objects;
+pub mod reconstruct;
 pub mod registration;
 pub mod render;
