@@ -1,99 +1,15 @@
-//! Rasterising the UV atlas: which surface point each texel centre shows, and the ground truth
-//! baked there into one plane per map.
+//! Baking the ground truth into the UV atlas, one plane per map, at the surface point each texel
+//! centre shows (rasterised by `crate::atlas`).
 
-use nalgebra::Point2;
 use rayon::prelude::*;
 
+use crate::atlas::raster::{dilate_cells, rasterise};
 use crate::brdf::Lafortune;
 use crate::export::layout::{LobeParam, MapKind};
-use crate::geometry::Mesh;
 use crate::objects::BuiltinObject;
 
 /// How far (texels) the maps are extended past the chart borders, against bleeding when filtered.
 pub const DILATE_TEXELS: usize = 2;
-
-/// The surface point a texel shows: triangle and barycentric weights.
-pub(crate) type Sample = (u32, [f64; 2]);
-
-/// Pixel coordinates (texel centres at integers) of texture coordinates `uv`.
-pub(crate) fn uv_to_texel(uv: &Point2<f32>, size: u32) -> Point2<f64> {
-    let s = f64::from(size);
-    Point2::new(f64::from(uv.x) * s - 0.5, (1.0 - f64::from(uv.y)) * s - 0.5)
-}
-
-/// For every texel, row by row, the surface point at its centre, if a chart covers it.
-pub(crate) fn rasterise(mesh: &Mesh, size: u32) -> Vec<Option<Sample>> {
-    let n = size as usize;
-    let mut cover = vec![None; n * n];
-    for (t, triangle) in mesh.triangles.iter().enumerate() {
-        let [a, b, c] = triangle.map(|i| uv_to_texel(&mesh.uvs[i as usize], size));
-        let area = (b - a).perp(&(c - a));
-        if area.abs() < 1e-12 {
-            continue;
-        }
-        let lo = a.inf(&b).inf(&c);
-        let hi = a.sup(&b).sup(&c);
-        let (x0, x1) = (
-            lo.x.ceil().max(0.0) as usize,
-            (hi.x.floor().max(-1.0) + 1.0) as usize,
-        );
-        let (y0, y1) = (
-            lo.y.ceil().max(0.0) as usize,
-            (hi.y.floor().max(-1.0) + 1.0) as usize,
-        );
-        for y in y0..y1.min(n) {
-            for x in x0..x1.min(n) {
-                let q = Point2::new(x as f64, y as f64);
-                let w1 = (q - a).perp(&(c - a)) / area;
-                let w2 = (b - a).perp(&(q - a)) / area;
-                let eps = -1e-9;
-                if w1 >= eps && w2 >= eps && 1.0 - w1 - w2 >= eps {
-                    cover[y * n + x] = Some((t as u32, [w1.clamp(0.0, 1.0), w2.clamp(0.0, 1.0)]));
-                }
-            }
-        }
-    }
-    cover
-}
-
-/// Give each empty texel next to a covered one that neighbour's sample, `rings` times; the
-/// dilated texels then hold their neighbour's values in every map.
-pub(crate) fn dilate(cover: &mut [Option<Sample>], n: usize, rings: usize) {
-    const NEIGHBOURS: [(isize, isize); 8] = [
-        (-1, 0),
-        (1, 0),
-        (0, -1),
-        (0, 1),
-        (-1, -1),
-        (1, -1),
-        (-1, 1),
-        (1, 1),
-    ];
-    for _ in 0..rings {
-        let mut updates = Vec::new();
-        for y in 0..n {
-            for x in 0..n {
-                if cover[y * n + x].is_some() {
-                    continue;
-                }
-                let source = NEIGHBOURS.iter().find_map(|(dx, dy)| {
-                    let (sx, sy) = (x.checked_add_signed(*dx)?, y.checked_add_signed(*dy)?);
-                    if sx < n && sy < n {
-                        cover[sy * n + sx]
-                    } else {
-                        None
-                    }
-                });
-                if let Some(source) = source {
-                    updates.push((y * n + x, source));
-                }
-            }
-        }
-        for (target, source) in updates {
-            cover[target] = Some(source);
-        }
-    }
-}
 
 /// The ground truth at one surface point, as the maps hold it.
 struct Truth {
@@ -124,7 +40,7 @@ impl Truth {
 pub(crate) fn bake(object: &BuiltinObject, size: u32, maps: &[MapKind]) -> Vec<Vec<[f32; 3]>> {
     let n = size as usize;
     let mut cover = rasterise(&object.mesh, size);
-    dilate(&mut cover, n, DILATE_TEXELS);
+    dilate_cells(&mut cover, n, None, DILATE_TEXELS as u32);
     let mut planes: Vec<Vec<[f32; 3]>> = maps.iter().map(|k| vec![k.empty(); n * n]).collect();
     let mut rows: Vec<Vec<&mut [[f32; 3]]>> = (0..n).map(|_| Vec::new()).collect();
     for plane in &mut planes {
@@ -156,7 +72,10 @@ pub(crate) fn bake(object: &BuiltinObject, size: u32, maps: &[MapKind]) -> Vec<V
 
 #[cfg(test)]
 mod tests {
+    use nalgebra::Point2;
+
     use super::*;
+    use crate::atlas::raster::uv_to_texel;
     use crate::export::layout::NO_MATERIAL;
     use crate::objects::builtin;
 
@@ -189,22 +108,6 @@ mod tests {
     }
 
     #[test]
-    fn dilation_fills_only_near_the_charts() {
-        let n = 9;
-        let mut cover = vec![None; n * n];
-        let mark = (3, [0.25, 0.5]);
-        cover[4 * n + 4] = Some(mark);
-        dilate(&mut cover, n, 2);
-        for y in 0..n {
-            for x in 0..n {
-                let near = x.abs_diff(4) <= 2 && y.abs_diff(4) <= 2;
-                assert_eq!(cover[y * n + x] == Some(mark), near, "({x}, {y})");
-                assert_eq!(cover[y * n + x].is_some(), near, "({x}, {y})");
-            }
-        }
-    }
-
-    #[test]
     fn baked_planes_hold_the_truth_and_are_empty_far_from_the_charts() {
         let tile = builtin("tile").expect("tile");
         let size = 96;
@@ -213,7 +116,7 @@ mod tests {
         assert_eq!(planes.len(), maps.len());
         let mut cover = rasterise(&tile.mesh, size);
         let covered: Vec<bool> = cover.iter().map(Option::is_some).collect();
-        dilate(&mut cover, size as usize, DILATE_TEXELS);
+        dilate_cells(&mut cover, size as usize, None, DILATE_TEXELS as u32);
         let material = maps.iter().position(|k| *k == MapKind::Material).unwrap();
         let cz = maps
             .iter()

@@ -187,7 +187,7 @@ mod tests {
     }
 
     fn check_maps_match_truth(object: &BuiltinObject, maps: &Maps, size: u32) {
-        let cover = atlas::rasterise(&object.mesh, size);
+        let cover = crate::atlas::raster::rasterise(&object.mesh, size);
         let mut checked = 0;
         for (k, sample) in cover.iter().enumerate().step_by(7) {
             let (x, y) = ((k % size as usize) as u32, (k / size as usize) as u32);
@@ -294,7 +294,7 @@ mod tests {
         let size = 128;
         export_object(&object, &dir.path().join("fig.obj"), size).expect("export");
         let maps = read_maps(dir.path(), "fig", 1);
-        let cover = atlas::rasterise(&object.mesh, size);
+        let cover = crate::atlas::raster::rasterise(&object.mesh, size);
         let mut brass = 0;
         for (k, sample) in cover.iter().enumerate() {
             let Some((triangle, barycentric)) = sample else {

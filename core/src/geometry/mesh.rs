@@ -23,6 +23,8 @@ pub enum MeshError {
     },
     #[error("{path}: {message}")]
     File { path: String, message: String },
+    #[error("{path}: the file has no faces, only vertices; a mesh needs triangles")]
+    NoFaces { path: String },
     #[error("{path}: unknown mesh format (use .obj or .ply)")]
     UnknownFormat { path: String },
 }

@@ -44,6 +44,16 @@ pub(crate) fn file_error(path: &Path, message: impl std::fmt::Display) -> MeshEr
     }
 }
 
+/// The error of building the mesh a file holds: no faces, or the error naming the path.
+pub(crate) fn build_error(path: &Path, error: MeshError) -> MeshError {
+    match error {
+        MeshError::Empty => MeshError::NoFaces {
+            path: path.display().to_string(),
+        },
+        e => file_error(path, e),
+    }
+}
+
 fn format(path: &Path) -> Result<Format, MeshError> {
     match path
         .extension()

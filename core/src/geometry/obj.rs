@@ -6,7 +6,7 @@ use std::path::Path;
 
 use nalgebra::{Point2, Point3, Vector3};
 
-use crate::geometry::mesh_io::file_error;
+use crate::geometry::mesh_io::{build_error, file_error};
 use crate::geometry::{Mesh, MeshError};
 
 pub(crate) fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
@@ -45,7 +45,7 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
                 .map(|t| [t[0] + offset, t[1] + offset, t[2] + offset]),
         );
     }
-    let mut mesh = Mesh::new(positions, triangles).map_err(|e| file_error(path, e))?;
+    let mut mesh = Mesh::new(positions, triangles).map_err(|e| build_error(path, e))?;
     if all_normals {
         mesh = mesh
             .with_normals(normals)
@@ -119,11 +119,8 @@ mod tests {
         );
         let empty = dir.path().join("empty.obj");
         std::fs::write(&empty, "v 0 0 0\n").unwrap();
-        assert!(
-            load_obj(&empty)
-                .unwrap_err()
-                .to_string()
-                .ends_with("mesh has no triangles")
-        );
+        let err = load_obj(&empty).unwrap_err();
+        assert!(matches!(err, MeshError::NoFaces { .. }), "{err}");
+        assert!(err.to_string().starts_with(&empty.display().to_string()));
     }
 }

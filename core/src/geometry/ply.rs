@@ -13,7 +13,7 @@ use ply_rs_bw::ply::{
 };
 use ply_rs_bw::writer::Writer;
 
-use crate::geometry::mesh_io::file_error;
+use crate::geometry::mesh_io::{build_error, file_error};
 use crate::geometry::{Mesh, MeshError};
 
 /// Payload encoding of a written PLY file.
@@ -206,7 +206,7 @@ pub(crate) fn load_ply(path: &Path, extras: bool) -> Result<(Mesh, VertexAttribu
         triangles.extend((1..indices.len() - 1).map(|k| [indices[0], indices[k], indices[k + 1]]));
     }
     let positions = vertices.iter().map(|v| Point3::from(v.position)).collect();
-    let mut mesh = Mesh::new(positions, triangles).map_err(|e| file_error(path, e))?;
+    let mut mesh = Mesh::new(positions, triangles).map_err(|e| build_error(path, e))?;
     if has("nx") && has("ny") && has("nz") {
         mesh = mesh
             .with_normals(vertices.iter().map(|v| Vector3::from(v.normal)).collect())
