@@ -3,8 +3,8 @@
 //! and requests naming inputs that are not there refused before anything is taken.
 
 use lumitexel_core::camera::Camera;
+use lumitexel_core::camera_file::PoseFile;
 use lumitexel_core::registration::simulated::PoseErrors;
-use lumitexel_daemon::camera_files::PoseFile;
 use lumitexel_protocol::{CaptureRecord, Event, RegistrationResult, RegistrationStart};
 use lumitexel_simulator::world::lock;
 use lumitexel_tests::{TestDaemon, default_rig, small_rig};

@@ -20,9 +20,10 @@ use lumitexel_protocol::{
 use lumitexel_simulator::{ArmGeometry, Joint, SimCameraConfig, SimulationConfig, arm_centre};
 
 use super::CaptureError;
-use crate::camera_files::{IntrinsicsFile, PoseFile, registration_result};
+use crate::camera_files::registration_result;
 use crate::config::RigConfig;
 use crate::storage::{CaptureDir, StorageError};
+use lumitexel_core::camera_file::{IntrinsicsFile, PoseFile};
 
 /// Name of the stored result in a capture folder.
 pub const FILE_NAME: &str = "registration.json";

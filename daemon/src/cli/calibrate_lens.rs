@@ -12,7 +12,7 @@ use lumitexel_core::lens::{Board, calibrate};
 use lumitexel_core::linear_image::LinearImage;
 use serde::Serialize;
 
-use lumitexel_daemon::camera_files::IntrinsicsFile;
+use lumitexel_core::camera_file::IntrinsicsFile;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use lumitexel_core::camera_file::IntrinsicsFile;
 use lumitexel_core::light::{BarSpec, CalibrationOptions, PixelRect, calibrate};
 use lumitexel_core::linear_image::LinearImage;
-use lumitexel_daemon::camera_files::IntrinsicsFile;
 use nalgebra::Point3;
 use serde::Serialize;
 

@@ -5,12 +5,13 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use lumitexel_core::camera::{Camera, Intrinsics};
+use lumitexel_core::camera_file::{IntrinsicsFile, PoseFile};
 use lumitexel_core::geometry::Mesh;
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::registration::{
     Registration, RegistrationOptions, Silhouette, SilhouetteMesh, Start, register,
 };
-use lumitexel_daemon::camera_files::{IntrinsicsFile, PoseFile, registration_result};
+use lumitexel_daemon::camera_files::registration_result;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

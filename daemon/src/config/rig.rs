@@ -10,8 +10,8 @@ use lumitexel_protocol::{DeviceKind, SensorNoiseModel};
 
 use super::ConfigError;
 use super::raw::{RawConfig, RawDarks, RawKinematics, RawNoise};
-use crate::camera_files::IntrinsicsFile;
 use crate::darks::{DEFAULT_POLICY, DarkPolicy};
+use lumitexel_core::camera_file::IntrinsicsFile;
 
 /// Answer time allowed to axes and lamps per command unless `timeout_s` says otherwise.
 pub const DEFAULT_AXIS_TIMEOUT: Duration = Duration::from_secs(10);
