@@ -1,9 +1,41 @@
 //! The reconstructed material model (seed sections 6.6–6.9): per-cluster basis BRDFs, per-texel
 //! cluster index, non-negative weights over that cluster's basis, normal and uncertainty.
 
+mod files;
+#[cfg(test)]
+mod fixtures;
+mod gltf;
+mod relight;
+
 use nalgebra::Vector3;
 
 use crate::brdf::Lafortune;
+
+pub use files::{MODEL_JSON, StoredModel, read_model, write_model};
+pub use gltf::write_gltf;
+pub use relight::relight;
+
+/// Why a model folder or export could not be written or read; names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{path}: {message}")]
+    File { path: String, message: String },
+    #[error(
+        "{dir}: no {MODEL_JSON}, so the model folder is incomplete (its writing stopped); write the model again"
+    )]
+    Incomplete { dir: String },
+    #[error("model does not fit its atlas: {message}")]
+    Mismatch { message: String },
+}
+
+impl ModelError {
+    pub(crate) fn file(path: &std::path::Path, message: impl std::fmt::Display) -> Self {
+        ModelError::File {
+            path: path.display().to_string(),
+            message: message.to_string(),
+        }
+    }
+}
 
 /// One cluster: its fitted BRDF first, then the rest of its basis (seed section 6.7.1).
 #[derive(Debug, Clone, PartialEq)]
@@ -49,7 +81,12 @@ impl MaterialModel {
 
     /// RGB BRDF value `Σ_k t_k f_k(l, v)` of texel `texel` for unit object-frame directions
     /// towards light and viewer about the texel's normal; zero below the surface.
-    pub fn eval(&self, texel: usize, to_light: &Vector3<f64>, to_viewer: &Vector3<f64>) -> [f64; 3] {
+    pub fn eval(
+        &self,
+        texel: usize,
+        to_light: &Vector3<f64>,
+        to_viewer: &Vector3<f64>,
+    ) -> [f64; 3] {
         let normal = self.normals[texel].cast::<f64>();
         let basis = &self.clusters[self.cluster[texel] as usize].basis;
         let mut sum = [0.0; 3];
