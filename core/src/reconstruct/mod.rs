@@ -1,12 +1,22 @@
 //! Reconstruction of the material model from registered HDR views (seed chapter 6): atlas →
 //! lumitexels → clustering → projection → normals, with the figures of report.json.
 
+pub mod bench;
+pub mod manifest;
+mod pipeline;
+pub mod report;
+pub mod simulated;
+
 use nalgebra::Point3;
 
 use crate::atlas::Atlas;
 use crate::camera::Camera;
 use crate::linear_image::LinearImage;
 use crate::material::MaterialModel;
+
+pub use pipeline::{
+    Figures, ReconstructError, StageRms, fit_model, predicted, reconstruct, relative_rms,
+};
 
 /// One registered view: the camera in object coordinates, the point light, the measurement.
 #[derive(Debug, Clone)]

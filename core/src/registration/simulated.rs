@@ -123,6 +123,16 @@ pub fn silhouette_photo(
         samples_per_axis: 1,
     };
     let mut image = render(&scene, camera, &lights, &options);
+    add_hdr_noise(&mut image, noise, rng);
+    image
+}
+
+/// Add HDR-measurement noise to `image` in place: Gaussian of variance α·L + floor² per pixel
+/// and channel, α set so the relative σ at the median object radiance (green channel, pixels
+/// above 0) is `noise` and the floor `HDR_NOISE_FLOOR` of that median. Returns the variance
+/// image; nothing changes (and the variance is 0) when `noise` is 0 or nothing is lit.
+pub fn add_hdr_noise(image: &mut LinearImage, noise: f64, rng: &mut dyn Rng) -> LinearImage {
+    let mut variance = LinearImage::new(image.width, image.height);
     let mut lit: Vec<f32> = image
         .pixels
         .iter()
@@ -130,21 +140,22 @@ pub fn silhouette_photo(
         .filter(|&v| v > 0.0)
         .collect();
     if lit.is_empty() || noise <= 0.0 {
-        return image;
+        return variance;
     }
     let middle = lit.len() / 2;
     let median = f64::from(*lit.select_nth_unstable_by(middle, f32::total_cmp).1);
     let floor = HDR_NOISE_FLOOR * median;
     let shot = ((noise * median).powi(2) - floor * floor).max(0.0) / median;
-    for pixel in &mut image.pixels {
-        for c in pixel.iter_mut() {
-            let sigma = (shot * f64::from(c.max(0.0)) + floor * floor).sqrt();
-            if let Ok(normal) = Normal::new(0.0, sigma) {
+    for (pixel, var) in image.pixels.iter_mut().zip(&mut variance.pixels) {
+        for (c, v) in pixel.iter_mut().zip(var.iter_mut()) {
+            let sigma2 = shot * f64::from(c.max(0.0)) + floor * floor;
+            if let Ok(normal) = Normal::new(0.0, sigma2.sqrt()) {
                 *c += normal.sample(rng) as f32;
             }
+            *v = sigma2 as f32;
         }
     }
-    image
+    variance
 }
 
 /// How far a registered camera is from the true one.

@@ -1,0 +1,213 @@
+//! Projection of every lumitexel into its cluster's basis of BRDFs (seed section 6.7): one set
+//! of non-negative weights shared by R, G and B, with the weights' covariance as the texel's
+//! uncertainty; and the per-texel normal fit (section 6.8, `normals.rs`).
+
+pub mod normals;
+
+use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector3};
+use rayon::prelude::*;
+
+use crate::atlas::Atlas;
+use crate::brdf::Lafortune;
+use crate::fit::{BrdfFit, nnls};
+use crate::lumitexel::Lumitexels;
+
+/// Relative tolerance on the eigenvalues of AᵀWA below which a direction counts as unmeasured.
+pub const RANK_TOLERANCE: f64 = 1e-6;
+
+/// How to build the bases.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BasisOptions {
+    /// Spatially neighbouring clusters whose BRDFs join a cluster's basis.
+    pub neighbours: usize,
+    /// Relative change of ρ_d and N in the two perturbed copies of the cluster's BRDF.
+    pub perturbation: f64,
+}
+
+impl Default for BasisOptions {
+    fn default() -> Self {
+        Self {
+            neighbours: 2,
+            perturbation: 0.1,
+        }
+    }
+}
+
+/// One lumitexel's projection.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TexelProjection {
+    pub weights: Vec<f64>,
+    /// Weighted squared residual left.
+    pub chi2: f64,
+    /// Rank of AᵀWA (with `RANK_TOLERANCE`).
+    pub rank: u8,
+    /// log10 of the Frobenius norm of the weights' covariance (AᵀWA)⁺; +inf without samples.
+    pub log_covariance_norm: f64,
+}
+
+/// `brdf` with ρ_d and every exponent scaled by `factor`.
+fn perturbed(brdf: &Lafortune, factor: f64) -> Lafortune {
+    let mut out = brdf.clone();
+    for channel in &mut out.channels {
+        channel.rho_d *= factor;
+        for lobe in &mut channel.lobes {
+            lobe.n *= factor;
+        }
+    }
+    out
+}
+
+/// Clusters adjacent in the atlas, with how many texel edges they share.
+fn adjacency(
+    atlas: &Atlas,
+    lumitexels: &Lumitexels,
+    assignment: &[u32],
+    clusters: usize,
+) -> Vec<Vec<usize>> {
+    let size = atlas.size as usize;
+    let mut cell = vec![u32::MAX; size * size];
+    for (i, &texel) in lumitexels.texel.iter().enumerate() {
+        let t = &atlas.texels[texel as usize];
+        cell[t.y as usize * size + t.x as usize] = assignment[i];
+    }
+    let mut shared = vec![vec![0usize; clusters]; clusters];
+    for y in 0..size {
+        for x in 0..size {
+            let a = cell[y * size + x];
+            if a == u32::MAX {
+                continue;
+            }
+            for (nx, ny) in [(x + 1, y), (x, y + 1)] {
+                if nx < size && ny < size {
+                    let b = cell[ny * size + nx];
+                    if b != u32::MAX && b != a {
+                        shared[a as usize][b as usize] += 1;
+                        shared[b as usize][a as usize] += 1;
+                    }
+                }
+            }
+        }
+    }
+    shared
+}
+
+/// Each cluster's basis (6.7.1): its BRDF, its most adjacent clusters' BRDFs, and two copies
+/// with ρ_d and N raised and lowered.
+pub fn bases(
+    atlas: &Atlas,
+    lumitexels: &Lumitexels,
+    assignment: &[u32],
+    fits: &[BrdfFit],
+    options: &BasisOptions,
+) -> Vec<Vec<Lafortune>> {
+    let shared = adjacency(atlas, lumitexels, assignment, fits.len());
+    (0..fits.len())
+        .map(|j| {
+            let mut basis = vec![fits[j].brdf.clone()];
+            let mut order: Vec<usize> = (0..fits.len())
+                .filter(|&k| k != j && shared[j][k] > 0)
+                .collect();
+            order.sort_by(|&a, &b| shared[j][b].cmp(&shared[j][a]));
+            basis.extend(
+                order
+                    .iter()
+                    .take(options.neighbours)
+                    .map(|&k| fits[k].brdf.clone()),
+            );
+            basis.push(perturbed(&fits[j].brdf, 1.0 + options.perturbation));
+            basis.push(perturbed(&fits[j].brdf, 1.0 - options.perturbation));
+            basis
+        })
+        .collect()
+}
+
+/// Normal equations of lumitexel `i`'s samples about `normal` over `basis`.
+pub(crate) fn normal_equations(
+    lumitexels: &Lumitexels,
+    i: usize,
+    normal: &Vector3<f64>,
+    basis: &[Lafortune],
+) -> (DMatrix<f64>, DVector<f64>, f64) {
+    let m = basis.len();
+    let mut ata = DMatrix::zeros(m, m);
+    let mut aty = DVector::zeros(m);
+    let mut yty = 0.0;
+    let mut row = vec![[0.0f64; 3]; m];
+    for s in lumitexels.samples(i) {
+        let l = Vector3::from(lumitexels.to_light[s]).cast::<f64>();
+        let v = Vector3::from(lumitexels.to_viewer[s]).cast::<f64>();
+        let lz = l.dot(normal);
+        for (k, brdf) in basis.iter().enumerate() {
+            row[k] = brdf.eval_world(&l, &v, normal).map(|f| f * lz.max(0.0));
+        }
+        for (c, &variance) in lumitexels.variance[s].iter().enumerate() {
+            let var = f64::from(variance);
+            if var.is_nan() || var <= 0.0 {
+                continue;
+            }
+            let w = 1.0 / var;
+            let r = f64::from(lumitexels.reflectance[s][c]);
+            yty += w * r * r;
+            for k in 0..m {
+                aty[k] += w * row[k][c] * r;
+                for q in k..m {
+                    ata[(k, q)] += w * row[k][c] * row[q][c];
+                }
+            }
+        }
+    }
+    for k in 0..m {
+        for q in 0..k {
+            ata[(k, q)] = ata[(q, k)];
+        }
+    }
+    (ata, aty, yty)
+}
+
+/// Rank and log10 Frobenius norm of the pseudo-inverse of a symmetric PSD matrix.
+pub fn covariance_summary(ata: &DMatrix<f64>) -> (u8, f64) {
+    let eigen = SymmetricEigen::new(ata.clone());
+    let largest = eigen.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
+    if largest.is_nan() || largest <= 0.0 {
+        return (0, f64::INFINITY);
+    }
+    let kept: Vec<f64> = eigen
+        .eigenvalues
+        .iter()
+        .copied()
+        .filter(|&e| e > RANK_TOLERANCE * largest)
+        .collect();
+    let norm = kept.iter().map(|e| 1.0 / (e * e)).sum::<f64>().sqrt();
+    (kept.len() as u8, norm.log10())
+}
+
+/// Project lumitexel `i` about `normal` into `basis`.
+pub fn project_one(
+    lumitexels: &Lumitexels,
+    i: usize,
+    normal: &Vector3<f64>,
+    basis: &[Lafortune],
+) -> TexelProjection {
+    let (ata, aty, yty) = normal_equations(lumitexels, i, normal, basis);
+    let solution = nnls(&ata, &aty, yty);
+    let (rank, log_covariance_norm) = covariance_summary(&ata);
+    TexelProjection {
+        weights: solution.weights.iter().copied().collect(),
+        chi2: solution.residual,
+        rank,
+        log_covariance_norm,
+    }
+}
+
+/// Project every lumitexel about `normals` (per lumitexel) into its cluster's basis.
+pub fn project_all(
+    lumitexels: &Lumitexels,
+    normals: &[Vector3<f64>],
+    assignment: &[u32],
+    bases: &[Vec<Lafortune>],
+) -> Vec<TexelProjection> {
+    (0..lumitexels.len())
+        .into_par_iter()
+        .map(|i| project_one(lumitexels, i, &normals[i], &bases[assignment[i] as usize]))
+        .collect()
+}
