@@ -12,6 +12,7 @@ pub mod darks;
 pub mod latch;
 pub mod motion;
 pub mod prompts;
+pub mod reconstruct_input;
 pub mod rig;
 pub mod storage;
 

@@ -33,6 +33,10 @@ pub struct Args {
 pub enum Bench {
     /// Register simulated views of figurine at random known poses
     Registration(RegistrationArgs),
+    /// Reconstruct the material model of a built-in object from simulated views
+    Reconstruct(crate::cli::bench_reconstruct::Args),
+    /// Cluster, project and fit normals to a million synthetic lumitexels, timed
+    Lumitexels(crate::cli::bench_lumitexels::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -126,6 +130,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("{json}");
             Ok(())
         }
+        Bench::Reconstruct(args) => crate::cli::bench_reconstruct::run(args),
+        Bench::Lumitexels(args) => crate::cli::bench_lumitexels::run(args),
     }
 }
 

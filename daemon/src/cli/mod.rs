@@ -2,6 +2,8 @@
 //! as the API.
 
 pub mod bench;
+mod bench_lumitexels;
+mod bench_reconstruct;
 pub mod calibrate_lens;
 pub mod calibrate_light;
 pub mod capture;
@@ -9,7 +11,10 @@ pub mod conform;
 pub mod devices;
 pub mod hdr;
 pub mod objects;
+mod progress;
+pub mod reconstruct;
 pub mod register;
+pub mod render;
 pub mod serve;
 mod table;
 mod terminal_prompts;
@@ -47,6 +52,10 @@ pub enum Command {
     CalibrateLens(calibrate_lens::Args),
     /// List and export the built-in objects with their ground-truth materials
     Objects(objects::Args),
+    /// Fit the material model to registered views: writes DIR/model/ and DIR/report.json
+    Reconstruct(reconstruct::Args),
+    /// Relight a reconstructed model through a camera under a point light
+    Render(render::Args),
     /// Find the camera pose of a photo from its silhouette and the object's mesh
     Register(register::Args),
     /// Benchmarks on simulated data that print JSON
@@ -63,6 +72,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::CalibrateLight(args) => calibrate_light::run(args),
         Command::CalibrateLens(args) => calibrate_lens::run(args),
         Command::Objects(args) => objects::run(args),
+        Command::Reconstruct(args) => reconstruct::run(args),
+        Command::Render(args) => render::run(args),
         Command::Register(args) => register::run(args),
         Command::Bench(args) => bench::run(args),
     }

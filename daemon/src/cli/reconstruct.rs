@@ -1,0 +1,88 @@
+//! `lumitexel reconstruct INPUT --out DIR`: the material model from registered views (a views
+//! manifest, a registered capture folder, or a folder of them); writes `DIR/model/` and
+//! `DIR/report.json`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use lumitexel_core::atlas::{AtlasOptions, build};
+use lumitexel_core::material::{write_gltf, write_model};
+use lumitexel_core::reconstruct::report::Report;
+use lumitexel_core::reconstruct::{ReconstructOptions, Reconstruction, bench, reconstruct};
+
+use crate::cli::progress::Bar;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A views manifest (JSON), a registered capture folder, or a folder of capture folders
+    pub input: PathBuf,
+    /// Output folder: gets `model/` and `report.json`
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Atlas side, texels
+    #[arg(long, default_value_t = 512)]
+    pub atlas: u32,
+    /// Materials to split into (default: chosen by the split criterion)
+    #[arg(long)]
+    pub materials: Option<usize>,
+    /// Skip the normal fit
+    #[arg(long)]
+    pub no_normals: bool,
+    /// Seed of the clustering's random subset
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (mesh, views) = lumitexel_daemon::reconstruct_input::views_from_folder(&args.input)?;
+    let options = ReconstructOptions {
+        atlas_size: args.atlas,
+        materials: args.materials,
+        normals: !args.no_normals,
+        seed: args.seed,
+        ..ReconstructOptions::default()
+    };
+    let atlas = build(&mesh, options.atlas_size, &AtlasOptions::default())
+        .with_context(|| format!("texture atlas of the mesh of {}", args.input.display()))?;
+    let bar = Bar::new();
+    let started = std::time::Instant::now();
+    let (reconstruction, lumitexels, figures) = reconstruct(atlas, &views, &options, &bar)?;
+    bar.0.finish_and_clear();
+    let name = args
+        .input
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let mut report = bench::report(&name, views.len(), &reconstruction, &lumitexels, &figures);
+    report
+        .timings_s
+        .insert("total".into(), started.elapsed().as_secs_f64());
+    write_outputs(&args.out, &reconstruction, &report)?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(())
+}
+
+/// Write `out/model/` (its `model.json` last), the glTF export into it, then `out/report.json`
+/// through a temporary name: a folder without report.json is not a finished reconstruction.
+pub fn write_outputs(
+    out: &Path,
+    reconstruction: &Reconstruction,
+    report: &Report,
+) -> anyhow::Result<()> {
+    let report_path = out.join("report.json");
+    if report_path.exists() {
+        std::fs::remove_file(&report_path).with_context(|| format!("{}", report_path.display()))?;
+    }
+    let model_dir = out.join("model");
+    write_model(&model_dir, &reconstruction.atlas, &reconstruction.model)
+        .with_context(|| format!("writing {}", model_dir.display()))?;
+    write_gltf(&model_dir, &reconstruction.atlas, &reconstruction.model)
+        .with_context(|| format!("writing the glTF export into {}", model_dir.display()))?;
+    let temporary = out.join("report.json.partial");
+    std::fs::write(&temporary, serde_json::to_vec_pretty(report)?)
+        .with_context(|| format!("{}", temporary.display()))?;
+    std::fs::File::open(&temporary)?.sync_all()?;
+    std::fs::rename(&temporary, &report_path)
+        .with_context(|| format!("{}", report_path.display()))?;
+    Ok(())
+}
