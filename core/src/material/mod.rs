@@ -87,14 +87,29 @@ impl MaterialModel {
         to_light: &Vector3<f64>,
         to_viewer: &Vector3<f64>,
     ) -> [f64; 3] {
-        let normal = self.normals[texel].cast::<f64>();
+        self.eval_about(
+            texel,
+            to_light,
+            to_viewer,
+            &self.normals[texel].cast::<f64>(),
+        )
+    }
+
+    /// As [`Self::eval`], about another unit `normal` (a blend of neighbouring texels').
+    pub fn eval_about(
+        &self,
+        texel: usize,
+        to_light: &Vector3<f64>,
+        to_viewer: &Vector3<f64>,
+        normal: &Vector3<f64>,
+    ) -> [f64; 3] {
         let basis = &self.clusters[self.cluster[texel] as usize].basis;
         let mut sum = [0.0; 3];
         for (brdf, &t) in basis.iter().zip(self.texel_weights(texel)) {
             if t == 0.0 {
                 continue;
             }
-            let f = brdf.eval_world(to_light, to_viewer, &normal);
+            let f = brdf.eval_world(to_light, to_viewer, normal);
             (0..3).for_each(|c| sum[c] += f64::from(t) * f[c]);
         }
         sum

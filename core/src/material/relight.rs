@@ -1,7 +1,7 @@
 //! Relighting the model: the radiance a camera sees of the modelled object under one point light,
 //! to compare with held-out captures or the renderer.
 
-use nalgebra::{Point2, Point3};
+use nalgebra::{Point2, Point3, Vector3};
 use rayon::prelude::*;
 
 use crate::atlas::Atlas;
@@ -16,10 +16,11 @@ const MIN_EPSILON: f64 = 1e-9;
 
 /// Radiance (RGB, W m⁻² sr⁻¹ for `light_intensity` in W/sr) through every pixel of `camera`,
 /// the object in world coordinates = object coordinates, black background; rows in parallel.
-/// At the camera ray's hit, the radiance `f·I·cosθ/d²` of the four texels around its texture
-/// coordinates (each with its own weights and normal; 0 where the light is below that normal)
-/// is blended bilinearly over those of them that are covered; a hit none of them covers takes
-/// the nearest covered texel within 2 cells, or stays black. `caster` must be built on
+/// At the camera ray's hit, the normal is the mesh's interpolated one tilted by the bilinear
+/// blend of the surrounding texels' tilts (model normal − atlas normal), and the radiance
+/// `f·I·cosθ/d²` of those texels' weights about that normal is blended bilinearly over the
+/// covered ones among the four; a hit none of them covers takes the nearest covered texel
+/// within 2 cells, or stays black. `caster` must be built on
 /// `atlas.mesh`; with `shadows`, an occlusion ray towards the light darkens the hit.
 pub fn relight(
     atlas: &Atlas,
@@ -92,17 +93,23 @@ fn shade(
             return [0.0; 3];
         }
     }
-    let radiance = |texel: usize| -> [f64; 3] {
-        let cos = model.normals[texel].cast::<f64>().dot(&to_light);
-        if cos <= 0.0 {
-            return [0.0; 3];
-        }
-        let f = model.eval(texel, &to_light, &to_viewer);
-        let scale = cos / (distance * distance);
-        [0, 1, 2].map(|c| f[c] * light.intensity[c] * scale)
-    };
     let uv = Point2::new(uv.x as f32, uv.y as f32);
-    texel_blend(atlas, &uv_to_texel(&uv, atlas.size), radiance)
+    let p = uv_to_texel(&uv, atlas.size);
+    // The mesh's own normal here, tilted as the texels around it tilt theirs: blending the
+    // texels' normals themselves would bend thin, curved parts towards their texel centres.
+    let tilt = texel_blend(atlas, &p, |t| {
+        (model.normals[t].cast::<f64>() - atlas.texels[t].normal).into()
+    });
+    let normal = (point.shading_normal + Vector3::from(tilt)).normalize();
+    let cos = normal.dot(&to_light);
+    if !(cos > 0.0) {
+        return [0.0; 3];
+    }
+    let scale = cos / (distance * distance);
+    texel_blend(atlas, &p, |texel| {
+        let f = model.eval_about(texel, &to_light, &to_viewer, &normal);
+        [0, 1, 2].map(|c| f[c] * light.intensity[c] * scale)
+    })
 }
 
 /// Bilinear blend of `value` over the covered texels among the four around pixel position `p`

@@ -7,14 +7,13 @@ use nalgebra::Vector3;
 
 use crate::atlas::{Atlas, AtlasOptions, build};
 use crate::fit::BrdfFit;
-use crate::lumitexel::{AssembleOptions, Lumitexels, assemble};
+use crate::lumitexel::Lumitexels;
 use crate::material::MaterialModel;
 use crate::objects::BuiltinObject;
 use crate::reconstruct::report::{ClusterReport, Heldout, Report, RmsReport, Truth};
 use crate::reconstruct::simulated::SimulatedViews;
 use crate::reconstruct::{
-    Figures, NoProgress, Progress, ReconstructError, ReconstructOptions, Reconstruction, View,
-    reconstruct,
+    Figures, Progress, ReconstructError, ReconstructOptions, Reconstruction, View, reconstruct,
 };
 
 /// Why the benchmark failed.
@@ -136,26 +135,50 @@ fn cluster_report(fit: &BrdfFit, lumitexels: usize) -> ClusterReport {
     }
 }
 
-/// The model relit under held-out views against their noise-free radiance.
+/// The model relit through each held-out view's camera under its lamp (`relight`, shadows on)
+/// against the view's noise-free rendering, over the pixels whose centre ray hits the mesh:
+/// √(Σ(relit − truth)² / Σ truth²). Both images sample each pixel at its centre, so the figure
+/// measures the model, not how an image samples a sharp highlight.
 pub fn heldout_rms(reconstruction: &Reconstruction, views: &[View]) -> Heldout {
-    let measured = assemble(
-        &reconstruction.atlas,
-        views,
-        &AssembleOptions::default(),
-        &NoProgress,
-    );
-    let model = &reconstruction.model;
-    let rms = crate::reconstruct::relative_rms(&measured, |i, s| {
-        let texel = measured.texel[i] as usize;
-        let l = Vector3::from(measured.to_light[s]).cast::<f64>();
-        let v = Vector3::from(measured.to_viewer[s]).cast::<f64>();
-        let lz = l.dot(&model.normals[texel].cast::<f64>()).max(0.0);
-        model.eval(texel, &l, &v).map(|f| f * lz)
-    });
+    use rayon::prelude::*;
+    let atlas = &reconstruction.atlas;
+    let caster = crate::geometry::RayCaster::new(&atlas.mesh);
+    let (mut err, mut sum, mut pixels) = (0.0, 0.0, 0);
+    for view in views {
+        let relit = crate::material::relight(
+            atlas,
+            &reconstruction.model,
+            &caster,
+            &view.camera,
+            view.light_position,
+            view.light_intensity,
+            true,
+        );
+        let width = view.radiance.width as usize;
+        let (e, s, n) = (0..view.radiance.pixels.len())
+            .into_par_iter()
+            .filter(|&k| {
+                let pixel = nalgebra::Point2::new((k % width) as f64, (k / width) as f64);
+                caster
+                    .closest_hit(&view.camera.ray(&pixel), f64::INFINITY)
+                    .is_some()
+            })
+            .map(|k| {
+                let (truth, model) = (view.radiance.pixels[k], relit.pixels[k]);
+                (0..3).fold((0.0, 0.0, 1usize), |acc, c| {
+                    let (t, m) = (f64::from(truth[c]), f64::from(model[c]));
+                    (acc.0 + (m - t).powi(2), acc.1 + t * t, 1)
+                })
+            })
+            .reduce(|| (0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        err += e;
+        sum += s;
+        pixels += n;
+    }
     Heldout {
         views: views.len(),
-        relative_rms: rms,
-        samples: measured.sample_count(),
+        relative_rms: (err / sum.max(1e-300)).sqrt(),
+        pixels,
     }
 }
 
@@ -367,6 +390,7 @@ mod tests {
     use super::*;
     use crate::objects::builtin;
     use crate::reconstruct::simulated::Placement;
+    use crate::reconstruct::NoProgress;
 
     fn small(object: &str, views: usize, seed: u64, placement: Placement, noise: f64) -> Report {
         let setup = SimulatedViews {

@@ -39,13 +39,14 @@ pub struct RmsReport {
     pub normals: Option<f64>,
 }
 
-/// Views left out of the fit, relit by the model and compared with their noise-free radiance
-/// at every surface point they see lit: √(Σ(r̂ − r)² / Σ r²).
+/// Views left out of the fit: the model relit through their cameras under their lamps against
+/// their noise-free renderings, over the object's pixels: √(Σ(relit − truth)² / Σ truth²).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Heldout {
     pub views: usize,
     pub relative_rms: f64,
-    pub samples: usize,
+    /// Object pixels compared, over all held-out views.
+    pub pixels: usize,
 }
 
 /// Errors against the simulated object's ground truth.
