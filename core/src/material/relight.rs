@@ -102,7 +102,7 @@ fn shade(
     });
     let normal = (point.shading_normal + Vector3::from(tilt)).normalize();
     let cos = normal.dot(&to_light);
-    if !(cos > 0.0) {
+    if cos.is_nan() || cos <= 0.0 {
         return [0.0; 3];
     }
     let scale = cos / (distance * distance);
