@@ -4,6 +4,8 @@
 //! - `weights_<k>.exr` for k in 0..⌈max_basis/3⌉: the texel's weights 3k, 3k+1, 3k+2 over its
 //!   cluster's basis in R, G, B (0 past `max_basis`);
 //! - `normal.exr`: unit normal in object coordinates, x y z;
+//! - `diffuse.exr`: the diffuse albedo π·Σ_k t_k ρ_d,k in R, G, B: the object's colour from all
+//!   views, without highlights or shading;
 //! - `uncertainty.exr`: R covariance rank, G log10 of the Frobenius norm of the weights'
 //!   covariance (`UNMEASURED_LOG_NORM` = 1e30 where unmeasured: finite, so filters survive it),
 //!   B reflectance samples (exact below 2²⁴);
@@ -38,6 +40,7 @@ pub const MODEL_JSON: &str = "model.json";
 pub const UNMEASURED_LOG_NORM: f32 = 1e30;
 const CLUSTER: &str = "cluster.exr";
 const NORMAL: &str = "normal.exr";
+const DIFFUSE: &str = "diffuse.exr";
 const UNCERTAINTY: &str = "uncertainty.exr";
 const BASIS: &str = "basis.json";
 const MESH: &str = "mesh.obj";
@@ -148,6 +151,11 @@ pub fn write_model(
     note(
         exr(NORMAL, normal)?,
         "unit normal, object coordinates x, y, z".into(),
+    );
+    let diffuse = plane(atlas.size, &dilated, [0.0; 3], |t| model.diffuse_albedo(t));
+    note(
+        exr(DIFFUSE, diffuse)?,
+        "diffuse albedo (pi times the weighted rho_d) in R, G, B".into(),
     );
     let uncertainty = plane(atlas.size, &dilated, [0.0; 3], |t| {
         let log_norm = model.log_covariance_norm[t];
@@ -494,6 +502,26 @@ mod tests {
     }
 
     #[test]
+    fn diffuse_map_is_the_true_albedo_of_each_texel() {
+        let (object, atlas, model) = sphere5_model(48, 2);
+        let dir = tempfile::tempdir().expect("temp dir");
+        write_model(dir.path(), &atlas, &model).expect("written");
+        let diffuse = LinearImage::read_exr(&dir.path().join(DIFFUSE)).unwrap();
+        for texel in &atlas.texels {
+            let point = object.mesh.surface_point(texel.triangle, texel.barycentric);
+            let rho_d = object.brdf.brdf_at(&point).rho_d();
+            let stored = diffuse.pixels[(texel.y * 48 + texel.x) as usize];
+            for c in 0..3 {
+                let albedo = std::f64::consts::PI * rho_d[c];
+                assert!(
+                    (f64::from(stored[c]) - albedo).abs() < 1e-6,
+                    "{stored:?} {rho_d:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn written_model_reads_back_exactly() {
         let (dir, atlas, model, _) = written(48, 4);
         let stored = read_model(&dir.path().join("model")).expect("read");
@@ -520,6 +548,7 @@ mod tests {
             "weights_0.exr",
             "weights_1.exr",
             NORMAL,
+            DIFFUSE,
             UNCERTAINTY,
             BASIS,
             MESH,

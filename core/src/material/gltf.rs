@@ -58,7 +58,7 @@ pub fn write_gltf(dir: &Path, atlas: &Atlas, model: &MaterialModel) -> Result<Pa
     std::fs::create_dir_all(dir).map_err(|e| ModelError::file(dir, e))?;
     let tangents = vertex_tangents(mesh);
     let sources = cell_sources(atlas.size, &model.cells, DILATE_TEXELS);
-    let base_color = plane(atlas.size, &sources, [0.0; 3], |t| base_color(model, t));
+    let base_color = plane(atlas.size, &sources, [0.0; 3], |t| model.diffuse_albedo(t));
     let metallic_roughness = plane(atlas.size, &sources, [1.0, 1.0, 0.0], |t| {
         [1.0, roughness(model, t) as f32, 0.0]
     });
@@ -263,17 +263,6 @@ fn tangent_normal(
         .try_normalize(1e-12)
         .unwrap_or_else(Vector3::z);
     [local.x, local.y, local.z].map(|c| c as f32)
-}
-
-/// π·Σ_k t_k ρ_d,k: the texel's diffuse albedo.
-fn base_color(model: &MaterialModel, texel: usize) -> [f32; 3] {
-    let basis = &model.clusters[model.cluster[texel] as usize].basis;
-    let mut albedo = [0.0; 3];
-    for (brdf, &t) in basis.iter().zip(model.texel_weights(texel)) {
-        let rho_d = brdf.rho_d();
-        (0..3).for_each(|c| albedo[c] += PI * f64::from(t) * rho_d[c]);
-    }
-    albedo.map(|a| a as f32)
 }
 
 /// glTF roughness of the texel's effective Phong exponent (see the module docs).

@@ -95,6 +95,17 @@ impl MaterialModel {
         )
     }
 
+    /// π·Σ_k t_k ρ_d,k per channel: the texel's diffuse albedo (its colour under uniform light).
+    pub fn diffuse_albedo(&self, texel: usize) -> [f32; 3] {
+        let basis = &self.clusters[self.cluster[texel] as usize].basis;
+        let mut albedo = [0.0; 3];
+        for (brdf, &t) in basis.iter().zip(self.texel_weights(texel)) {
+            let rho_d = brdf.rho_d();
+            (0..3).for_each(|c| albedo[c] += std::f64::consts::PI * f64::from(t) * rho_d[c]);
+        }
+        albedo.map(|a| a as f32)
+    }
+
     /// As [`Self::eval`], about another unit `normal` (a blend of neighbouring texels').
     pub fn eval_about(
         &self,

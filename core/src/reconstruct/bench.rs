@@ -389,8 +389,8 @@ pub fn synthetic_lumitexels(
 mod tests {
     use super::*;
     use crate::objects::builtin;
-    use crate::reconstruct::simulated::Placement;
     use crate::reconstruct::NoProgress;
+    use crate::reconstruct::simulated::Placement;
 
     fn small(object: &str, views: usize, seed: u64, placement: Placement, noise: f64) -> Report {
         let setup = SimulatedViews {

@@ -1,5 +1,6 @@
-//! The reconstruction pipeline: lumitexels → clustering → projection → normals → model, timing
-//! every stage and measuring the RMS of the seed's Table 6.2 after each.
+//! The reconstruction pipeline: lumitexels → clustering → projection → normals → clustering and
+//! projection again about the fitted normals → model, timing every stage and measuring the RMS
+//! of the seed's Table 6.2 after each.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
@@ -161,13 +162,8 @@ pub fn fit_model(
         seed: options.seed,
         ..ClusterOptions::default()
     };
-    let mut clustering = cluster(&lumitexels, &cluster_options, progress);
-    let ambiguous = settle_ambiguous(
-        &atlas,
-        &lumitexels,
-        &clustering.fits,
-        &mut clustering.assignment,
-    );
+    let (mut clustering, mut ambiguous) =
+        cluster_settled(&atlas, &lumitexels, &cluster_options, progress);
     timer.lap(&mut timings, "clustering");
     let mesh_normals: Vec<Vector3<f64>> =
         lumitexels.normal.iter().map(|n| n.cast::<f64>()).collect();
@@ -211,9 +207,8 @@ pub fn fit_model(
     progress.advance(1);
     timer.lap(&mut timings, "projection");
     let mut normals = mesh_normals.clone();
-    let mut fits = clustering.fits.clone();
     if options.normals {
-        progress.stage("normals", 3);
+        progress.stage("normals", 1);
         normals = fit_normals(
             &lumitexels,
             &mesh_normals,
@@ -222,30 +217,62 @@ pub fn fit_model(
             &NormalOptions::default(),
         );
         progress.advance(1);
-        // Refit the clusters about the new normals, rebuild the bases, project again.
         lumitexels.normal = normals.iter().map(|n| n.cast::<f32>()).collect();
-        fits = refit(&lumitexels, &clustering, &cluster_options);
-        progress.advance(1);
-        cluster_bases = bases(
+        // The clusters refitted about the new normals, with their bases rebuilt…
+        let refitted = Clustering {
+            fits: refit(&lumitexels, &clustering, &cluster_options),
+            ..clustering.clone()
+        };
+        let kept_bases = bases(
             &atlas,
             &lumitexels,
-            &clustering.assignment,
-            &fits,
+            &refitted.assignment,
+            &refitted.fits,
             &basis_options,
         );
-        projections = project_all(
+        let kept = project_all(&lumitexels, &normals, &refitted.assignment, &kept_bases);
+        let kept_rms = weighted_rms(
             &lumitexels,
+            &kept,
+            &refitted.assignment,
+            &kept_bases,
             &normals,
-            &clustering.assignment,
-            &cluster_bases,
         );
-        rms.normals = Some(weighted_rms(
+        // …or clusters found again about them, whichever fits better.
+        let (again, again_ambiguous) =
+            cluster_settled(&atlas, &lumitexels, &cluster_options, progress);
+        progress.stage("reprojection", 1);
+        let again_bases = bases(
+            &atlas,
             &lumitexels,
-            &projections,
-            &clustering.assignment,
-            &cluster_bases,
+            &again.assignment,
+            &again.fits,
+            &basis_options,
+        );
+        let again_projections = project_all(&lumitexels, &normals, &again.assignment, &again_bases);
+        let again_rms = weighted_rms(
+            &lumitexels,
+            &again_projections,
+            &again.assignment,
+            &again_bases,
             &normals,
-        ));
+        );
+        // More clusters must earn their place as a split does: by `min_gain` of the RMS.
+        let margin = 1.0 + cluster_options.min_gain;
+        let again_better = match again.fits.len().cmp(&refitted.fits.len()) {
+            std::cmp::Ordering::Less => again_rms < kept_rms * margin,
+            std::cmp::Ordering::Equal => again_rms < kept_rms,
+            std::cmp::Ordering::Greater => again_rms * margin < kept_rms,
+        };
+        if again_better {
+            (clustering, ambiguous) = (again, again_ambiguous);
+            (cluster_bases, projections) = (again_bases, again_projections);
+            rms.normals = Some(again_rms);
+        } else {
+            clustering = refitted;
+            (cluster_bases, projections) = (kept_bases, kept);
+            rms.normals = Some(kept_rms);
+        }
         progress.advance(1);
         timer.lap(&mut timings, "normals");
     }
@@ -262,7 +289,7 @@ pub fn fit_model(
         rms,
         lumitexels: lumitexels.len(),
         samples: lumitexels.sample_count(),
-        fits,
+        fits: clustering.fits.clone(),
         chi2_history: clustering.chi2_history.clone(),
         ambiguous,
     };
@@ -311,6 +338,23 @@ fn refit(
             }
         })
         .collect()
+}
+
+/// Clusters, with the ambiguous lumitexels given their neighbours' cluster (and flagged).
+fn cluster_settled(
+    atlas: &Atlas,
+    lumitexels: &Lumitexels,
+    options: &ClusterOptions,
+    progress: &dyn Progress,
+) -> (Clustering, Vec<bool>) {
+    let mut clustering = cluster(lumitexels, options, progress);
+    let ambiguous = settle_ambiguous(
+        atlas,
+        lumitexels,
+        &clustering.fits,
+        &mut clustering.assignment,
+    );
+    (clustering, ambiguous)
 }
 
 /// The model over every atlas texel: measured texels from their projection, the others take
