@@ -149,15 +149,11 @@ fn texel_blend(atlas: &Atlas, p: &Point2<f64>, value: impl Fn(usize) -> [f64; 3]
 
 #[cfg(test)]
 mod tests {
-    use std::sync::Arc;
-
-    use nalgebra::Isometry3;
-
     use super::*;
     use crate::camera::Intrinsics;
     use crate::material::fixtures::sphere5_model;
     use crate::render::renderer::{RenderOptions, render};
-    use crate::render::scene::{Background, PointLight, Scene, SceneObject};
+    use crate::render::scene::PointLight;
 
     /// Quantile `q` of the sorted values.
     fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -181,16 +177,7 @@ mod tests {
             intensity: [2.0, 2.0, 2.0],
             radius: 0.005,
         };
-        let mesh = Arc::new(object.mesh.clone());
-        let scene = Scene {
-            object: Some(SceneObject::new(
-                mesh,
-                object.brdf.clone(),
-                Isometry3::identity(),
-            )),
-            props: Vec::new(),
-            background: Background::BlackFelt,
-        };
+        let scene = object.scene();
         let options = RenderOptions {
             shadows: true,
             samples_per_axis: 1,

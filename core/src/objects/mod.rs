@@ -8,8 +8,11 @@ pub mod tile;
 
 use std::sync::Arc;
 
+use nalgebra::Isometry3;
+
 use crate::brdf::{Lafortune, SpatialBrdf};
 use crate::geometry::Mesh;
+use crate::render::scene::{Background, Scene, SceneObject};
 
 /// Names accepted by `builtin`.
 pub const BUILTIN_NAMES: [&str; 3] = ["sphere5", "figurine", "tile"];
@@ -23,6 +26,21 @@ pub struct BuiltinObject {
     pub brdf: Arc<dyn SpatialBrdf>,
     /// The base BRDF of each material, by material index.
     pub materials: Vec<(String, Lafortune)>,
+}
+
+impl BuiltinObject {
+    /// The object alone at the origin, on black felt.
+    pub fn scene(&self) -> Scene {
+        Scene {
+            object: Some(SceneObject::new(
+                Arc::new(self.mesh.clone()),
+                self.brdf.clone(),
+                Isometry3::identity(),
+            )),
+            props: Vec::new(),
+            background: Background::BlackFelt,
+        }
+    }
 }
 
 /// The built-in object of that name, or None.

@@ -184,26 +184,14 @@ pub fn fit_model(
     timer.lap(&mut timings, "clustering");
     progress.stage("projection", 1);
     let basis_options = BasisOptions::default();
-    let mut cluster_bases = bases(
+    let mut projected = project_clusters(
         &atlas,
         &lumitexels,
-        &clustering.assignment,
-        &clustering.fits,
+        &clustering,
+        &mesh_normals,
         &basis_options,
     );
-    let mut projections = project_all(
-        &lumitexels,
-        &mesh_normals,
-        &clustering.assignment,
-        &cluster_bases,
-    );
-    rms.projected = weighted_rms(
-        &lumitexels,
-        &projections,
-        &clustering.assignment,
-        &cluster_bases,
-        &mesh_normals,
-    );
+    rms.projected = projected.rms;
     progress.advance(1);
     timer.lap(&mut timings, "projection");
     let mut normals = mesh_normals.clone();
@@ -213,7 +201,7 @@ pub fn fit_model(
             &lumitexels,
             &mesh_normals,
             &clustering.assignment,
-            &cluster_bases,
+            &projected.bases,
             &NormalOptions::default(),
         );
         progress.advance(1);
@@ -223,56 +211,27 @@ pub fn fit_model(
             fits: refit(&lumitexels, &clustering, &cluster_options),
             ..clustering.clone()
         };
-        let kept_bases = bases(
-            &atlas,
-            &lumitexels,
-            &refitted.assignment,
-            &refitted.fits,
-            &basis_options,
-        );
-        let kept = project_all(&lumitexels, &normals, &refitted.assignment, &kept_bases);
-        let kept_rms = weighted_rms(
-            &lumitexels,
-            &kept,
-            &refitted.assignment,
-            &kept_bases,
-            &normals,
-        );
+        let kept = project_clusters(&atlas, &lumitexels, &refitted, &normals, &basis_options);
         // …or clusters found again about them, whichever fits better.
         let (again, again_ambiguous) =
             cluster_settled(&atlas, &lumitexels, &cluster_options, progress);
         progress.stage("reprojection", 1);
-        let again_bases = bases(
-            &atlas,
-            &lumitexels,
-            &again.assignment,
-            &again.fits,
-            &basis_options,
-        );
-        let again_projections = project_all(&lumitexels, &normals, &again.assignment, &again_bases);
-        let again_rms = weighted_rms(
-            &lumitexels,
-            &again_projections,
-            &again.assignment,
-            &again_bases,
-            &normals,
-        );
+        let again_projected =
+            project_clusters(&atlas, &lumitexels, &again, &normals, &basis_options);
         // More clusters must earn their place as a split does: by `min_gain` of the RMS.
         let margin = 1.0 + cluster_options.min_gain;
+        let (again_rms, kept_rms) = (again_projected.rms, kept.rms);
         let again_better = match again.fits.len().cmp(&refitted.fits.len()) {
             std::cmp::Ordering::Less => again_rms < kept_rms * margin,
             std::cmp::Ordering::Equal => again_rms < kept_rms,
             std::cmp::Ordering::Greater => again_rms * margin < kept_rms,
         };
         if again_better {
-            (clustering, ambiguous) = (again, again_ambiguous);
-            (cluster_bases, projections) = (again_bases, again_projections);
-            rms.normals = Some(again_rms);
+            (clustering, ambiguous, projected) = (again, again_ambiguous, again_projected);
         } else {
-            clustering = refitted;
-            (cluster_bases, projections) = (kept_bases, kept);
-            rms.normals = Some(kept_rms);
+            (clustering, projected) = (refitted, kept);
         }
+        rms.normals = Some(projected.rms);
         progress.advance(1);
         timer.lap(&mut timings, "normals");
     }
@@ -280,8 +239,8 @@ pub fn fit_model(
         &atlas,
         &lumitexels,
         &clustering.assignment,
-        &cluster_bases,
-        &projections,
+        &projected.bases,
+        &projected.projections,
         &normals,
     );
     let figures = Figures {
@@ -338,6 +297,32 @@ fn refit(
             }
         })
         .collect()
+}
+
+/// Each cluster's basis, the texels' weights over it, and the RMS they leave.
+struct Projected {
+    bases: Vec<Vec<Lafortune>>,
+    projections: Vec<TexelProjection>,
+    rms: f64,
+}
+
+/// Build the bases of `clustering` and project every lumitexel about `normals`.
+fn project_clusters(
+    atlas: &Atlas,
+    lumitexels: &Lumitexels,
+    clustering: &Clustering,
+    normals: &[Vector3<f64>],
+    options: &BasisOptions,
+) -> Projected {
+    let assignment = &clustering.assignment;
+    let bases = bases(atlas, lumitexels, assignment, &clustering.fits, options);
+    let projections = project_all(lumitexels, normals, assignment, &bases);
+    let rms = weighted_rms(lumitexels, &projections, assignment, &bases, normals);
+    Projected {
+        bases,
+        projections,
+        rms,
+    }
 }
 
 /// Clusters, with the ambiguous lumitexels given their neighbours' cluster (and flagged).

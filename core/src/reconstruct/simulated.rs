@@ -3,9 +3,8 @@
 //! noise-free radiance kept as truth.
 
 use std::f64::consts::PI;
-use std::sync::Arc;
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 use rand::{Rng, RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
@@ -16,7 +15,7 @@ use crate::objects::BuiltinObject;
 use crate::reconstruct::View;
 use crate::registration::simulated::add_hdr_noise;
 use crate::render::renderer::{RenderOptions, render};
-use crate::render::scene::{Background, PointLight, Scene, SceneObject};
+use crate::render::scene::PointLight;
 
 /// How the views are placed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,16 +108,7 @@ impl SimulatedViews {
 
     /// Render the views of `object`; view `k` is reproducible from (seed, k).
     pub fn render(&self, object: &BuiltinObject) -> Vec<SimulatedView> {
-        let mesh = Arc::new(object.mesh.clone());
-        let scene = Scene {
-            object: Some(SceneObject::new(
-                mesh,
-                object.brdf.clone(),
-                Isometry3::identity(),
-            )),
-            props: Vec::new(),
-            background: Background::BlackFelt,
-        };
+        let scene = object.scene();
         let bounds = object.mesh.bounds();
         let (centre, radius) = (bounds.centre(), 0.5 * bounds.size().norm());
         let options = RenderOptions {

@@ -6,11 +6,11 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use lumitexel_core::objects;
+use lumitexel_core::reconstruct::bench;
 use lumitexel_core::reconstruct::simulated::{Placement, SimulatedViews};
-use lumitexel_core::reconstruct::{ReconstructOptions, bench};
 
 use crate::cli::progress::Bar;
-use crate::cli::reconstruct::write_outputs;
+use crate::cli::reconstruct::{options, write_outputs};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -76,13 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         placement,
         seed: args.seed,
     };
-    let options = ReconstructOptions {
-        atlas_size: args.atlas,
-        materials: args.materials,
-        normals: !args.no_normals,
-        seed: args.seed,
-        ..ReconstructOptions::default()
-    };
+    let options = options(args.atlas, args.materials, args.no_normals, args.seed);
     let bar = Bar::new();
     let (reconstruction, report) = bench::run(&object, &setup, args.heldout, &options, &bar)?;
     bar.0.finish_and_clear();

@@ -33,15 +33,25 @@ pub struct Args {
     pub seed: u64,
 }
 
+/// The pipeline's options from the flags both `reconstruct` and `bench reconstruct` take.
+pub fn options(
+    atlas: u32,
+    materials: Option<usize>,
+    no_normals: bool,
+    seed: u64,
+) -> ReconstructOptions {
+    ReconstructOptions {
+        atlas_size: atlas,
+        materials,
+        normals: !no_normals,
+        seed,
+        ..ReconstructOptions::default()
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (mesh, views) = lumitexel_daemon::reconstruct_input::views_from_folder(&args.input)?;
-    let options = ReconstructOptions {
-        atlas_size: args.atlas,
-        materials: args.materials,
-        normals: !args.no_normals,
-        seed: args.seed,
-        ..ReconstructOptions::default()
-    };
+    let options = options(args.atlas, args.materials, args.no_normals, args.seed);
     let atlas = build(&mesh, options.atlas_size, &AtlasOptions::default())
         .with_context(|| format!("texture atlas of the mesh of {}", args.input.display()))?;
     let bar = Bar::new();
