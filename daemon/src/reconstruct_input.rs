@@ -282,24 +282,7 @@ mod tests {
 
     /// A 10 cm cube about the origin, written as `object.obj` in `dir`.
     fn cube(dir: &Path) -> (Mesh, PathBuf) {
-        let positions = (0..8)
-            .map(|i: u32| Point3::from([0, 1, 2].map(|k| ((i >> k) & 1) as f32 * 0.1 - 0.05)))
-            .collect();
-        let triangles = vec![
-            [0, 2, 3],
-            [0, 3, 1],
-            [4, 5, 7],
-            [4, 7, 6],
-            [0, 1, 5],
-            [0, 5, 4],
-            [2, 6, 7],
-            [2, 7, 3],
-            [0, 4, 6],
-            [0, 6, 2],
-            [1, 3, 7],
-            [1, 7, 5],
-        ];
-        let mesh = Mesh::new(positions, triangles).unwrap();
+        let mesh = Mesh::cube([-0.05; 3], 0.1);
         let path = dir.join("object.obj");
         mesh.save(&path).unwrap();
         (mesh, path)

@@ -227,7 +227,6 @@ fn make_charts(mesh: &Mesh, size: u32, gutter: u32) -> Result<(Mesh, f64, Vec<u3
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::mesh::tests::cube;
     use crate::objects::builtin;
 
     /// Corners of triangle `t` in pixel coordinates (texel centres at integers).
@@ -391,7 +390,7 @@ mod tests {
 
     #[test]
     fn cube_charts_pack_and_dilate() {
-        let mesh = cube([0.0, 0.0, 0.0], 0.05);
+        let mesh = Mesh::cube([0.0, 0.0, 0.0], 0.05);
         let options = AtlasOptions::default();
         let atlas = build(&mesh, 128, &options).expect("atlas");
         let covered = check_charts(&mesh, &atlas, options.gutter_texels, true);
@@ -594,7 +593,7 @@ mod tests {
 
     #[test]
     fn bad_sizes_and_meshes_are_rejected() {
-        let mesh = cube([0.0; 3], 1.0);
+        let mesh = Mesh::cube([0.0; 3], 1.0);
         let err = build(&mesh, 4, &AtlasOptions::default()).unwrap_err();
         assert!(
             matches!(

@@ -73,6 +73,33 @@ impl Aabb {
 }
 
 impl Mesh {
+    /// The axis-aligned box `min + [0, size]³` with outward winding; `size` positive and finite.
+    pub fn cube(min: [f32; 3], size: f32) -> Mesh {
+        let positions = (0..8)
+            .map(|i| {
+                let bit = |k: u32| ((i >> k) & 1) as f32 * size;
+                Point3::new(min[0] + bit(0), min[1] + bit(1), min[2] + bit(2))
+            })
+            .collect();
+        Mesh::new(positions, Self::CUBE_TRIANGLES.to_vec()).expect("a cube is a valid mesh")
+    }
+
+    /// Triangles of a cube whose vertex i sits at the corner (i & 1, i >> 1 & 1, i >> 2 & 1).
+    const CUBE_TRIANGLES: [[u32; 3]; 12] = [
+        [0, 2, 3],
+        [0, 3, 1],
+        [4, 5, 7],
+        [4, 7, 6],
+        [0, 1, 5],
+        [0, 5, 4],
+        [2, 6, 7],
+        [2, 7, 3],
+        [0, 4, 6],
+        [0, 6, 2],
+        [1, 3, 7],
+        [1, 7, 5],
+    ];
+
     /// Build a mesh from positions and triangles, computing area-weighted vertex normals.
     pub fn new(positions: Vec<Point3<f32>>, triangles: Vec<[u32; 3]>) -> Result<Self, MeshError> {
         if triangles.is_empty() {
@@ -265,33 +292,6 @@ impl Mesh {
 pub(crate) mod tests {
     use super::*;
 
-    /// The axis-aligned box `min + [0, size]³` with outward winding.
-    pub(crate) fn cube(min: [f32; 3], size: f32) -> Mesh {
-        let positions = (0..8)
-            .map(|i| {
-                let bit = |k: u32| ((i >> k) & 1) as f32 * size;
-                Point3::new(min[0] + bit(0), min[1] + bit(1), min[2] + bit(2))
-            })
-            .collect();
-        Mesh::new(positions, CUBE_TRIANGLES.to_vec()).unwrap()
-    }
-
-    /// Triangles of a cube whose vertex i sits at the corner (i & 1, i >> 1 & 1, i >> 2 & 1).
-    pub(crate) const CUBE_TRIANGLES: [[u32; 3]; 12] = [
-        [0, 2, 3],
-        [0, 3, 1],
-        [4, 5, 7],
-        [4, 7, 6],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 6, 7],
-        [2, 7, 3],
-        [0, 4, 6],
-        [0, 6, 2],
-        [1, 3, 7],
-        [1, 7, 5],
-    ];
-
     fn tetrahedron() -> Mesh {
         let positions = vec![
             Point3::new(0.0, 0.0, 0.0),
@@ -332,7 +332,7 @@ pub(crate) mod tests {
 
     #[test]
     fn cube_centre_area_and_bounds() {
-        let mesh = cube([1.0, 0.0, 0.0], 2.0);
+        let mesh = Mesh::cube([1.0, 0.0, 0.0], 2.0);
         check_vec(mesh.centre_of_gravity().coords, [2.0, 1.0, 1.0], 1e-12);
         assert!((mesh.surface_area() - 24.0).abs() < 1e-12);
         let b = mesh.bounds();
@@ -346,7 +346,7 @@ pub(crate) mod tests {
 
     #[test]
     fn open_box_falls_back_to_surface_centroid() {
-        let closed = cube([1.0, 0.0, 0.0], 2.0);
+        let closed = Mesh::cube([1.0, 0.0, 0.0], 2.0);
         // Without the top: bottom (z = 0) and four sides (z = 1), each of area 4.
         let triangles = closed
             .triangles

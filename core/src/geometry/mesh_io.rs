@@ -74,11 +74,10 @@ pub(crate) mod tests {
     use nalgebra::Point2;
 
     use super::*;
-    use crate::geometry::mesh::tests::cube;
 
     /// A cube with texture coordinates (some outside [0, 1]).
     pub fn textured_cube() -> Mesh {
-        let mut mesh = cube([-0.1, 0.2, 0.0], 0.3);
+        let mut mesh = Mesh::cube([-0.1, 0.2, 0.0], 0.3);
         let uvs = mesh
             .positions
             .iter()
@@ -127,6 +126,10 @@ pub(crate) mod tests {
         );
         let err = Mesh::load(&dir.path().join("mesh.stl")).unwrap_err();
         assert!(matches!(err, MeshError::UnknownFormat { .. }));
-        assert!(cube([0.0; 3], 1.0).save(&dir.path().join("mesh")).is_err());
+        assert!(
+            Mesh::cube([0.0; 3], 1.0)
+                .save(&dir.path().join("mesh"))
+                .is_err()
+        );
     }
 }

@@ -92,13 +92,12 @@ pub(crate) fn save_obj(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::mesh::tests::cube;
     use crate::geometry::mesh_io::tests::{assert_same_corners, textured_cube};
 
     #[test]
     fn obj_round_trip_keeps_corners_exactly() {
         let dir = tempfile::tempdir().unwrap();
-        for mesh in [textured_cube(), cube([0.0, 0.0, 0.0], 1.0)] {
+        for mesh in [textured_cube(), Mesh::cube([0.0, 0.0, 0.0], 1.0)] {
             let path = dir.path().join("m.obj");
             save_obj(&mesh, &path).unwrap();
             let back = load_obj(&path).unwrap();

@@ -416,13 +416,12 @@ fn write_ply(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::mesh::tests::cube;
     use crate::geometry::mesh_io::tests::textured_cube;
 
     #[test]
     fn ply_round_trips_ascii_and_binary_exactly() {
         let dir = tempfile::tempdir().unwrap();
-        for mesh in [textured_cube(), cube([0.0, 0.0, 0.0], 1.0)] {
+        for mesh in [textured_cube(), Mesh::cube([0.0, 0.0, 0.0], 1.0)] {
             for encoding in [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian] {
                 let path = dir.path().join("m.ply");
                 mesh.save_ply(&path, encoding).unwrap();

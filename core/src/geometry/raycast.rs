@@ -256,7 +256,6 @@ fn surface_epsilon(mesh: &Mesh) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::mesh::tests::cube;
     use nalgebra::Point3;
 
     fn triangle() -> Mesh {
@@ -310,7 +309,7 @@ mod tests {
 
     #[test]
     fn cube_hits_nearest_face() {
-        let mesh = cube([0.0, 0.0, 0.0], 1.0);
+        let mesh = Mesh::cube([0.0, 0.0, 0.0], 1.0);
         let caster = RayCaster::new(&mesh);
         let hit = caster
             .closest_hit(&ray([0.3, 0.6, 5.0], [0.0, 0.0, -1.0]), f64::INFINITY)
@@ -335,7 +334,7 @@ mod tests {
 
     #[test]
     fn occlusion_respects_the_interval() {
-        let caster = RayCaster::new(&cube([0.0, 0.0, 0.0], 1.0));
+        let caster = RayCaster::new(&Mesh::cube([0.0, 0.0, 0.0], 1.0));
         let r = ray([0.5, 0.5, 3.0], [0.0, 0.0, -1.0]);
         assert!(caster.occluded(&r, 2.5));
         assert!(!caster.occluded(&r, 1.9));
@@ -383,7 +382,7 @@ mod tests {
 
     #[test]
     fn batch_matches_single_queries() {
-        let caster = RayCaster::new(&cube([0.0, 0.0, 0.0], 1.0));
+        let caster = RayCaster::new(&Mesh::cube([0.0, 0.0, 0.0], 1.0));
         let rays: Vec<Ray> = (0..50)
             .map(|i| ray([-0.2 + 0.03 * f64::from(i), 0.5, 3.0], [0.01, 0.0, -1.0]))
             .collect();

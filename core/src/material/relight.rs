@@ -160,9 +160,11 @@ mod tests {
         sorted[((sorted.len() - 1) as f64 * q) as usize]
     }
 
-    #[test]
-    fn relit_true_model_matches_the_renderer() {
-        let (object, atlas, model) = sphere5_model(512, 2);
+    /// Relative errors of the relit true model of sphere5 on an atlas of `size`² texels
+    /// against the renderer, at interior pixels (lit in both images, not on a lit region's
+    /// 1-pixel border), sorted.
+    fn relit_errors(size: u32) -> Vec<f64> {
+        let (object, atlas, model) = sphere5_model(size, 2);
         let intrinsics = Intrinsics::from_fov(160, 160, 0.5);
         let target = Point3::new(0.0, 0.0, 0.1);
         let camera = Camera::look_at(
@@ -211,11 +213,85 @@ mod tests {
             }
         }
         errors.sort_by(f64::total_cmp);
+        errors
+    }
+
+    #[test]
+    fn relit_true_model_matches_the_renderer() {
+        let errors = relit_errors(512);
         let (median, p95) = (quantile(&errors, 0.5), quantile(&errors, 0.95));
         assert!(errors.len() > 5000, "{} interior pixels", errors.len());
         assert!(
             median < 0.01 && p95 < 0.05,
             "relative error median {median}, p95 {p95}"
         );
+    }
+
+    #[test]
+    fn highlights_stay_in_place_on_texels_larger_than_pixels() {
+        // 40² texels over the sphere: several pixels a texel, the normal turning ~4° across one.
+        let errors = relit_errors(40);
+        let (median, p95) = (quantile(&errors, 0.5), quantile(&errors, 0.95));
+        assert!(errors.len() > 5000, "{} interior pixels", errors.len());
+        assert!(
+            median < 0.01 && p95 < 0.05,
+            "relative error median {median}, p95 {p95}"
+        );
+    }
+
+    #[test]
+    fn a_fitted_normal_map_turns_the_surface_as_turned_mesh_normals_do() {
+        let (_, atlas, mut model) = sphere5_model(96, 2);
+        let turn = nalgebra::Rotation3::from_euler_angles(0.06, -0.04, 0.0);
+        let turned = |n: Vector3<f64>| turn * n;
+        // The model's normals turned, over the mesh as it is…
+        for (t, texel) in atlas.texels.iter().enumerate() {
+            model.normals[t] = turned(texel.normal).cast::<f32>();
+        }
+        // …against the mesh's own normals turned, with the model's normals on them.
+        let mut turned_atlas = atlas.clone();
+        for n in &mut turned_atlas.mesh.normals {
+            *n = turned(n.cast::<f64>()).cast::<f32>();
+        }
+        for texel in &mut turned_atlas.texels {
+            texel.normal = turned(texel.normal);
+        }
+        let camera = Camera::look_at(
+            Intrinsics::from_fov(120, 120, 0.5),
+            &Point3::new(0.45, -0.3, 0.35),
+            &Point3::new(0.0, 0.0, 0.1),
+            &Vector3::z(),
+        );
+        let light = Point3::new(0.35, -0.4, 0.45);
+        let caster = RayCaster::new(&atlas.mesh);
+        let relit =
+            |atlas: &Atlas| relight(atlas, &model, &caster, &camera, light, [2.0; 3], false);
+        let (tilted, reference) = (relit(&atlas), relit(&turned_atlas));
+        let untilted = {
+            let mut plain = model.clone();
+            plain.normals = atlas
+                .texels
+                .iter()
+                .map(|t| t.normal.cast::<f32>())
+                .collect();
+            relight(&atlas, &plain, &caster, &camera, light, [2.0; 3], false)
+        };
+        let difference = |a: &LinearImage, b: &LinearImage| {
+            let (mut d, mut total) = (0.0, 0.0);
+            for (p, q) in a.pixels.iter().zip(&b.pixels) {
+                d += f64::from(p[1] - q[1]).powi(2);
+                total += f64::from(q[1]).powi(2);
+            }
+            (d / total).sqrt()
+        };
+        let (error, turn_effect) = (
+            difference(&tilted, &reference),
+            difference(&untilted, &reference),
+        );
+        assert!(
+            turn_effect > 0.05,
+            "the turn changes the image by only {turn_effect}"
+        );
+        assert!(error < 0.02 * turn_effect, "{error} against {turn_effect}");
     }
 }

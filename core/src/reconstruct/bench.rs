@@ -10,7 +10,7 @@ use crate::fit::BrdfFit;
 use crate::lumitexel::Lumitexels;
 use crate::material::MaterialModel;
 use crate::objects::BuiltinObject;
-use crate::reconstruct::report::{ClusterReport, Heldout, Report, RmsReport, Truth};
+use crate::reconstruct::report::{ClusterReport, Heldout, Report, Truth};
 use crate::reconstruct::simulated::SimulatedViews;
 use crate::reconstruct::{
     Figures, Progress, ReconstructError, ReconstructOptions, Reconstruction, View, reconstruct,
@@ -99,13 +99,7 @@ pub fn report(
             .iter()
             .map(|(k, v)| (k.to_string(), *v))
             .collect(),
-        rms: RmsReport {
-            single: figures.rms.single,
-            clusters: figures.rms.clusters,
-            projected: figures.rms.projected,
-            pfa: figures.rms.pfa,
-            normals: figures.rms.normals,
-        },
+        rms: figures.rms,
         heldout: None,
         truth: None,
         atlas_size: reconstruction.atlas.size,

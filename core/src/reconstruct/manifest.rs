@@ -469,12 +469,11 @@ mod tests {
 
     use super::*;
     use crate::camera::{Distortion, Intrinsics};
-    use crate::geometry::mesh::tests::cube;
 
     /// A 10 cm cube about the origin and two views of it: one with distortion and a variance,
     /// one with a mask and a coloured light.
     fn scene() -> (Mesh, Vec<View>) {
-        let mesh = cube([-0.05; 3], 0.1);
+        let mesh = Mesh::cube([-0.05; 3], 0.1);
         let intrinsics = |w: u32, h: u32, k1: f64| Intrinsics {
             width: w,
             height: h,

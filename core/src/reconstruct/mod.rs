@@ -46,8 +46,6 @@ pub struct ReconstructOptions {
     pub materials: Option<usize>,
     /// Fit per-texel normals (seed section 6.8).
     pub normals: bool,
-    /// Refine the bases by principal function analysis (seed section 6.7.1).
-    pub pfa: bool,
     /// Seed of the random choices (lumitexel subsets for the clustering).
     pub seed: u64,
 }
@@ -58,7 +56,6 @@ impl Default for ReconstructOptions {
             atlas_size: 512,
             materials: None,
             normals: true,
-            pfa: false,
             seed: 1,
         }
     }

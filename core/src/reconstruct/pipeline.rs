@@ -30,12 +30,12 @@ pub enum ReconstructError {
 }
 
 /// RMS errors of Table 6.2: relative, √(Σ(r − r̂)² / Σ r²) over every sample and channel.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct StageRms {
     pub single: f64,
     pub clusters: f64,
     pub projected: f64,
-    /// After principal function analysis; `None` where it did not run.
+    /// After principal function analysis; always `None`: the refinement is not implemented.
     pub pfa: Option<f64>,
     /// After the normal fit; `None` where it did not run.
     pub normals: Option<f64>,

@@ -5,6 +5,8 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+use crate::reconstruct::pipeline::StageRms;
+
 /// The whole report.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Report {
@@ -12,7 +14,7 @@ pub struct Report {
     /// Views used in the fit.
     pub views: usize,
     pub timings_s: BTreeMap<String, f64>,
-    pub rms: RmsReport,
+    pub rms: StageRms,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub heldout: Option<Heldout>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -27,16 +29,6 @@ pub struct Report {
     /// Lumitexels whose own samples could not choose between clusters; they took the cluster
     /// of the nearest decisive texel of their chart.
     pub ambiguous_lumitexels: usize,
-}
-
-/// Relative RMS after each stage (seed Table 6.2): √(Σ(r − r̂)² / Σ r²) over all samples.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct RmsReport {
-    pub single: f64,
-    pub clusters: f64,
-    pub projected: f64,
-    pub pfa: Option<f64>,
-    pub normals: Option<f64>,
 }
 
 /// Views left out of the fit: the model relit through their cameras under their lamps against

@@ -2,7 +2,6 @@
 //! registration benchmark: black felt, a ring flash at the camera plus a lamp, sensor noise.
 
 use std::f64::consts::PI;
-use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 use rand::{Rng, RngExt};
@@ -12,7 +11,7 @@ use crate::camera::{Camera, Intrinsics};
 use crate::linear_image::LinearImage;
 use crate::objects::BuiltinObject;
 use crate::render::renderer::{RenderOptions, render};
-use crate::render::scene::{Background, PointLight, Scene, SceneObject};
+use crate::render::scene::PointLight;
 
 /// Where random views come from: a rig's range of camera placements around the object.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,15 +96,7 @@ pub fn silhouette_photo(
     noise: f64,
     rng: &mut dyn Rng,
 ) -> LinearImage {
-    let scene = Scene {
-        object: Some(SceneObject::new(
-            Arc::new(object.mesh.clone()),
-            object.brdf.clone(),
-            Isometry3::identity(),
-        )),
-        props: Vec::new(),
-        background: Background::BlackFelt,
-    };
+    let scene = object.scene();
     let lights = [
         PointLight {
             position: camera.position(),

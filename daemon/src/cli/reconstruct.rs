@@ -45,7 +45,6 @@ pub fn options(
         materials,
         normals: !no_normals,
         seed,
-        ..ReconstructOptions::default()
     }
 }
 
