@@ -46,7 +46,7 @@ impl Default for ClusterOptions {
             max_clusters: 12,
             subset: 6000,
             highlight_fraction: 0.5,
-            min_gain: 0.05,
+            min_gain: 0.15,
             final_fit_lumitexels: 60_000,
             seed: 1,
         }

@@ -51,6 +51,8 @@ const START_EXPONENTS: [f64; 12] = [
 /// Bounds kept during the iteration.
 const MIN_EXPONENT: f64 = 0.5;
 const MAX_EXPONENT: f64 = 5000.0;
+/// Largest albedo of a lobe, loose: 1 conserves energy for a Phong lobe.
+const MAX_LOBE_ALBEDO: f64 = 4.0;
 const MAX_ITERATIONS: usize = 60;
 /// Below this many samples a sum runs on one thread.
 const PARALLEL_ABOVE: usize = 8192;
@@ -233,8 +235,19 @@ fn start(samples: &[FitSample]) -> [Vector4<f64>; 3] {
     best.1
 }
 
+/// Keep the parameters physical: ρ_d ≥ 0, N within its bounds, and the lobe's peak
+/// max(|C_xy|, |C_z|)^N at most `MAX_LOBE_ALBEDO`·(N + 2)/2π, the peak of a Phong lobe of that
+/// albedo (without it a lobe seen by few samples can run to values that overflow).
 fn clamp(p: &mut Vector4<f64>) {
+    p[0] = p[0].max(0.0);
     p[3] = p[3].clamp(MIN_EXPONENT, MAX_EXPONENT);
+    let n = p[3];
+    let limit = (MAX_LOBE_ALBEDO * (n + 2.0) / (2.0 * std::f64::consts::PI)).powf(1.0 / n);
+    let size = p[1].abs().max(p[2].abs());
+    if size > limit {
+        p[1] *= limit / size;
+        p[2] *= limit / size;
+    }
 }
 
 /// Levenberg–Marquardt from `p` for channel `c`.
@@ -332,6 +345,23 @@ pub(crate) mod tests {
     use rand_pcg::Pcg64;
 
     use super::*;
+
+    #[test]
+    fn fits_stay_physical_and_finite() {
+        let mut p = Vector4::new(-0.05, -1.4, 1.4, 9000.0);
+        clamp(&mut p);
+        assert_eq!((p[0], p[3]), (0.0, MAX_EXPONENT));
+        let peak = p[1].abs().max(p[2].abs()).powf(p[3]);
+        let bound = MAX_LOBE_ALBEDO * (p[3] + 2.0) / (2.0 * std::f64::consts::PI);
+        assert!(
+            peak.is_finite() && peak <= bound * (1.0 + 1e-9),
+            "{peak} > {bound}"
+        );
+        // A physical lobe is left as it is.
+        let mut q = Vector4::new(0.2, -0.9, 0.9, 30.0);
+        clamp(&mut q);
+        assert_eq!(q, Vector4::new(0.2, -0.9, 0.9, 30.0));
+    }
 
     pub fn hemisphere(rng: &mut Pcg64) -> Vector3<f64> {
         loop {

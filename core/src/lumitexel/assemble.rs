@@ -73,11 +73,11 @@ fn bilinear(image: &LinearImage, p: &Point2<f64>) -> Option<[f64; 3]> {
     Some(out)
 }
 
-/// Variance of the bilinear value's own error at `p`: the interpolation misses
-/// ½·f_x(1 − f_x)·∂²L/∂x² + ½·f_y(1 − f_y)·∂²L/∂y², with the second derivatives from the
-/// second differences around the cell (zero at the image border). Peaked radiance (highlights)
-/// is where this matters: without it the fit trusts samples that flatten the peak.
-fn interpolation_variance(image: &LinearImage, p: &Point2<f64>) -> [f64; 3] {
+/// What the bilinear value at `p` misses: ½·f_x(1 − f_x)·∂²L/∂x² + ½·f_y(1 − f_y)·∂²L/∂y²
+/// (to subtract), with the second derivatives from the second differences around the cell
+/// (zero at the image border). Peaked radiance (highlights) is where this matters: bilinear
+/// values flatten a peak, which lowers every fitted exponent.
+fn interpolation_error(image: &LinearImage, p: &Point2<f64>) -> [f64; 3] {
     let (x0, y0) = (p.x.floor(), p.y.floor());
     let (fx, fy) = (p.x - x0, p.y - y0);
     let (x, y) = (x0 as i64, y0 as i64);
@@ -93,9 +93,13 @@ fn interpolation_variance(image: &LinearImage, p: &Point2<f64>) -> [f64; 3] {
             dxx += at(cx - 1, cy, c) - 2.0 * at(cx, cy, c) + at(cx + 1, cy, c);
             dyy += at(cx, cy - 1, c) - 2.0 * at(cx, cy, c) + at(cx, cy + 1, c);
         }
-        let error = 0.5 * fx * (1.0 - fx) * dxx / 4.0 + 0.5 * fy * (1.0 - fy) * dyy / 4.0;
-        error * error
+        0.5 * fx * (1.0 - fx) * dxx / 4.0 + 0.5 * fy * (1.0 - fy) * dyy / 4.0
     })
+}
+
+/// The bilinear `value` less what it `missed`, kept within a factor 2 of `value`.
+fn corrected(value: f64, missed: f64) -> f64 {
+    (value - missed).clamp(0.5 * value, 2.0 * value)
 }
 
 fn masked_in(view: &View, p: &Point2<f64>) -> bool {
@@ -222,8 +226,11 @@ pub fn assemble(
                     None => radiance
                         .map(|r| (options.assumed_relative_sigma * r).powi(2) + p.floor_variance),
                 };
-                let interpolation = interpolation_variance(&p.view.radiance, &pixel);
-                let variance = [0, 1, 2].map(|c| variance[c] + interpolation[c]);
+                // The correction keeps its own size as a σ, and stays within a factor 2 of the
+                // bilinear value: beside a sharp peak the second differences overshoot.
+                let missed = interpolation_error(&p.view.radiance, &pixel);
+                let radiance = [0, 1, 2].map(|c| corrected(radiance[c], missed[c]));
+                let variance = [0, 1, 2].map(|c| variance[c] + missed[c] * missed[c]);
                 if radiance.iter().chain(&variance).any(|x| !x.is_finite())
                     || variance.iter().any(|&x| x <= 0.0)
                 {
@@ -251,4 +258,41 @@ pub fn assemble(
         }
     }
     lumitexels
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn corrected_bilinear_values_keep_a_highlight_peak() {
+        // A Gaussian highlight of σ 1.2 px, sampled off the pixel grid around its peak.
+        let (cx, cy, sigma) = (10.3, 9.6, 1.2);
+        let peak =
+            |x: f64, y: f64| (-((x - cx).powi(2) + (y - cy).powi(2)) / (2.0 * sigma * sigma)).exp();
+        let mut image = LinearImage::new(20, 20);
+        for y in 0..20 {
+            for x in 0..20 {
+                image.pixels[(y * 20 + x) as usize] = [peak(f64::from(x), f64::from(y)) as f32; 3];
+            }
+        }
+        let (mut plain, mut fixed) = (0.0, 0.0);
+        for k in 0..100 {
+            let p = Point2::new(8.0 + 0.047 * f64::from(k), 11.5 - 0.041 * f64::from(k));
+            let truth = peak(p.x, p.y);
+            let value = bilinear(&image, &p).unwrap()[0];
+            let missed = interpolation_error(&image, &p)[0];
+            plain += value - truth;
+            fixed += corrected(value, missed) - truth;
+        }
+        assert!(
+            plain < -1.0,
+            "bilinear values flatten the peak: mean bias {}",
+            plain / 100.0
+        );
+        assert!(
+            fixed.abs() < 0.25 * plain.abs(),
+            "bias {fixed} against {plain}"
+        );
+    }
 }

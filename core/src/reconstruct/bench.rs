@@ -428,9 +428,9 @@ mod tests {
             "{shares:?} {truth:?}"
         );
         assert!(truth.kd_rel_error_median < 0.01, "{truth:?}");
-        assert!(truth.exponent_rel_error_median < 0.02, "{truth:?}");
+        assert!(truth.exponent_rel_error_median < 0.005, "{truth:?}");
         assert!(truth.texel_kd_rel_error_median < 0.02, "{truth:?}");
-        assert!(truth.texel_exponent_rel_error_median < 0.02, "{truth:?}");
+        assert!(truth.texel_exponent_rel_error_median < 0.005, "{truth:?}");
         let rms = report.rms;
         assert!(
             rms.single > rms.clusters && rms.clusters >= rms.projected,
@@ -442,13 +442,13 @@ mod tests {
             "{:?}",
             report.heldout
         );
-        // Every cluster's exponent within 1 % of its true material's. Its σ covers the noise
-        // only: the images' sampling of the highlights biases it by more (ARCHITECTURE.md).
+        // Every cluster's exponent within 0.5 % of its true material's. Its σ covers the noise
+        // only, and the images' sampling of the highlights leaves a bias of a few σ.
         for cluster in &report.clusters {
             let n: f64 = cluster.true_material.as_ref().unwrap()[6..]
                 .parse()
                 .unwrap();
-            assert!((cluster.exponent[1] - n).abs() < 0.01 * n, "{cluster:?}");
+            assert!((cluster.exponent[1] - n).abs() < 0.005 * n, "{cluster:?}");
         }
     }
 }
