@@ -478,3 +478,101 @@ fn capture_asks_on_the_terminal_to_cap_a_lens_the_camera_cannot_cover() {
         );
     }
 }
+
+#[test]
+fn bench_reconstruct_then_render_relights_sphere5_as_the_renderer_shows_it() {
+    use lumitexel_core::camera::{Camera, Intrinsics};
+    use lumitexel_core::camera_file::PoseFile;
+    use lumitexel_core::linear_image::LinearImage;
+    use lumitexel_core::render::renderer::{RenderOptions, render};
+    use lumitexel_core::render::scene::PointLight;
+    use nalgebra::{Point3, Vector3};
+
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let output = lumitexel()
+        .args([
+            "bench",
+            "reconstruct",
+            "--object",
+            "sphere5",
+            "--views",
+            "8",
+        ])
+        .args([
+            "--heldout",
+            "0",
+            "--width",
+            "240",
+            "--height",
+            "180",
+            "--atlas",
+            "96",
+        ])
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(run.join("report.json").exists() && run.join("model/model.json").exists());
+    // Relight from a camera of our own, as the README shows (light given as X,Y,Z).
+    let intrinsics = Intrinsics::from_fov(120, 120, 0.5);
+    let camera = Camera::look_at(
+        intrinsics,
+        &Point3::new(0.45, -0.3, 0.35),
+        &Point3::new(0.0, 0.0, 0.1),
+        &Vector3::z(),
+    );
+    let lens = dir.path().join("lens.json");
+    let i = &camera.intrinsics;
+    let lens_json = format!(
+        r#"{{"width": {}, "height": {}, "fx": {}, "fy": {}, "cx": {}, "cy": {}}}"#,
+        i.width, i.height, i.fx, i.fy, i.cx, i.cy
+    );
+    std::fs::write(&lens, lens_json).unwrap();
+    let pose = dir.path().join("pose.json");
+    std::fs::write(
+        &pose,
+        serde_json::to_string(&PoseFile::from_camera(&camera)).unwrap(),
+    )
+    .unwrap();
+    let relit_path = dir.path().join("relit.exr");
+    let output = lumitexel()
+        .arg("render")
+        .arg(run.join("model"))
+        .arg("--intrinsics")
+        .arg(&lens)
+        .arg("--pose")
+        .arg(&pose)
+        .args(["--light", "0.35,-0.4,0.45", "--intensity", "2"])
+        .arg("--out")
+        .arg(&relit_path)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(dir.path().join("relit.png").exists());
+    let relit = LinearImage::read_exr(&relit_path).unwrap();
+    let object = lumitexel_core::objects::builtin("sphere5").unwrap();
+    let light = PointLight {
+        position: Point3::new(0.35, -0.4, 0.45),
+        intensity: [2.0; 3],
+        radius: 0.005,
+    };
+    let options = RenderOptions {
+        shadows: true,
+        samples_per_axis: 1,
+    };
+    let truth = render(&object.scene(), &camera, &[light], &options);
+    let (mut error, mut total) = (0.0, 0.0);
+    for (r, t) in relit.pixels.iter().zip(&truth.pixels) {
+        error += f64::from(r[1] - t[1]).powi(2);
+        total += f64::from(t[1]).powi(2);
+    }
+    let relative = (error / total).sqrt();
+    assert!(
+        total > 0.0 && relative < 0.05,
+        "relit vs truth: relative RMS {relative}"
+    );
+}

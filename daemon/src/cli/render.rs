@@ -23,7 +23,12 @@ pub struct Args {
     #[arg(long)]
     pub pose: PathBuf,
     /// Point light position in object coordinates, metres: X,Y,Z
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        required = true
+    )]
     pub light: Vec<f64>,
     /// Radiant intensity of the light, W/sr
     #[arg(long, default_value_t = 8.0)]
