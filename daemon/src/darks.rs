@@ -301,10 +301,21 @@ impl DarkStore {
         }
     }
 
-    /// Store `master`, made now from frames of `settings`: its EXR, then the index without the
-    /// masters it replaces (same exposure and ISO) and those that can serve no frame any more
-    /// (another camera or size, too old); then their files go.
+    /// Store `master`, made now from frames of `settings`, and admit it at once (tests, tools).
     pub fn add(
+        &mut self,
+        master: &MasterDark,
+        settings: &DarkSettings,
+        now_unix_s: u64,
+    ) -> Result<DarkMaster, StorageError> {
+        let entry = self.stage(master, settings, now_unix_s)?;
+        self.admit(vec![entry.clone()], now_unix_s)?;
+        Ok(entry)
+    }
+
+    /// Write `master`'s EXR into the folder without listing it: nothing finds or reuses it
+    /// until `admit` puts it in the index (after its capture is complete).
+    pub fn stage(
         &mut self,
         master: &MasterDark,
         settings: &DarkSettings,
@@ -315,7 +326,7 @@ impl DarkStore {
         let (bytes, sha256) = storage::write_durably_with(&self.folder, &file, |path| {
             master.write_exr(path).map_err(|e| e.to_string())
         })?;
-        let entry = DarkMaster {
+        Ok(DarkMaster {
             id,
             file,
             bytes,
@@ -338,33 +349,44 @@ impl DarkStore {
             },
             noise_sigma: master.noise_sigma,
             created_unix_s: now_unix_s,
-        };
+        })
+    }
+
+    /// List the staged `entries` in the index, without the masters they replace (same exposure
+    /// and ISO) and those that can serve no frame any more (another camera or size, too old);
+    /// then those masters' files go.
+    pub fn admit(&mut self, entries: Vec<DarkMaster>, now_unix_s: u64) -> Result<(), StorageError> {
         let exact = self.policy.tolerance.exposure_rel;
-        let (gone, kept): (Vec<DarkMaster>, Vec<DarkMaster>) = std::mem::take(&mut self.masters)
-            .into_iter()
-            .partition(|m| {
-                let replaced =
-                    m.iso == entry.iso && (m.exposure_s / entry.exposure_s - 1.0).abs() <= exact;
-                let dead = (&m.camera_model, &m.camera_driver, m.width, m.height)
-                    != (
-                        &entry.camera_model,
-                        &entry.camera_driver,
-                        entry.width,
-                        entry.height,
-                    )
-                    || now_unix_s.saturating_sub(m.created_unix_s) > self.policy.max_age.as_secs();
-                replaced || dead
-            });
-        self.masters = kept;
-        self.masters.push(entry.clone());
+        let max_age = self.policy.max_age.as_secs();
+        let mut gone = Vec::new();
+        for entry in &entries {
+            let (out, kept): (Vec<DarkMaster>, Vec<DarkMaster>) = std::mem::take(&mut self.masters)
+                .into_iter()
+                .partition(|m| {
+                    let replaced = m.iso == entry.iso
+                        && (m.exposure_s / entry.exposure_s - 1.0).abs() <= exact;
+                    let dead = (&m.camera_model, &m.camera_driver, m.width, m.height)
+                        != (
+                            &entry.camera_model,
+                            &entry.camera_driver,
+                            entry.width,
+                            entry.height,
+                        )
+                        || now_unix_s.saturating_sub(m.created_unix_s) > max_age;
+                    replaced || dead
+                });
+            self.masters = kept;
+            gone.extend(out.into_iter().map(|m| (m, entry.id.clone())));
+        }
+        self.masters.extend(entries);
         self.write_index()?;
-        for old in gone {
-            tracing::info!(folder = %self.folder.display(), master = %old.id, replaced_by = %entry.id, "master dark dropped");
+        for (old, new) in gone {
+            tracing::info!(folder = %self.folder.display(), master = %old.id, replaced_by = %new, "master dark dropped");
             if let Err(e) = fs::remove_file(self.folder.join(&old.file)) {
                 tracing::warn!(folder = %self.folder.display(), "cannot remove {}: {e}", old.file);
             }
         }
-        Ok(entry)
+        Ok(())
     }
 
     /// `<exposure>s-iso<iso>-<UTC time>`, with a suffix where that is taken.

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use lumitexel_drivers::{
     AnyDevice, Axis, Camera, Device, DeviceError, DeviceErrorKind, DeviceInfo, DeviceSpec,
-    DriverFactory, ExposureSettings, FaultInjection, Frame, FrameData, Lamp,
+    DownloadedFile, DriverFactory, ExposureSettings, FaultInjection, Frame, FrameData, Lamp,
 };
 use lumitexel_protocol::{
     AxisCapabilities, AxisMotion, AxisStatus, CameraCapabilities, Capabilities, DeviceKind,
@@ -83,6 +83,8 @@ pub struct Knobs {
     nudges: HashMap<String, f64>,
     /// Each light frame sees 10 % more radiance than the one before (a light drifting).
     pub drifting_light: bool,
+    /// Each frame also comes as the camera's own file (`DSC_<sequence>.NEF`, a few bytes).
+    pub original_files: bool,
     /// Commands now blocked by `stall`, by device id.
     blocked: HashMap<String, u32>,
 }
@@ -378,6 +380,10 @@ impl FakeCamera {
                 "configure the camera first",
             )
         })?;
+        let original = self.world.knobs().original_files.then(|| DownloadedFile {
+            name: format!("DSC_{:04}.NEF", self.sequence + 1),
+            data: format!("raw file {}", self.sequence + 1).into_bytes(),
+        });
         let brightness = {
             let mut knobs = self.world.knobs();
             knobs.frames_taken += 1;
@@ -449,7 +455,7 @@ impl FakeCamera {
             },
             sequence: self.sequence,
             reference_radiance: (!dark).then_some(truth),
-            original: None,
+            original,
         })
     }
 }

@@ -150,9 +150,7 @@ pub async fn move_to(
     let limits = axis_limits(device)?.clone();
     let claim = claim(device)?;
     let start = device.axis_status().await?;
-    device
-        .start_axis("start_move", move |axis| axis.start_move(position))
-        .await?;
+    device.start_move(position).await?;
     let budget = match device.operator_wait() {
         Some(person) => person + MARGIN,
         None => travel_time(&limits, (position - start.position).abs()) * 2 + MARGIN,
@@ -165,7 +163,7 @@ pub async fn move_to(
 pub async fn home(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, MotionError> {
     let limits = axis_limits(device)?.clone();
     let claim = claim(device)?;
-    device.start_axis("home", |axis| axis.home()).await?;
+    device.start_home().await?;
     let budget = travel_time(&limits, limits.max - limits.min) * 2 + MARGIN;
     let settling = spawn_settle(device, Some(claim), budget, Goal::Homed);
     answer(device, settling, wait).await
@@ -174,7 +172,7 @@ pub async fn home(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, 
 /// Stop the axis where it is, whoever moves it; with `wait`, answer once it stands still.
 pub async fn stop(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, MotionError> {
     let limits = axis_limits(device)?.clone();
-    device.with_axis("stop", |axis| axis.stop()).await?;
+    device.stop_axis().await?;
     let braking = travel_time(&limits, 0.0) * 2 + MARGIN;
     // A move being stopped holds the axis, and its task watches it already.
     let claim = device.try_claim();
@@ -256,7 +254,7 @@ async fn settle(
             return reached(device.id(), limits, goal, status);
         }
         if started.elapsed() > budget {
-            device.with_axis("stop", |axis| axis.stop()).await?;
+            device.stop_axis().await?;
             return Err(MotionError::Stuck {
                 device: device.id().to_string(),
                 waited_s: started.elapsed().as_secs_f64(),

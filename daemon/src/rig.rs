@@ -358,10 +358,7 @@ mod tests {
             .await
             .unwrap();
         let turntable = rig.device("turntable").unwrap();
-        turntable
-            .with_axis("start_move", |a| a.start_move(2.0))
-            .await
-            .unwrap();
+        turntable.start_move(2.0).await.unwrap();
         world.stall("arm");
         let response = rig.emergency_stop("test").await;
         world.release("arm");

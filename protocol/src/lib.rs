@@ -8,6 +8,7 @@ pub mod error;
 pub mod estop;
 pub mod event;
 pub mod health;
+pub mod incomplete;
 pub mod prompt;
 
 pub use capture::*;
@@ -17,4 +18,5 @@ pub use error::*;
 pub use estop::*;
 pub use event::*;
 pub use health::*;
+pub use incomplete::*;
 pub use prompt::*;

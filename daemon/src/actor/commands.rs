@@ -1,12 +1,15 @@
-//! The commands that act on the rig rather than ask it: starting moves and homing, switching
-//! lamps, and the e-stop's urgent stop and switch-off. Starting motion or light checks the
-//! rig's e-stop latch on the device thread, so an e-stop sent before the command reached the
-//! device always wins.
+//! The fixed set of commands a device handle offers; nothing outside the actor runs a closure
+//! on a device. Starting a move, homing, switching a lamp on and exposing check the rig's
+//! e-stop latch on the device thread, so an e-stop sent before the command reached the device
+//! always wins, and no caller (API, capture, conform, session) can forget the check.
 
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use lumitexel_drivers::{Axis, DeviceError};
-use lumitexel_protocol::{AxisStatus, DeviceState, DeviceStatus, LampStatus};
+use lumitexel_drivers::{Axis, DeviceError, ExposureSettings, Frame};
+use lumitexel_protocol::{
+    AxisStatus, DeviceState, DeviceStatus, FaultRequest, FrameSettings, LampStatus,
+};
 
 use super::{DeviceHandle, on_axis, on_lamp};
 use crate::latch::LATCHED_MESSAGE;
@@ -20,10 +23,123 @@ pub enum CommandError {
     Device(#[from] DeviceError),
 }
 
+fn no_fault_injection(id: &str) -> DeviceError {
+    DeviceError::unsupported(
+        id,
+        "this device has no fault injection (only simulated devices and emulators do)",
+    )
+}
+
+/// Which exposure a camera takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exposure {
+    /// An ordinary frame (also a dark taken with the lens capped by hand).
+    Light,
+    /// A dark frame with the camera's own shutter or cover closed.
+    Dark,
+}
+
 impl DeviceHandle {
+    /// Start a move to `target` unless the e-stop is latched.
+    pub async fn start_move(&self, target: f64) -> Result<(), CommandError> {
+        self.start_axis("start_move", move |axis| axis.start_move(target))
+            .await
+    }
+
+    /// Start homing unless the e-stop is latched.
+    pub async fn start_home(&self) -> Result<(), CommandError> {
+        self.start_axis("home", |axis| axis.home()).await
+    }
+
+    /// Tell the axis to stop (always allowed).
+    pub async fn stop_axis(&self) -> Result<(), DeviceError> {
+        self.with_axis("stop", |axis| axis.stop()).await
+    }
+
+    /// Set the camera's exposure and read back what it took.
+    pub async fn configure(
+        &self,
+        settings: ExposureSettings,
+    ) -> Result<FrameSettings, DeviceError> {
+        self.with_camera("configure", self.timeout, move |camera| {
+            camera.configure(&settings)
+        })
+        .await
+    }
+
+    /// Take one frame within `timeout` unless the e-stop is latched (checked on the device
+    /// thread); a frame whose exposure an e-stop interrupted is discarded and refused too.
+    pub async fn expose(
+        &self,
+        exposure: Exposure,
+        timeout: Duration,
+    ) -> Result<Frame, CommandError> {
+        let latch = self.latch.clone();
+        let command = match exposure {
+            Exposure::Light => "capture",
+            Exposure::Dark => "capture_dark",
+        };
+        let frame = self
+            .with_camera(command, timeout, move |camera| {
+                if latch.is_latched() {
+                    return Ok(None);
+                }
+                let trips = latch.trips();
+                let frame = match exposure {
+                    Exposure::Light => camera.capture()?,
+                    Exposure::Dark => camera.capture_dark()?,
+                };
+                Ok((latch.trips() == trips).then_some(frame))
+            })
+            .await?;
+        frame.ok_or_else(|| CommandError::Estopped {
+            device: self.info.id.clone(),
+        })
+    }
+
+    /// Ask the device whether it answers.
+    pub async fn ping(&self) -> Result<(), DeviceError> {
+        self.call("ping", self.timeout, |d| d.ping()).await
+    }
+
+    /// Inject a fault into a simulated device; `Unsupported` for real ones.
+    pub async fn inject_fault(&self, fault: FaultRequest) -> Result<(), DeviceError> {
+        self.injected.store(true, Ordering::SeqCst);
+        let id = self.info.id.clone();
+        self.call("inject_fault", self.timeout, move |d| {
+            match d.as_fault_injection() {
+                Some(faults) => faults.inject(&fault),
+                None => Err(no_fault_injection(&id)),
+            }
+        })
+        .await
+    }
+
+    /// Clear injected faults: first without the device thread, which a stall may hold (ending
+    /// the stall), then on it, even if late.
+    pub async fn clear_faults(&self) -> Result<(), DeviceError> {
+        self.clear_faults_now();
+        let id = self.info.id.clone();
+        let cleared = self
+            .call_even_late("clear_faults", self.timeout, move |d| {
+                match d.as_fault_injection() {
+                    Some(faults) => {
+                        faults.clear_faults();
+                        Ok(())
+                    }
+                    None => Err(no_fault_injection(&id)),
+                }
+            })
+            .await;
+        if cleared.is_ok() {
+            self.injected.store(false, Ordering::SeqCst);
+        }
+        cleared
+    }
+
     /// Start a move or homing (`f`) unless the e-stop is latched, checked on the device thread;
     /// an e-stop that trips while the driver call runs stops the axis again before answering.
-    pub async fn start_axis(
+    async fn start_axis(
         &self,
         command: &'static str,
         f: impl FnOnce(&mut dyn Axis) -> Result<(), DeviceError> + Send + 'static,
@@ -220,6 +336,48 @@ mod tests {
         assert!(
             !status.moving && status.position < 1.0,
             "the stop ran once the device answered: {status:?}"
+        );
+    }
+
+    #[tokio::test]
+    async fn failures_of_injected_faults_are_logged_as_expected_not_as_warnings() {
+        use crate::api::test_support::LogRecording;
+        use lumitexel_protocol::FaultKind;
+        let world = FakeWorld::new();
+        let (axis, _rx) = handle(&world, Duration::from_millis(100));
+        let log = LogRecording::start();
+        axis.inject_fault(FaultRequest {
+            fault: FaultKind::Timeout,
+            count: Some(1),
+            duration_s: None,
+        })
+        .await
+        .unwrap();
+        // The fake axis only records the injection; a stall stands in for its effect.
+        world.stall("arm");
+        assert_eq!(
+            axis.axis_status().await.unwrap_err().kind,
+            DeviceErrorKind::Timeout
+        );
+        world.release("arm");
+        let lines = log.lines();
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.starts_with("INFO") && l.contains("expected, an injected fault")),
+            "{lines:#?}"
+        );
+        assert!(!lines.iter().any(|l| l.starts_with("WARN")), "{lines:#?}");
+        axis.clear_faults().await.unwrap();
+        world.stall("arm");
+        assert!(axis.axis_status().await.is_err());
+        world.release("arm");
+        assert!(
+            log.lines()
+                .iter()
+                .any(|l| l.starts_with("WARN") && l.contains("arm")),
+            "a real failure still warns: {:#?}",
+            log.lines()
         );
     }
 }

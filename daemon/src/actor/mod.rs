@@ -3,6 +3,7 @@
 //! Commands that start motion or light check the rig's e-stop latch on the device thread.
 
 use std::panic::{self, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, mpsc};
 use std::time::Duration;
 
@@ -17,7 +18,7 @@ use tokio::sync::{OwnedMutexGuard, broadcast, oneshot};
 
 mod commands;
 
-pub use commands::CommandError;
+pub use commands::{CommandError, Exposure};
 
 use crate::latch::EstopLatch;
 
@@ -57,6 +58,8 @@ pub struct DeviceHandle {
     operator_wait: Option<Duration>,
     /// Clears injected faults without the device thread (which a stall may hold).
     fault_clearer: Option<Arc<dyn FaultClearer>>,
+    /// Faults were injected and not cleared since: failures are logged as expected ones.
+    injected: AtomicBool,
 }
 
 impl DeviceHandle {
@@ -102,6 +105,7 @@ impl DeviceHandle {
             latch,
             operator_wait,
             fault_clearer,
+            injected: AtomicBool::new(false),
         })
     }
 
@@ -196,7 +200,7 @@ impl DeviceHandle {
 
     /// Run `f` on the device thread and wait at most `timeout` for its answer; a command that
     /// reaches the device after the caller gave up is dropped.
-    pub async fn call<T: Send + 'static>(
+    async fn call<T: Send + 'static>(
         &self,
         command: &'static str,
         timeout: Duration,
@@ -207,7 +211,7 @@ impl DeviceHandle {
 
     /// Like `call`, but the command runs even when it reaches the device late: stopping and
     /// clearing faults must still happen once a hung device answers again.
-    pub async fn call_even_late<T: Send + 'static>(
+    async fn call_even_late<T: Send + 'static>(
         &self,
         command: &'static str,
         timeout: Duration,
@@ -267,7 +271,7 @@ impl DeviceHandle {
     }
 
     /// Run `f` on the axis; `Unsupported` when this device is not an axis.
-    pub async fn with_axis<T: Send + 'static>(
+    async fn with_axis<T: Send + 'static>(
         &self,
         command: &'static str,
         f: impl FnOnce(&mut dyn Axis) -> Result<T, DeviceError> + Send + 'static,
@@ -277,7 +281,7 @@ impl DeviceHandle {
     }
 
     /// Run `f` on the lamp; `Unsupported` when this device is not a lamp.
-    pub async fn with_lamp<T: Send + 'static>(
+    async fn with_lamp<T: Send + 'static>(
         &self,
         command: &'static str,
         f: impl FnOnce(&mut dyn Lamp) -> Result<T, DeviceError> + Send + 'static,
@@ -287,7 +291,7 @@ impl DeviceHandle {
     }
 
     /// Run `f` on the camera within `timeout`; `Unsupported` when this device is not a camera.
-    pub async fn with_camera<T: Send + 'static>(
+    async fn with_camera<T: Send + 'static>(
         &self,
         command: &'static str,
         timeout: Duration,
@@ -358,7 +362,11 @@ impl DeviceHandle {
             _ => None,
         };
         if state.is_some() {
-            tracing::warn!(device = %self.info.id, code = error.kind.code(), "{}", error.message);
+            if self.injected.load(Ordering::SeqCst) {
+                tracing::info!(device = %self.info.id, code = error.kind.code(), "expected, an injected fault: {}", error.message);
+            } else {
+                tracing::warn!(device = %self.info.id, code = error.kind.code(), "{}", error.message);
+            }
         }
         let _ = self.events.send(Event::DeviceError {
             device: self.info.id.clone(),

@@ -1,4 +1,5 @@
-//! Bearer-token check: with a token set, every request carries `Authorization: Bearer <token>`;
+//! Bearer-token check: with a token set, every request carries `Authorization: Bearer <token>`
+//! (the scheme in any case);
 //! `?token=<token>` is accepted only where a browser cannot set the header: GET of the
 //! dashboard page `/` and of the events WebSocket.
 
@@ -25,8 +26,10 @@ fn carries(req: &Request, token: &str) -> bool {
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .is_some_and(|given| same(given.trim(), token));
+        .and_then(|v| v.split_once(' '))
+        // The scheme is case-insensitive (RFC 9110 section 11.1).
+        .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+        .is_some_and(|(_, given)| same(given.trim(), token));
     let query = req.method() == Method::GET
         && QUERY_TOKEN_PATHS.contains(&req.uri().path())
         && req.uri().query().is_some_and(|q| {
@@ -82,10 +85,20 @@ mod tests {
 
     #[tokio::test]
     async fn requests_with_the_token_pass() {
-        let header = Request::get("/api/v1/health")
-            .header("authorization", "Bearer s3cret")
+        for scheme in ["Bearer", "bearer", "BEARER"] {
+            let header = Request::get("/api/v1/health")
+                .header("authorization", format!("{scheme} s3cret"))
+                .body(Body::empty());
+            assert_eq!(
+                status_of(header.unwrap()).await.0,
+                StatusCode::OK,
+                "{scheme}"
+            );
+        }
+        let basic = Request::get("/api/v1/health")
+            .header("authorization", "Basic s3cret")
             .body(Body::empty());
-        assert_eq!(status_of(header.unwrap()).await.0, StatusCode::OK);
+        assert_eq!(status_of(basic.unwrap()).await.0, StatusCode::UNAUTHORIZED);
         let page = Request::get("/?token=s3cret").body(Body::empty());
         assert_eq!(status_of(page.unwrap()).await.0, StatusCode::OK);
     }

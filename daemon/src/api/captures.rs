@@ -6,11 +6,11 @@ use axum::body::Body;
 use axum::extract::{Path, Request, State};
 use axum::http::{HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use lumitexel_protocol::{CaptureRecord, CaptureRequest, ErrorBody};
+use lumitexel_protocol::{CaptureRecord, CaptureRequest, ErrorBody, IncompleteCapture};
 use tower::ServiceExt;
 use tower_http::services::ServeFile;
 
-use super::{ApiError, AppJson, AppState};
+use super::{ApiError, AppJson, AppState, range};
 use crate::capture;
 
 /// Take a capture: check the request, then expose, verify and store every frame (darks, HDR).
@@ -50,6 +50,40 @@ pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<CaptureRecor
     Ok(Json(records))
 }
 
+/// Every capture folder without a complete record, oldest first: being taken now, aborted by
+/// an e-stop, failed, interrupted by a daemon that stopped, or damaged (a copied folder, a
+/// missing or unreadable record), with the files in it.
+#[utoipa::path(get, path = "/api/v1/captures/incomplete", tag = "captures",
+    responses((status = 200, body = Vec<IncompleteCapture>)))]
+pub async fn incomplete(
+    State(state): State<AppState>,
+) -> Result<Json<Vec<IncompleteCapture>>, ApiError> {
+    let storage = state.storage.clone();
+    let found = tokio::task::spawn_blocking(move || storage.incomplete())
+        .await
+        .map_err(|e| ApiError::internal(format!("listing task: {e}")))??;
+    Ok(Json(found))
+}
+
+/// Delete an incomplete capture folder and everything in it; complete captures and one being
+/// taken are refused.
+#[utoipa::path(delete, path = "/api/v1/captures/{id}", tag = "captures",
+    params(("id" = String, Path, description = "Capture id")),
+    responses((status = 204, description = "Removed"),
+        (status = 400, description = "Not a capture id", body = ErrorBody),
+        (status = 404, body = ErrorBody),
+        (status = 409, description = "Complete (`complete`) or being taken (`busy`)", body = ErrorBody)))]
+pub async fn remove(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    let storage = state.storage.clone();
+    tokio::task::spawn_blocking(move || storage.remove_incomplete(&id))
+        .await
+        .map_err(|e| ApiError::internal(format!("removal task: {e}")))??;
+    Ok(StatusCode::NO_CONTENT)
+}
+
 /// The record of one capture.
 #[utoipa::path(get, path = "/api/v1/captures/{id}", tag = "captures",
     params(("id" = String, Path, description = "Capture id")),
@@ -73,23 +107,27 @@ pub async fn get_one(
         (status = 206, description = "The requested byte range"),
         (status = 400, description = "Not a file name", body = ErrorBody),
         (status = 404, body = ErrorBody),
-        (status = 416, description = "Range outside the file", body = ErrorBody)))]
+        (status = 416, description = "Range outside the file")))]
 pub async fn file(
     State(state): State<AppState>,
     Path((id, name)): Path<(String, String)>,
-    request: Request,
+    mut request: Request,
 ) -> Result<Response, ApiError> {
     let storage = state.storage.clone();
-    let (path, sha256) = tokio::task::spawn_blocking(move || {
+    let (path, sha256, len) = tokio::task::spawn_blocking(move || {
         let path = storage.file_path(&id, &name)?;
         let record = storage.record(&id)?;
         let sha256 = crate::storage::stored_files(&record)
             .find(|f| f.name == name)
             .map(|f| f.sha256.clone());
-        Ok::<_, crate::storage::StorageError>((path, sha256))
+        let len = std::fs::metadata(&path)
+            .map_err(crate::storage::io(&path))?
+            .len();
+        Ok::<_, crate::storage::StorageError>((path, sha256, len))
     })
     .await
     .map_err(|e| ApiError::internal(format!("file task: {e}")))??;
+    range::normalise(request.headers_mut(), len);
     let served = ServeFile::new(path)
         .oneshot(request)
         .await
@@ -408,5 +446,84 @@ mod tests {
         }
         let (status, _) = get(&state, &format!("{base}capture.json")).await;
         assert_eq!(status, StatusCode::OK);
+    }
+
+    /// GET `uri` with `range`, answering status, `content-range` and body.
+    async fn ranged(
+        state: &crate::api::AppState,
+        uri: &str,
+        range: &str,
+    ) -> (StatusCode, Option<String>, Vec<u8>) {
+        let request = Request::get(uri).header("range", range).body(Body::empty());
+        let (status, headers, body) = send(state, request.unwrap()).await;
+        let content_range = headers
+            .get("content-range")
+            .map(|v| v.to_str().unwrap().to_string());
+        (status, content_range, body)
+    }
+
+    #[tokio::test]
+    async fn ranges_follow_rfc_9110_and_odd_headers_get_the_whole_file() {
+        let (state, _world, dir) = fake::state(None);
+        let record = capture(&state, r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
+        let png = &record.frames[0].image;
+        let bytes =
+            std::fs::read(dir.path().join("captures").join(&record.id).join(&png.name)).unwrap();
+        let n = bytes.len();
+        let (status, range, body) = ranged(&state, &png.url, "bytes=-99999999999").await;
+        assert_eq!(status, StatusCode::PARTIAL_CONTENT);
+        assert_eq!(range.unwrap(), format!("bytes 0-{}/{n}", n - 1));
+        assert_eq!(body, bytes);
+        let (status, _, body) = ranged(&state, &png.url, "bytes=-10").await;
+        assert_eq!(
+            (status, body.as_slice()),
+            (StatusCode::PARTIAL_CONTENT, &bytes[n - 10..])
+        );
+        for ignored in ["items=0-5", "garbage", "bytes=0-1,5-6", "bytes=9-2"] {
+            let (status, range, body) = ranged(&state, &png.url, ignored).await;
+            assert_eq!((status, range), (StatusCode::OK, None), "{ignored}");
+            assert_eq!(body, bytes, "{ignored}");
+        }
+        let (status, _, _) = ranged(&state, &png.url, &format!("bytes={}-", n + 5)).await;
+        assert_eq!(status, StatusCode::RANGE_NOT_SATISFIABLE);
+    }
+
+    #[tokio::test]
+    async fn a_planted_symlink_is_not_followed() {
+        let (state, _world, dir) = fake::state(None);
+        let record = capture(&state, r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
+        let secret = dir.path().join("secret.txt");
+        std::fs::write(&secret, "outside the capture").unwrap();
+        let png = &record.frames[0].image;
+        let target = dir.path().join("captures").join(&record.id).join(&png.name);
+        std::fs::remove_file(&target).unwrap();
+        std::os::unix::fs::symlink(&secret, &target).unwrap();
+        let (status, body) = get(&state, &png.url).await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
+        // A symlinked capture folder is no capture either.
+        let folder = dir.path().join("captures").join(&record.id);
+        let elsewhere = dir.path().join("elsewhere");
+        std::fs::rename(&folder, &elsewhere).unwrap();
+        std::os::unix::fs::symlink(&elsewhere, &folder).unwrap();
+        let record_url = format!("/api/v1/captures/{}/files/capture.json", record.id);
+        let (status, _) = get(&state, &record_url).await;
+        assert_eq!(status, StatusCode::NOT_FOUND);
+    }
+
+    #[tokio::test]
+    async fn a_cameras_original_file_is_downloadable_with_its_checksum() {
+        let (state, world, _dir) = fake::state(None);
+        world.knobs().original_files = true;
+        let record = capture(&state, r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
+        let original = record.frames[0]
+            .original
+            .as_ref()
+            .expect("an original file");
+        assert_eq!(original.name, "frame_000.nef");
+        let request = Request::get(&original.url).body(Body::empty()).unwrap();
+        let (status, headers, body) = send(&state, request).await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(sha256_hex(&body), original.sha256);
+        assert_eq!(headers["x-checksum-sha256"], original.sha256.as_str());
     }
 }

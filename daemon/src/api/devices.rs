@@ -5,7 +5,6 @@
 use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
-use lumitexel_drivers::DeviceError;
 use lumitexel_protocol::{
     AxisStatus, DeviceDescription, DeviceKind, DeviceStatus, ErrorBody, FaultRequest, LampRequest,
     LampStatus, MoveRequest, WaitRequest,
@@ -107,7 +106,7 @@ pub async fn stop(
     request_body = LampRequest,
     responses((status = 200, description = "What the lamp reports", body = LampStatus),
         (status = 400, body = ErrorBody), (status = 404, body = ErrorBody),
-        (status = 409, description = "Not a lamp, or switching on while the e-stop is latched (`estopped`)", body = ErrorBody),
+        (status = 409, description = "Not a lamp, switching on while the e-stop is latched (`estopped`), or while a capture holds the lamp (`busy`)", body = ErrorBody),
         (status = 422, description = "Intensity outside 0..1", body = ErrorBody)))]
 pub async fn lamp(
     State(state): State<AppState>,
@@ -134,6 +133,19 @@ pub async fn lamp(
         (Some(i), _) => i,
         (None, Some(DeviceStatus::Lamp(s))) => s.intensity,
         (None, _) => device.lamp_status().await?.intensity,
+    };
+    // Switching off is always allowed, like stop; switching on waits for no capture.
+    let _claim = if request.on {
+        Some(device.try_claim().ok_or_else(|| {
+            ApiError::new(
+                StatusCode::CONFLICT,
+                "busy",
+                format!("lamp `{id}` is held by a capture; wait for it to end"),
+            )
+            .device(&id)
+        })?)
+    } else {
+        None
     };
     Ok(Json(device.lamp_set(request.on, intensity).await?))
 }
@@ -172,15 +184,7 @@ pub async fn inject_fault(
             format!("duration {d} s outside (0, 3600] s"),
         ));
     }
-    let id = device.id().to_string();
-    device
-        .call("inject_fault", device.timeout(), move |d| {
-            match d.as_fault_injection() {
-                Some(faults) => faults.inject(&request),
-                None => Err(no_fault_injection(&id)),
-            }
-        })
-        .await?;
+    device.inject_fault(request).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -196,20 +200,7 @@ pub async fn clear_faults(
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
     let device = state.rig.device(&id)?;
-    // First without the device thread, which a stall may hold; then on it, even if late.
-    device.clear_faults_now();
-    let id = device.id().to_string();
-    device
-        .call_even_late("clear_faults", device.timeout(), move |d| {
-            match d.as_fault_injection() {
-                Some(faults) => {
-                    faults.clear_faults();
-                    Ok(())
-                }
-                None => Err(no_fault_injection(&id)),
-            }
-        })
-        .await?;
+    device.clear_faults().await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -222,13 +213,6 @@ async fn detached(
         .await
         .map_err(|e| ApiError::internal(format!("motion task: {e}")))??;
     Ok(Json(status))
-}
-
-fn no_fault_injection(id: &str) -> DeviceError {
-    DeviceError::unsupported(
-        id,
-        "this device has no fault injection (only simulated devices and emulators do)",
-    )
 }
 
 fn wrong_kind(id: &str, kind: DeviceKind, wanted: &str) -> ApiError {

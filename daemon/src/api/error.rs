@@ -167,6 +167,8 @@ impl From<StorageError> for ApiError {
             StorageError::BadName { .. } => {
                 Self::new(StatusCode::BAD_REQUEST, "bad_request", message)
             }
+            StorageError::Running { .. } => Self::new(StatusCode::CONFLICT, "busy", message),
+            StorageError::Complete { .. } => Self::new(StatusCode::CONFLICT, "complete", message),
             _ => Self::internal(message),
         }
     }
@@ -195,6 +197,11 @@ impl From<CaptureError> for ApiError {
             CaptureError::Busy { camera } => {
                 Self::new(StatusCode::CONFLICT, "busy", message).device(camera)
             }
+            CaptureError::DeviceBusy { device, .. } => {
+                Self::new(StatusCode::CONFLICT, "busy", message).device(device)
+            }
+            CaptureError::Estopped { camera } => estopped(message, camera),
+            CaptureError::Aborted { .. } => Self::new(StatusCode::CONFLICT, "aborted", message),
             CaptureError::Device(e) => e.into(),
             CaptureError::LensUncovered { camera, .. } => {
                 Self::new(StatusCode::CONFLICT, "lens_uncovered", message).device(camera)

@@ -9,7 +9,8 @@ use super::AppState;
 
 /// Stop commands go straight to each axis and lamp actor, so a long capture elsewhere never
 /// delays them; each device gets 2 s, those that do not confirm are listed with their error.
-/// Until the reset, moves, homing and switching a lamp on answer 409 `estopped`.
+/// A capture in progress ends within one frame, its folder kept as `aborted`. Until the reset,
+/// moves, homing, switching a lamp on and captures answer 409 `estopped`.
 #[utoipa::path(post, path = "/api/v1/estop", tag = "rig",
     responses((status = 200, description = "What stopped and what did not answer", body = EstopResponse)))]
 pub async fn estop(State(state): State<AppState>) -> Json<EstopResponse> {

@@ -12,6 +12,7 @@ pub mod health;
 pub mod openapi;
 pub mod previews;
 pub mod prompts;
+mod range;
 
 use std::sync::Arc;
 
@@ -67,7 +68,8 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(devices::lamp))
         .routes(routes!(devices::inject_fault, devices::clear_faults))
         .routes(routes!(captures::create, captures::list))
-        .routes(routes!(captures::get_one))
+        .routes(routes!(captures::incomplete))
+        .routes(routes!(captures::get_one, captures::remove))
         .routes(routes!(captures::file))
         .routes(routes!(previews::preview))
         .routes(routes!(estop::estop))
@@ -154,6 +156,15 @@ pub(crate) mod test_support {
             .header("content-type", "application/json")
             .body(Body::from(body.to_string()));
         let (status, _, body) = send(state, request.unwrap()).await;
+        (
+            status,
+            serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null),
+        )
+    }
+
+    pub async fn delete(state: &AppState, uri: &str) -> (StatusCode, serde_json::Value) {
+        let request = Request::delete(uri).body(Body::empty()).unwrap();
+        let (status, _, body) = send(state, request).await;
         (
             status,
             serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null),

@@ -115,14 +115,34 @@ fn find(
     false
 }
 
-/// Masters of the darks taken at the missing exposures, stored in the library; then every
-/// master the light frames use, for the merge and the record (`folder` as the record shows it).
+/// Masters a capture made: their files are in the library folder, but its index lists them
+/// only once `admit` runs, after the capture's record is written.
+pub struct Pending {
+    store: DarkStore,
+    entries: Vec<lumitexel_protocol::DarkMaster>,
+    now_unix_s: u64,
+}
+
+impl Pending {
+    /// Put the masters in the library's index, for later captures to reuse.
+    pub fn admit(mut self) -> Result<(), CaptureError> {
+        if self.entries.is_empty() {
+            return Ok(());
+        }
+        self.store.admit(self.entries, self.now_unix_s)?;
+        Ok(())
+    }
+}
+
+/// Masters of the darks taken at the missing exposures, staged in the library (see `Pending`);
+/// then every master the light frames use, for the merge and the record (`folder` as the
+/// record shows it).
 pub fn finish(
     plan: LibraryPlan,
     darks: &[(u32, Frame)],
     folder: String,
     now_unix_s: u64,
-) -> Result<(DarkLibraryRecord, Masters), CaptureError> {
+) -> Result<(DarkLibraryRecord, Masters, Pending), CaptureError> {
     let LibraryPlan {
         mut store,
         mode,
@@ -141,9 +161,11 @@ pub fn finish(
     }
     let made = hdr::master_darks(&hdr::shots(darks))
         .map_err(|e| CaptureError::Hdr(MergeError::from(e)))?;
+    let mut staged = Vec::new();
     for master in made {
         let Some(light) = lights.first() else { break };
-        let entry = store.add(&master, &light.settings, now_unix_s)?;
+        let entry = store.stage(&master, &light.settings, now_unix_s)?;
+        staged.push(entry.clone());
         masters.insert(master, Some(entry.id.clone()));
         listed.push(LibraryDark {
             origin: DarkOrigin::Taken,
@@ -175,7 +197,12 @@ pub fn finish(
         uses,
         notes: store.take_notes(),
     };
-    Ok((record, masters))
+    let pending = Pending {
+        store,
+        entries: staged,
+        now_unix_s,
+    };
+    Ok((record, masters, pending))
 }
 
 fn same_exposure(a: f64, b: f64) -> bool {

@@ -5,31 +5,32 @@
 
 pub mod bracket;
 pub mod darks;
+mod frames;
 pub mod hdr;
 pub mod lens_by_hand;
 pub mod offline;
 pub mod plan;
 pub mod register;
+#[cfg(test)]
+mod safety_tests;
 pub mod verify;
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{SystemTime, UNIX_EPOCH};
 
 use lumitexel_core::linear_image::LinearImage;
-use lumitexel_drivers::{DeviceError, DeviceErrorKind, ExposureSettings, Frame, Operator};
+use lumitexel_drivers::{DeviceError, Frame};
 use lumitexel_protocol::{
-    CameraStatus, CaptureRecord, CaptureRequest, DarkLibraryRecord, DeviceKind, DeviceState,
-    DeviceStatus, Event, FrameRecord, FrameRole, FrameSettings, MergeRecord, PixelFormat,
-    StoredFile,
+    CaptureRecord, CaptureRequest, DarkLibraryRecord, DeviceKind, DeviceState, Event, FrameRecord,
+    IncompleteState, MergeRecord, StoredFile,
 };
-use tokio::sync::broadcast;
 
 use crate::actor::{self, DeviceHandle};
 use crate::darks::DarkPolicy;
+use crate::latch::LATCHED_MESSAGE;
 use crate::rig::{Rig, RigError};
 use crate::storage::{self, CaptureDir, Storage, StorageError};
-use lens_by_hand::Lens;
 
 pub use plan::{EXPOSURE_TOLERANCE, MAX_DARKS, MAX_EXPOSURES, Plan, plan};
 
@@ -49,6 +50,19 @@ pub enum CaptureError {
     NotACamera { device: String, kind: DeviceKind },
     #[error("camera `{camera}` is busy with another capture; wait for it to finish")]
     Busy { camera: String },
+    #[error(
+        "device `{device}` is busy with a move or another capture; a capture on `{capture_camera}` needs the whole rig to stand still"
+    )]
+    DeviceBusy {
+        capture_camera: String,
+        device: String,
+    },
+    /// Refused before anything was taken.
+    #[error("camera `{camera}`: {LATCHED_MESSAGE}")]
+    Estopped { camera: String },
+    /// Ended by an e-stop (or a cancel); the frames taken stay in the folder, marked aborted.
+    #[error("capture `{capture}` aborted by {reason}; its folder is kept and listed as incomplete")]
+    Aborted { capture: String, reason: String },
     #[error(transparent)]
     Device(DeviceError),
     /// A dark frame of a camera capped by hand is not dark: the cap is not on.
@@ -97,7 +111,7 @@ pub async fn run_with_library(
         folder: library,
         policy: rig.dark_policy(),
     };
-    let mut plan = plan(&rig, &request)?;
+    let plan = plan(&rig, &request)?;
     let registration = match request.register.clone() {
         Some(asked) => {
             let (rig, id) = (rig.clone(), request.camera.clone());
@@ -107,108 +121,192 @@ pub async fn run_with_library(
         None => None,
     };
     let camera = plan.camera.clone();
-    let claim = camera.try_claim().ok_or_else(|| CaptureError::Busy {
-        camera: camera.id().to_string(),
-    })?;
+    if rig.latch().is_latched() {
+        return Err(CaptureError::Estopped {
+            camera: camera.id().to_string(),
+        });
+    }
+    let claims = claim_rig(&rig, &camera)?;
     let started = SystemTime::now();
     let estops = rig.latch().trips();
     let rig_state = rig.snapshot().await;
     let dir = blocking({
-        let storage = storage.clone();
-        move || storage.new_capture(started).map_err(CaptureError::from)
+        let (storage, id) = (storage.clone(), camera.id().to_string());
+        move || {
+            storage
+                .new_capture(started, &id)
+                .map_err(CaptureError::from)
+        }
     })
     .await?;
-    let events = rig.events();
-    let bracket = if plan.auto_bracket {
-        let chosen = meter(&plan).await.inspect_err(|e| {
+    let events = rig.events().clone();
+    let taking = Taking {
+        rig: &rig,
+        plan,
+        dir: &dir,
+        rig_state,
+        estops,
+        library: &library,
+        registration,
+        started,
+        request,
+    };
+    match taking.complete(claims).await {
+        Ok(record) => {
+            let _ = events.send(Event::CaptureDone {
+                capture: dir.id.clone(),
+            });
+            tracing::info!(capture = %dir.id, "capture done");
+            Ok(record)
+        }
+        Err(e) => {
+            let state = match e {
+                CaptureError::Aborted { .. } => IncompleteState::Aborted,
+                _ => IncompleteState::Failed,
+            };
+            let message = e.to_string();
+            tracing::warn!(capture = %dir.id, "capture ended without a record: {message}");
+            let marked = blocking({
+                let (dir, message) = (dir.clone(), message.clone());
+                move || dir.mark_ended(state, &message).map_err(CaptureError::from)
+            })
+            .await;
+            if let Err(mark) = marked {
+                tracing::warn!(capture = %dir.id, "cannot mark the folder as ended: {mark}");
+            }
             let _ = events.send(Event::CaptureFailed {
                 capture: dir.id.clone(),
-                message: e.to_string(),
+                message,
             });
-        })?;
-        tracing::info!(capture = %dir.id, exposures = ?chosen.exposures_s, "bracket chosen");
-        plan.exposures_s = chosen.exposures_s.clone();
-        Some(chosen)
-    } else {
-        None
-    };
-    let _ = events.send(Event::CaptureStarted {
-        capture: dir.id.clone(),
-        camera: camera.id().to_string(),
-        frames: plan.frame_count(),
-    });
-    tracing::info!(capture = %dir.id, camera = camera.id(), frames = plan.frame_count(), "capture started");
-    camera.observe(DeviceState::Busy, None);
-    let result = take_all(&rig, &plan, &dir, &rig_state, estops, &library).await;
-    if camera.state() == DeviceState::Busy {
-        camera.observe(DeviceState::Idle, None);
-    }
-    let fail = |e: CaptureError| {
-        let _ = events.send(Event::CaptureFailed {
-            capture: dir.id.clone(),
-            message: e.to_string(),
-        });
-        e
-    };
-    let Taken {
-        frames,
-        hdr,
-        truth,
-        merge,
-        dark_library,
-        radiance,
-    } = result.map_err(fail)?;
-    // The frames are taken: the camera is free for the next capture while this one registers.
-    drop(claim);
-    let registration = match (registration, radiance) {
-        (Some(prepared), Some(radiance)) => {
-            let _ = events.send(Event::CaptureRegistering {
-                capture: dir.id.clone(),
-            });
-            let (dir, rig_state) = (dir.clone(), rig_state.clone());
-            Some(
-                blocking(move || prepared.run(&dir, &radiance, &rig_state))
-                    .await
-                    .map_err(fail)?,
-            )
+            Err(e)
         }
-        _ => None,
-    };
-    let resolved = CaptureRequest {
-        iso: Some(plan.iso),
-        format: Some(plan.format),
-        hdr: plan.hdr,
-        ..request
-    };
-    let record = CaptureRecord {
-        id: dir.id.clone(),
+    }
+}
+
+/// The camera, then every axis and lamp: a capture depends on where they all stand, so while
+/// it is taken nobody else may move or switch them (stop and e-stop still may).
+fn claim_rig(rig: &Rig, camera: &Arc<DeviceHandle>) -> Result<Vec<actor::Claim>, CaptureError> {
+    let mut claims = vec![camera.try_claim().ok_or_else(|| CaptureError::Busy {
         camera: camera.id().to_string(),
-        started_unix_s: started
-            .duration_since(UNIX_EPOCH)
-            .unwrap_or_default()
-            .as_secs_f64(),
-        request: resolved,
-        frames,
-        hdr,
-        truth,
-        merge,
-        noise: plan.capabilities.noise,
-        dark_library,
-        bracket,
-        registration,
-        rig: rig_state,
-    };
-    blocking({
-        let (dir, record) = (dir.clone(), record.clone());
-        move || dir.write_record(&record).map_err(CaptureError::from)
-    })
-    .await
-    .map_err(fail)?;
-    let _ = events.send(Event::CaptureDone {
-        capture: dir.id.clone(),
-    });
-    tracing::info!(capture = %dir.id, "capture done");
-    Ok(record)
+    })?];
+    for device in rig.devices() {
+        if device.kind() == DeviceKind::Camera {
+            continue;
+        }
+        claims.push(device.try_claim().ok_or_else(|| CaptureError::DeviceBusy {
+            capture_camera: camera.id().to_string(),
+            device: device.id().to_string(),
+        })?);
+    }
+    Ok(claims)
+}
+
+/// A capture whose folder exists: everything from the bracket to the record.
+struct Taking<'a> {
+    rig: &'a Rig,
+    plan: Plan,
+    dir: &'a CaptureDir,
+    rig_state: Vec<lumitexel_protocol::RigDeviceState>,
+    estops: u64,
+    library: &'a Library,
+    registration: Option<register::Prepared>,
+    started: SystemTime,
+    request: CaptureRequest,
+}
+
+impl Taking<'_> {
+    /// Take the frames holding `claims`, register, write the record, then admit the masters.
+    async fn complete(self, claims: Vec<actor::Claim>) -> Result<CaptureRecord, CaptureError> {
+        let Taking {
+            rig,
+            mut plan,
+            dir,
+            rig_state,
+            estops,
+            library,
+            registration,
+            started,
+            request,
+        } = self;
+        let events = rig.events();
+        let camera = plan.camera.clone();
+        let bracket = if plan.auto_bracket {
+            let chosen = frames::meter(&plan, &dir.id).await?;
+            tracing::info!(capture = %dir.id, exposures = ?chosen.exposures_s, "bracket chosen");
+            plan.exposures_s = chosen.exposures_s.clone();
+            Some(chosen)
+        } else {
+            None
+        };
+        let _ = events.send(Event::CaptureStarted {
+            capture: dir.id.clone(),
+            camera: camera.id().to_string(),
+            frames: plan.frame_count(),
+        });
+        tracing::info!(capture = %dir.id, camera = camera.id(), frames = plan.frame_count(), "capture started");
+        camera.observe(DeviceState::Busy, None);
+        let result = take_all(rig, &plan, dir, &rig_state, estops, library).await;
+        if camera.state() == DeviceState::Busy {
+            camera.observe(DeviceState::Idle, None);
+        }
+        let Taken {
+            frames,
+            hdr,
+            truth,
+            merge,
+            dark_library,
+            pending_masters,
+            radiance,
+        } = result?;
+        // The frames are taken: the rig is free for the next capture while this one registers.
+        drop(claims);
+        let registration = match (registration, radiance) {
+            (Some(prepared), Some(radiance)) => {
+                let _ = events.send(Event::CaptureRegistering {
+                    capture: dir.id.clone(),
+                });
+                let (dir, rig_state) = (dir.clone(), rig_state.clone());
+                Some(blocking(move || prepared.run(&dir, &radiance, &rig_state)).await?)
+            }
+            _ => None,
+        };
+        let resolved = CaptureRequest {
+            iso: Some(plan.iso),
+            format: Some(plan.format),
+            hdr: plan.hdr,
+            ..request
+        };
+        let record = CaptureRecord {
+            id: dir.id.clone(),
+            camera: camera.id().to_string(),
+            started_unix_s: started
+                .duration_since(UNIX_EPOCH)
+                .unwrap_or_default()
+                .as_secs_f64(),
+            request: resolved,
+            frames,
+            hdr,
+            truth,
+            merge,
+            noise: plan.capabilities.noise,
+            dark_library,
+            bracket,
+            registration,
+            rig: rig_state,
+        };
+        let dir = dir.clone();
+        blocking(move || {
+            dir.write_record(&record)?;
+            // Only a complete capture's masters enter the library.
+            if let Some(pending) = pending_masters
+                && let Err(e) = pending.admit()
+            {
+                tracing::warn!(capture = %dir.id, "the capture's master darks were not added to the library: {e}");
+            }
+            Ok(record)
+        })
+        .await
+    }
 }
 
 /// Where the camera's dark library lies, how the record names it, and when its masters stand.
@@ -226,19 +324,10 @@ struct Taken {
     truth: Option<StoredFile>,
     merge: Option<MergeRecord>,
     dark_library: Option<DarkLibraryRecord>,
+    /// Masters this capture made, admitted to the library once its record is written.
+    pending_masters: Option<darks::Pending>,
     /// The merged radiance, for the registration.
     radiance: Option<LinearImage>,
-}
-
-/// Frames kept for the merge, by index in the capture.
-type Kept = Vec<(u32, Frame)>;
-
-/// What `take_frames` took: records, frames kept for the merge, and the library's masters.
-struct Shots {
-    records: Vec<FrameRecord>,
-    lights: Kept,
-    darks: Kept,
-    library: Option<(DarkLibraryRecord, hdr::Masters)>,
 }
 
 /// Every frame, then the check that the rig stood as in `before`, then the HDR merge.
@@ -251,22 +340,31 @@ async fn take_all(
     library: &Library,
 ) -> Result<Taken, CaptureError> {
     let operator = rig.prompts().operator(None);
-    let shots = take_frames(plan, dir, rig.events(), library, operator).await?;
+    let shots = frames::take_frames(plan, dir, rig.events(), library, operator).await?;
+    if rig.latch().trips() != estops {
+        return Err(CaptureError::Aborted {
+            capture: dir.id.clone(),
+            reason: "an emergency stop".into(),
+        });
+    }
     let after = rig.snapshot().await;
-    let changes = verify::rig_changes(rig, before, &after, rig.latch().trips() != estops);
+    let changes = verify::rig_changes(rig, before, &after);
     if !changes.is_empty() {
         return Err(CaptureError::RigChanged {
             capture: dir.id.clone(),
             changes: changes.join("; "),
         });
     }
-    let Shots {
+    let frames::Shots {
         records: frames,
         lights,
         darks,
         library,
     } = shots;
-    let (dark_library, masters) = library.unzip();
+    let (dark_library, masters, pending_masters) = match library {
+        Some((record, masters, pending)) => (Some(record), Some(masters), Some(pending)),
+        None => (None, None, None),
+    };
     if !plan.hdr {
         return Ok(Taken {
             frames,
@@ -274,6 +372,7 @@ async fn take_all(
             truth: None,
             merge: None,
             dark_library,
+            pending_masters,
             radiance: None,
         });
     }
@@ -292,163 +391,11 @@ async fn take_all(
             truth,
             merge: Some(merge),
             dark_library,
+            pending_masters,
             radiance: Some(radiance),
         })
     })
     .await
-}
-
-/// Take and store the frames in order: lights, then darks at the exposures the dark library
-/// does not cover (all of them without it); hands back the frames the merge needs and the
-/// library's masters.
-async fn take_frames(
-    plan: &Plan,
-    dir: &CaptureDir,
-    events: &broadcast::Sender<Event>,
-    library: &Library,
-    operator: Arc<dyn Operator>,
-) -> Result<Shots, CaptureError> {
-    let mut shots = Shots {
-        records: Vec::with_capacity(plan.frame_count() as usize),
-        lights: Vec::new(),
-        darks: Vec::new(),
-        library: None,
-    };
-    let mut counter = Counter {
-        next: 0,
-        of: plan.frame_count(),
-        sequence: None,
-    };
-    let mut seen = Vec::new();
-    // By exposure, the most signal a dark capped by hand may show (from the light frames).
-    let mut dark_limits = Vec::new();
-    for &exposure_s in &plan.exposures_s {
-        let (index, frame) = shoot(
-            plan,
-            dir,
-            events,
-            &mut counter,
-            exposure_s,
-            FrameRole::Light,
-            &mut shots.records,
-        )
-        .await?;
-        if plan.uses_dark_library() {
-            seen.push(darks::Light::of(plan.camera.info(), index, &frame));
-        }
-        if plan.darks_by_hand {
-            dark_limits.push((exposure_s, verify::dark_limit(&frame, read_noise_dn(plan))));
-        }
-        if plan.hdr {
-            shots.lights.push((index, frame));
-        }
-    }
-    let looked_up = if plan.uses_dark_library() {
-        let (folder, policy, mode, n) = (
-            library.folder.clone(),
-            library.policy,
-            plan.dark_library,
-            plan.darks,
-        );
-        Some(blocking(move || darks::plan(&folder, policy, mode, n, seen, unix_now())).await?)
-    } else {
-        None
-    };
-    let dark_exposures = looked_up
-        .as_ref()
-        .map_or_else(|| plan.exposures_s.clone(), |p| p.missing.clone());
-    counter.of = counter.next + dark_exposures.len() as u32 * plan.darks;
-    let dark_count = dark_exposures.len() * plan.darks as usize;
-    let by_hand = plan.darks_by_hand && dark_count > 0;
-    let camera_id = plan.camera.id().to_string();
-    if by_hand {
-        let operator = operator.clone();
-        lens_by_hand::ask(operator, &camera_id, &dir.id, Lens::Cover, dark_count).await?;
-    }
-    let taken = async {
-        for exposure_s in dark_exposures {
-            for _ in 0..plan.darks {
-                let (index, frame) = shoot(
-                    plan,
-                    dir,
-                    events,
-                    &mut counter,
-                    exposure_s,
-                    FrameRole::Dark,
-                    &mut shots.records,
-                )
-                .await?;
-                if by_hand {
-                    let limit = dark_limits
-                        .iter()
-                        .find(|(e, _)| plan::close(*e, exposure_s))
-                        .map_or(f64::INFINITY, |(_, limit)| *limit);
-                    verify::check_dark_signal(&frame, limit).map_err(|message| {
-                        CaptureError::LensUncovered {
-                            camera: camera_id.clone(),
-                            message: format!("{message}; is the lens really covered?"),
-                        }
-                    })?;
-                }
-                if plan.hdr || looked_up.is_some() {
-                    shots.darks.push((index, frame));
-                }
-            }
-        }
-        Ok::<(), CaptureError>(())
-    }
-    .await;
-    // Whatever became of the darks, the cap comes off again before the next capture.
-    if by_hand
-        && let Err(e) =
-            lens_by_hand::ask(operator, &camera_id, &dir.id, Lens::Uncover, dark_count).await
-    {
-        tracing::warn!(camera = %camera_id, "the lens may still be covered: {e}");
-    }
-    taken?;
-    if let Some(looked_up) = looked_up {
-        let darks = std::mem::take(&mut shots.darks);
-        let shown = library.shown.clone();
-        shots.library =
-            Some(blocking(move || darks::finish(looked_up, &darks, shown, unix_now())).await?);
-    }
-    Ok(shots)
-}
-
-/// Frame numbering of a capture: the next index, the total so far known, the last sequence.
-struct Counter {
-    next: u32,
-    of: u32,
-    sequence: Option<u64>,
-}
-
-/// Take, store and announce the next frame; its record goes to `records`.
-async fn shoot(
-    plan: &Plan,
-    dir: &CaptureDir,
-    events: &broadcast::Sender<Event>,
-    counter: &mut Counter,
-    exposure_s: f64,
-    role: FrameRole,
-    records: &mut Vec<FrameRecord>,
-) -> Result<(u32, Frame), CaptureError> {
-    let index = counter.next;
-    let (frame, retakes) = take(plan, exposure_s, role, counter.sequence).await?;
-    counter.sequence = Some(frame.sequence);
-    let (record, frame) = blocking({
-        let dir = dir.clone();
-        move || store_frame(&dir, index, role, retakes, frame)
-    })
-    .await?;
-    note_frame(&plan.camera, &record.settings);
-    let _ = events.send(Event::FrameStored {
-        capture: dir.id.clone(),
-        index,
-        of: counter.of,
-    });
-    records.push(record);
-    counter.next += 1;
-    Ok((index, frame))
 }
 
 fn unix_now() -> u64 {
@@ -514,197 +461,6 @@ fn merge(
         None => None,
     };
     Ok((stored, truth, record, radiance))
-}
-
-/// Metering frames (RAW where the camera offers it, not stored), then the bracket they call
-/// for; 8-bit HDR brackets get at least the exposures a response recovery needs.
-async fn meter(plan: &Plan) -> Result<lumitexel_protocol::BracketRecord, CaptureError> {
-    let caps = &plan.capabilities;
-    let format = if caps.formats.is_empty() || caps.formats.contains(&PixelFormat::RawLinear) {
-        PixelFormat::RawLinear
-    } else {
-        plan.format
-    };
-    let metering = Plan {
-        format,
-        darks: 0,
-        ..plan.clone()
-    };
-    let sigma_dn = read_noise_dn(plan);
-    let mut frames = Vec::new();
-    let mut sequence = None;
-    while let Some(exposure_s) = bracket::next_metering(&frames, caps) {
-        let (frame, _) = take(&metering, exposure_s, FrameRole::Light, sequence).await?;
-        sequence = Some(frame.sequence);
-        frames.push(bracket::Metered::of(&frame, sigma_dn));
-    }
-    let mut chosen = bracket::choose(&frames, plan.ev_step, caps);
-    if plan.hdr && plan.format == PixelFormat::Rgb8 {
-        bracket::widen(&mut chosen, hdr::MIN_CURVE_EXPOSURES, caps);
-    }
-    Ok(chosen)
-}
-
-/// Why one attempt at a frame did not give a usable frame.
-enum Attempt {
-    /// Worth one retake: a setting that did not take, a damaged frame.
-    Retake(String),
-    /// Worth one retake too, but the device's own error is what the user sees if it persists.
-    RetakeDevice(DeviceError),
-    Fail(CaptureError),
-}
-
-/// One frame, retaken once when it comes out wrong; with the number of retakes.
-/// The camera's RAW read noise at the plan's ISO, DN: from its noise model, else a typical floor.
-fn read_noise_dn(plan: &Plan) -> f64 {
-    match &plan.capabilities.noise {
-        Some(n) if n.electrons_per_dn_iso100 > 0.0 => {
-            n.read_noise_e / (n.electrons_per_dn_iso100 * 100.0 / f64::from(plan.iso.max(1)))
-        }
-        _ => verify::MIN_READ_NOISE_DN,
-    }
-}
-
-async fn take(
-    plan: &Plan,
-    exposure_s: f64,
-    role: FrameRole,
-    after: Option<u64>,
-) -> Result<(Frame, u32), CaptureError> {
-    let camera = plan.camera.id().to_string();
-    match take_once(plan, exposure_s, role, after).await {
-        Ok(frame) => return Ok((frame, 0)),
-        Err(Attempt::Fail(e)) => return Err(e),
-        Err(Attempt::Retake(reason)) => {
-            tracing::warn!(camera = %camera, "retaking a frame: {reason}");
-        }
-        // The actor has logged a failing device already.
-        Err(Attempt::RetakeDevice(error)) if actor::is_failure(error.kind) => {
-            tracing::info!(camera = %camera, code = error.kind.code(), "retaking a frame");
-        }
-        Err(Attempt::RetakeDevice(error)) => {
-            tracing::warn!(camera = %camera, "retaking a frame: {error}");
-        }
-    }
-    match take_once(plan, exposure_s, role, after).await {
-        Ok(frame) => Ok((frame, 1)),
-        Err(Attempt::Fail(e)) => Err(e),
-        Err(Attempt::RetakeDevice(error)) => Err(CaptureError::Device(error)),
-        Err(Attempt::Retake(message)) => Err(CaptureError::Verify { camera, message }),
-    }
-}
-
-async fn take_once(
-    plan: &Plan,
-    exposure_s: f64,
-    role: FrameRole,
-    after: Option<u64>,
-) -> Result<Frame, Attempt> {
-    let camera = &plan.camera;
-    let asked = ExposureSettings {
-        exposure_s,
-        iso: plan.iso,
-        format: plan.format,
-    };
-    let read_back = camera
-        .with_camera("configure", camera.timeout(), move |c| c.configure(&asked))
-        .await
-        .map_err(device_attempt)?;
-    verify::check_settings("read back", &asked, &read_back).map_err(Attempt::Retake)?;
-    let timeout = Duration::from_secs_f64(exposure_s) + camera.timeout();
-    // A dark of a camera that cannot cover its lens is an ordinary frame, the lens capped by hand.
-    let by_hand = role == FrameRole::Dark && plan.darks_by_hand;
-    let mut frame = if role == FrameRole::Dark && !by_hand {
-        camera
-            .with_camera("capture_dark", timeout, |c| c.capture_dark())
-            .await
-    } else {
-        camera
-            .with_camera("capture", timeout, |c| c.capture())
-            .await
-    }
-    .map_err(device_attempt)?;
-    if by_hand {
-        // The person said so; `take_frames` checks the frame against the lights.
-        frame.settings.lens_capped = true;
-    }
-    verify::check_frame(&plan.capabilities, &asked, role, after, &frame)
-        .map_err(Attempt::Retake)?;
-    Ok(frame)
-}
-
-fn device_attempt(error: DeviceError) -> Attempt {
-    match error.kind {
-        DeviceErrorKind::Busy | DeviceErrorKind::Timeout | DeviceErrorKind::Corrupted => {
-            Attempt::RetakeDevice(error)
-        }
-        _ => Attempt::Fail(CaptureError::Device(error)),
-    }
-}
-
-/// Write the PNG, the linear EXR (RAW frames only) and the truth (when known) of one frame;
-/// hands the frame back.
-fn store_frame(
-    dir: &CaptureDir,
-    index: u32,
-    role: FrameRole,
-    retakes: u32,
-    frame: Frame,
-) -> Result<(FrameRecord, Frame), CaptureError> {
-    let stem = match role {
-        FrameRole::Light => format!("frame_{index:03}"),
-        FrameRole::Dark => format!("dark_{index:03}"),
-    };
-    let png = storage::frame_png(&frame).map_err(|message| StorageError::Encode {
-        path: dir.path.join(format!("{stem}.png")).display().to_string(),
-        message,
-    })?;
-    let image = dir.write(&format!("{stem}.png"), &png)?;
-    let exr = match frame.settings.format {
-        PixelFormat::RawLinear => {
-            Some(dir.write_exr(&format!("{stem}.exr"), &storage::frame_linear(&frame))?)
-        }
-        PixelFormat::Rgb8 => None,
-    };
-    let truth = match (&frame.reference_radiance, role) {
-        (Some(r), FrameRole::Light) => Some(dir.write_exr(
-            &format!("truth_{index:03}.exr"),
-            &storage::rgb_image(frame.width, frame.height, r),
-        )?),
-        _ => None,
-    };
-    let original = match &frame.original {
-        Some(file) => Some(dir.write(
-            &format!("{stem}.{}", storage::file_extension(&file.name)),
-            &file.data,
-        )?),
-        None => None,
-    };
-    let record = FrameRecord {
-        index,
-        role,
-        settings: frame.settings.clone(),
-        image,
-        exr,
-        truth,
-        original,
-        sequence: frame.sequence,
-        retakes,
-    };
-    Ok((record, frame))
-}
-
-/// Count the frame in the camera's status and note its temperature.
-fn note_frame(camera: &DeviceHandle, settings: &FrameSettings) {
-    let captures = match camera.last_status() {
-        Some(DeviceStatus::Camera(s)) => s.captures + 1,
-        _ => 1,
-    };
-    let status = CameraStatus {
-        captures,
-        temperature_c: settings.temperature_c,
-    };
-    camera.observe(DeviceState::Busy, Some(DeviceStatus::Camera(status)));
 }
 
 async fn blocking<T: Send + 'static>(
@@ -1038,44 +794,6 @@ mod tests {
         let failed = std::iter::from_fn(|| events.try_recv().ok())
             .any(|e| matches!(e, Event::CaptureFailed { ref message, .. } if message.contains("rig changed")));
         assert!(failed);
-    }
-
-    #[tokio::test]
-    async fn an_estop_during_a_capture_fails_it() {
-        // A camera patient enough to outlast the stall below.
-        let rig = fake::FAKE_RIG_TOML.replacen("timeout_s = 0.5", "timeout_s = 60", 1);
-        let (state, world, _dir) = fake::state_of(&rig, None);
-        world.stall("camera");
-        let capturing = tokio::spawn({
-            let state = state.clone();
-            async move {
-                post(
-                    &state,
-                    "/api/v1/captures",
-                    r#"{"camera": "camera", "exposures_s": [0.01]}"#,
-                )
-                .await
-            }
-        });
-        while world.blocked("camera") == 0 {
-            tokio::task::yield_now().await;
-        }
-        state.rig.emergency_stop("test").await;
-        world.release("camera");
-        let (status, body) = capturing.await.unwrap();
-        assert_eq!(
-            (status, error_of(&body).0.as_str()),
-            (StatusCode::CONFLICT, "rig_changed")
-        );
-        assert!(
-            body["error"]["message"]
-                .as_str()
-                .unwrap()
-                .contains("an emergency stop happened"),
-            "{body}"
-        );
-        let (_, listed) = get(&state, "/api/v1/captures").await;
-        assert_eq!(listed, serde_json::json!([]));
     }
 
     #[tokio::test]

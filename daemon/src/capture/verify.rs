@@ -220,16 +220,8 @@ fn check_alternation(values: &[u8], width: usize) -> Result<(), String> {
 
 /// What differs between two snapshots of the rig, in words; empty when nothing changed beyond
 /// each axis's arrival tolerance. `estopped` adds the emergency stop that happened between them.
-pub fn rig_changes(
-    rig: &Rig,
-    before: &[RigDeviceState],
-    after: &[RigDeviceState],
-    estopped: bool,
-) -> Vec<String> {
+pub fn rig_changes(rig: &Rig, before: &[RigDeviceState], after: &[RigDeviceState]) -> Vec<String> {
     let mut changes = Vec::new();
-    if estopped {
-        changes.push("an emergency stop happened".to_string());
-    }
     for was in before {
         let id = &was.device;
         let Some(now) = after.iter().find(|s| &s.device == id) else {

@@ -1,4 +1,6 @@
-//! `lumitexel serve`: open the rig, bind, print `listening on http://ADDR`, serve until Ctrl-C or SIGTERM.
+//! `lumitexel serve`: open the rig, list the capture folders a previous run left incomplete,
+//! bind, print `listening on http://ADDR`, serve until Ctrl-C or SIGTERM; then stop every
+//! axis and switch every lamp off before exiting.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -45,12 +47,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let (events, _) = broadcast::channel(1024);
         let rig = super::open_rig(&config, events).await?;
         let storage = Storage::open(&args.data)?;
+        warn_incomplete(&storage);
         let listener = tokio::net::TcpListener::bind(&addresses[..])
             .await
             .with_context(|| format!("cannot listen on `{}`", args.listen))?;
         let local = listener.local_addr()?;
         tracing::info!(rig = rig.name(), devices = rig.devices().len(), data = %args.data.display(), "serving");
-        let state = AppState::new(rig, Arc::new(storage), token);
+        let state = AppState::new(rig.clone(), Arc::new(storage), token);
         println!("listening on http://{local}");
         use std::io::Write;
         std::io::stdout().flush()?;
@@ -60,6 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             async move {
                 shutdown_signal().await;
                 tracing::info!("shutting down");
+                stop_the_rig(&rig).await;
                 stopping.notify_one();
             }
         });
@@ -72,6 +76,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         Ok(())
     })
+}
+
+/// Stop every axis and switch every lamp off (the e-stop's path, latched: nothing starts
+/// again while the server drains), and say what did not answer.
+async fn stop_the_rig(rig: &lumitexel_daemon::Rig) {
+    let response = rig.emergency_stop("the daemon is shutting down").await;
+    tracing::info!(stopped = ?response.stopped, "axes stopped and lamps off before exit");
+    for failure in &response.errors {
+        tracing::error!(device = %failure.device, code = %failure.code, "not stopped before exit: {}", failure.message);
+    }
+}
+
+/// Say which capture folders are not complete captures, so that nobody takes them for one.
+fn warn_incomplete(storage: &Storage) {
+    match storage.incomplete() {
+        Ok(found) if found.is_empty() => {}
+        Ok(found) => {
+            let bytes: u64 = found.iter().map(|c| c.bytes).sum();
+            for folder in &found {
+                tracing::warn!(capture = %folder.id, state = ?folder.state, bytes = folder.bytes, reason = folder.reason.as_deref().unwrap_or(""), "incomplete capture folder");
+            }
+            tracing::warn!(
+                folders = found.len(),
+                bytes,
+                "capture folders without a complete record: GET /api/v1/captures/incomplete lists them, DELETE /api/v1/captures/ID removes one"
+            );
+        }
+        Err(e) => tracing::warn!("cannot list incomplete capture folders: {e}"),
+    }
 }
 
 /// Refuse to listen beyond loopback without a token.

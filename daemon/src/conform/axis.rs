@@ -8,7 +8,8 @@ use lumitexel_drivers::DeviceErrorKind;
 use lumitexel_protocol::{AxisCapabilities, AxisMotion, AxisStatus};
 
 use super::Checks;
-use crate::actor::DeviceHandle;
+use crate::actor::{CommandError, DeviceHandle};
+use crate::latch::LATCHED_MESSAGE;
 use crate::motion::{self, arrival_tolerance, axis_limits};
 
 /// Fraction of the travel the read-back moves go either side of its middle.
@@ -128,12 +129,12 @@ async fn refuse_beyond(
     let before = device.axis_status().await.map_err(|e| e.to_string())?;
     let beyond = 0.1 * (limits.max - limits.min);
     for target in [limits.max + beyond, limits.min - beyond] {
-        let started = device
-            .with_axis("start_move", move |axis| axis.start_move(target))
-            .await;
-        match started {
-            Err(e) if e.kind == DeviceErrorKind::OutOfRange => {}
-            Err(e) => {
+        match device.start_move(target).await {
+            Err(CommandError::Device(e)) if e.kind == DeviceErrorKind::OutOfRange => {}
+            Err(CommandError::Estopped { .. }) => {
+                return Err(format!("{}: {LATCHED_MESSAGE}", show(target, limits)));
+            }
+            Err(CommandError::Device(e)) => {
                 return Err(format!(
                     "{}: expected out_of_range, got {}: {e}",
                     show(target, limits),

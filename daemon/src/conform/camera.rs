@@ -1,13 +1,14 @@
 //! Camera checks: capabilities, exposure set and read back, a frame of the expected size whose
 //! metadata matches what was read back, a dark frame, and out-of-range exposures refused.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use lumitexel_drivers::{DeviceErrorKind, ExposureSettings, Frame, FrameData};
 use lumitexel_protocol::{CameraCapabilities, Capabilities, FrameSettings};
 
 use super::Checks;
-use crate::actor::DeviceHandle;
+use crate::actor::{DeviceHandle, Exposure};
 use crate::capture::verify::{DARK_FRACTION, mean_value};
 
 /// The exposure the checks ask for, where the camera offers it.
@@ -15,7 +16,11 @@ const EXPOSURE_S: f64 = 0.01;
 /// How far a read-back exposure may be from the one asked (beyond snapping to a step).
 const EXPOSURE_TOLERANCE: f64 = 0.01;
 
-pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
+pub(super) async fn check(
+    device: &DeviceHandle,
+    lamps: &[Arc<DeviceHandle>],
+    checks: &mut Checks<'_>,
+) {
     let Capabilities::Camera(caps) = device.capabilities() else {
         return checks.record("capabilities", Err("not described as a camera".into()));
     };
@@ -34,6 +39,13 @@ pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
     );
     let Ok(read_back) = read_back else { return };
     checks.record("capture", frame(device, &caps, &read_back, false).await);
+    match super::light::check(device, lamps, &caps, &read_back).await {
+        Some(result) => checks.record("light", result),
+        None => checks.skip(
+            "light",
+            "no lens cap and no lamp to compare with; check by hand that frames see light",
+        ),
+    }
     if caps.lens_cap {
         checks.record("dark frame", frame(device, &caps, &read_back, true).await);
     } else {
@@ -88,12 +100,7 @@ async fn configure(
     device: &DeviceHandle,
     settings: ExposureSettings,
 ) -> Result<FrameSettings, String> {
-    device
-        .with_camera("configure", device.timeout(), move |camera| {
-            camera.configure(&settings)
-        })
-        .await
-        .map_err(|e| e.to_string())
+    device.configure(settings).await.map_err(|e| e.to_string())
 }
 
 fn exposure_matches(
@@ -126,18 +133,13 @@ async fn frame(
     dark: bool,
 ) -> Result<String, String> {
     let timeout = device.timeout() + Duration::from_secs_f64(read_back.exposure_s);
+    let exposure = if dark {
+        Exposure::Dark
+    } else {
+        Exposure::Light
+    };
     let frame: Frame = device
-        .with_camera(
-            if dark { "capture_dark" } else { "capture" },
-            timeout,
-            move |camera| {
-                if dark {
-                    camera.capture_dark()
-                } else {
-                    camera.capture()
-                }
-            },
-        )
+        .expose(exposure, timeout)
         .await
         .map_err(|e| e.to_string())?;
     let values = match &frame.data {
@@ -187,11 +189,9 @@ async fn refuse(
 ) -> Result<String, String> {
     let beyond = caps.exposure_max_s * 4.0;
     let answer = device
-        .with_camera("configure", device.timeout(), move |camera| {
-            camera.configure(&ExposureSettings {
-                exposure_s: beyond,
-                ..settings
-            })
+        .configure(ExposureSettings {
+            exposure_s: beyond,
+            ..settings
         })
         .await;
     match answer {

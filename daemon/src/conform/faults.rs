@@ -32,20 +32,12 @@ pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
 }
 
 async fn inject(device: &DeviceHandle, fault: FaultKind) -> Result<(), DeviceError> {
-    let id = device.id().to_owned();
     let request = FaultRequest {
         fault,
         count: Some(1),
         duration_s: None,
     };
-    device
-        .call("inject_fault", device.timeout(), move |d| {
-            match d.as_fault_injection() {
-                Some(f) => f.inject(&request),
-                None => Err(DeviceError::unsupported(id, "no fault injection")),
-            }
-        })
-        .await
+    device.inject_fault(request).await
 }
 
 /// The next command must fail with `expected`, naming the device; after clearing, it answers.
@@ -79,18 +71,9 @@ async fn provoke(device: &DeviceHandle, expected: DeviceErrorKind) -> Result<Str
 }
 
 async fn ping(device: &DeviceHandle) -> Result<(), DeviceError> {
-    device.call("ping", device.timeout(), |d| d.ping()).await
+    device.ping().await
 }
 
 async fn clear(device: &DeviceHandle) {
-    if !device.clear_faults_now() {
-        let _ = device
-            .call("clear_faults", device.timeout(), |d| {
-                if let Some(f) = d.as_fault_injection() {
-                    f.clear_faults();
-                }
-                Ok(())
-            })
-            .await;
-    }
+    let _ = device.clear_faults().await;
 }

@@ -5,7 +5,8 @@ use lumitexel_drivers::DeviceErrorKind;
 use lumitexel_protocol::{Capabilities, LampStatus};
 
 use super::Checks;
-use crate::actor::DeviceHandle;
+use crate::actor::{CommandError, DeviceHandle};
+use crate::latch::LATCHED_MESSAGE;
 
 /// How far a read-back intensity may be from the one set: one step of an 8-bit dimmer.
 const INTENSITY_TOLERANCE: f64 = 1.0 / 255.0 + 1e-9;
@@ -67,12 +68,12 @@ async fn switch(device: &DeviceHandle, on: bool, intensity: f64) -> Result<Strin
 async fn refuse(device: &DeviceHandle) -> Result<String, String> {
     let before = device.lamp_status().await.map_err(|e| e.to_string())?;
     for intensity in [1.5, -0.1] {
-        let answer = device
-            .with_lamp("set", move |lamp| lamp.set(true, intensity))
-            .await;
-        match answer {
-            Err(e) if e.kind == DeviceErrorKind::OutOfRange => {}
-            Err(e) => {
+        match device.lamp_set(true, intensity).await {
+            Err(CommandError::Device(e)) if e.kind == DeviceErrorKind::OutOfRange => {}
+            Err(CommandError::Estopped { .. }) => {
+                return Err(format!("intensity {intensity}: {LATCHED_MESSAGE}"));
+            }
+            Err(CommandError::Device(e)) => {
                 return Err(format!(
                     "intensity {intensity}: expected out_of_range, got {}: {e}",
                     e.kind.code()

@@ -7,6 +7,7 @@ mod axis;
 mod camera;
 mod faults;
 mod lamp;
+mod light;
 
 use std::sync::Arc;
 
@@ -136,14 +137,24 @@ pub async fn run(rig: &Rig, unopened: &[RigError], only: Option<&str>) -> Result
         Some(id) => vec![rig.device(id)?.clone()],
         None => rig.devices().to_vec(),
     };
+    // The camera's light check switches the rig's lamps (those a driver switches).
+    let lamps: Vec<Arc<DeviceHandle>> = rig
+        .devices()
+        .iter()
+        .filter(|d| d.kind() == DeviceKind::Lamp && d.operator_wait().is_none())
+        .cloned()
+        .collect();
     for device in devices {
-        report.checks.extend(check_device(&device).await);
+        report.checks.extend(check_device(&device, &lamps).await);
     }
     Ok(report)
 }
 
-/// The checks of one device.
-pub async fn check_device(device: &Arc<DeviceHandle>) -> Vec<CheckResult> {
+/// The checks of one device; a camera's light frame is taken with `lamps` on.
+pub async fn check_device(
+    device: &Arc<DeviceHandle>,
+    lamps: &[Arc<DeviceHandle>],
+) -> Vec<CheckResult> {
     let mut checks = Checks::new(device.id());
     if device.operator_wait().is_some() {
         checks.record("capabilities", Ok(capabilities_summary(device)));
@@ -156,7 +167,7 @@ pub async fn check_device(device: &Arc<DeviceHandle>) -> Vec<CheckResult> {
     match device.kind() {
         DeviceKind::Axis => axis::check(device, &mut checks).await,
         DeviceKind::Lamp => lamp::check(device, &mut checks).await,
-        DeviceKind::Camera => camera::check(device, &mut checks).await,
+        DeviceKind::Camera => camera::check(device, lamps, &mut checks).await,
     }
     faults::check(device, &mut checks).await;
     checks.results
@@ -178,4 +189,35 @@ fn capabilities_summary(device: &DeviceHandle) -> String {
         device.info().driver,
         device.info().model
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::fake;
+
+    #[tokio::test]
+    async fn with_the_estop_latched_conform_moves_nothing_lights_nothing_and_takes_no_frame() {
+        let (state, world, _dir) = fake::state(None);
+        state.rig.emergency_stop("test").await;
+        let report = super::run(&state.rig, &[], None).await.unwrap();
+        let knobs = world.knobs();
+        assert!(knobs.moves_started.is_empty(), "{:?}", knobs.moves_started);
+        assert_eq!(knobs.frames_taken, 0);
+        drop(knobs);
+        let lamp = state.rig.device("lamp").unwrap().last_status();
+        assert!(
+            !matches!(lamp, Some(lumitexel_protocol::DeviceStatus::Lamp(ref s)) if s.on),
+            "{lamp:?}"
+        );
+        for check in ["move up", "capture", "on"] {
+            let failed = report
+                .failures()
+                .find(|c| c.check == check)
+                .unwrap_or_else(|| panic!("`{check}` did not fail: {:#?}", report.checks));
+            assert!(
+                failed.detail.contains("emergency stop is latched"),
+                "{failed:?}"
+            );
+        }
+    }
 }

@@ -1,10 +1,18 @@
 //! The data directory: capture folders under `captures/<id>/`, every file written to a temporary
 //! name, fsync'd, renamed and checksummed before it is acknowledged; and how frames become files.
+//! A folder is a capture only once its record names it; until then it carries `incomplete.json`.
+
+mod incomplete;
 
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{SystemTime, UNIX_EPOCH};
+
+pub use incomplete::INCOMPLETE_FILE;
+use incomplete::{Active, ActiveToken};
+use lumitexel_protocol::{IncompleteCapture, IncompleteMarker, IncompleteState};
 
 use lumitexel_core::hdr::merged::MergedHdr;
 use lumitexel_core::linear_image::LinearImage;
@@ -31,9 +39,13 @@ pub enum StorageError {
     BadName { name: String },
     #[error("{path}: unreadable record: {message}")]
     Record { path: String, message: String },
+    #[error("capture `{id}` is being taken now; cancel it or wait for it to end")]
+    Running { id: String },
+    #[error("capture `{id}` is complete; only incomplete folders are removed")]
+    Complete { id: String },
 }
 
-pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StorageError + '_ {
+pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StorageError + '_ {
     move |error| StorageError::Io {
         path: path.display().to_string(),
         error,
@@ -45,6 +57,7 @@ pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StorageError + '
 pub struct Storage {
     root: PathBuf,
     captures: PathBuf,
+    active: Arc<Active>,
 }
 
 impl Storage {
@@ -55,6 +68,7 @@ impl Storage {
         Ok(Self {
             root: root.to_path_buf(),
             captures,
+            active: Arc::default(),
         })
     }
 
@@ -67,8 +81,13 @@ impl Storage {
         self.root.join("darks").join(camera)
     }
 
-    /// A new, empty capture folder named after `started` (UTC), made unique with a suffix.
-    pub fn new_capture(&self, started: SystemTime) -> Result<CaptureDir, StorageError> {
+    /// A new capture folder named after `started` (UTC), made unique with a suffix, holding
+    /// only its `incomplete.json` marker (state `running`, camera `camera`).
+    pub fn new_capture(
+        &self,
+        started: SystemTime,
+        camera: &str,
+    ) -> Result<CaptureDir, StorageError> {
         let base = timestamp_id(started);
         for n in 1..1000 {
             let id = if n == 1 {
@@ -79,8 +98,24 @@ impl Storage {
             let path = self.captures.join(&id);
             match fs::create_dir(&path) {
                 Ok(()) => {
+                    let token = Arc::new(self.active.enter(&id));
+                    let marker = IncompleteMarker {
+                        state: IncompleteState::Running,
+                        camera: camera.to_string(),
+                        started_unix_s: started
+                            .duration_since(UNIX_EPOCH)
+                            .unwrap_or_default()
+                            .as_secs_f64(),
+                        reason: None,
+                    };
+                    incomplete::write_marker(&path, &marker)?;
                     sync_dir(&self.captures)?;
-                    return Ok(CaptureDir { id, path });
+                    return Ok(CaptureDir {
+                        id,
+                        path,
+                        marker,
+                        _token: token,
+                    });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
                 Err(e) => return Err(io(&path)(e)),
@@ -92,12 +127,19 @@ impl Storage {
         })
     }
 
-    /// Every complete capture (one with a record), oldest first.
+    /// Every complete capture (a folder whose record names it), oldest first.
     pub fn list(&self) -> Result<Vec<CaptureRecord>, StorageError> {
         let mut ids: Vec<String> = fs::read_dir(&self.captures)
             .map_err(io(&self.captures))?
             .filter_map(|entry| entry.ok()?.file_name().into_string().ok())
             .filter(|id| valid_name(id) && self.captures.join(id).join(RECORD_FILE).is_file())
+            .filter(|id| match incomplete::why_incomplete(&self.captures, id) {
+                None => true,
+                Some(why) => {
+                    tracing::warn!("capture folder `{id}` is not listed: {why}");
+                    false
+                }
+            })
             .collect();
         ids.sort();
         let mut records = Vec::with_capacity(ids.len());
@@ -110,7 +152,18 @@ impl Storage {
         Ok(records)
     }
 
-    /// The record of capture `id`.
+    /// Every capture folder that is not a complete capture (running, aborted, failed,
+    /// interrupted by a kill, damaged), with what is in it; oldest first.
+    pub fn incomplete(&self) -> Result<Vec<IncompleteCapture>, StorageError> {
+        incomplete::list(&self.captures, &self.active)
+    }
+
+    /// Delete the incomplete folder `id` and everything in it.
+    pub fn remove_incomplete(&self, id: &str) -> Result<(), StorageError> {
+        incomplete::remove(&self.captures, &self.active, id)
+    }
+
+    /// The record of complete capture `id` (one whose record names its own folder).
     pub fn record(&self, id: &str) -> Result<CaptureRecord, StorageError> {
         if !valid_name(id) {
             return Err(StorageError::BadName {
@@ -125,10 +178,21 @@ impl Storage {
             }
             Err(e) => return Err(io(&path)(e)),
         };
-        serde_json::from_slice(&text).map_err(|e| StorageError::Record {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })
+        let record: CaptureRecord =
+            serde_json::from_slice(&text).map_err(|e| StorageError::Record {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            })?;
+        if record.id != id {
+            // A copied folder: listed among the incomplete ones, never as a second capture.
+            tracing::warn!(
+                "{}: the record of capture `{}`, not `{id}`",
+                path.display(),
+                record.id
+            );
+            return Err(StorageError::NoCapture { id: id.to_string() });
+        }
+        Ok(record)
     }
 
     /// Path of a file the record of capture `id` lists (or the record itself); nothing else is served.
@@ -140,13 +204,18 @@ impl Storage {
         }
         let record = self.record(id)?;
         let listed = name == RECORD_FILE || stored_files(&record).any(|f| f.name == name);
-        if !listed {
+        let path = self.captures.join(id).join(name);
+        // Only plain files inside a plain folder: a planted symlink is never followed.
+        let plain = |p: &Path| fs::symlink_metadata(p).ok().map(|m| m.file_type());
+        let inside = plain(&self.captures.join(id)).is_some_and(|t| t.is_dir())
+            && plain(&path).is_some_and(|t| t.is_file());
+        if !listed || !inside {
             return Err(StorageError::NoFile {
                 id: id.to_string(),
                 name: name.to_string(),
             });
         }
-        Ok(self.captures.join(id).join(name))
+        Ok(path)
     }
 }
 
@@ -155,7 +224,14 @@ pub fn stored_files(record: &CaptureRecord) -> impl Iterator<Item = &StoredFile>
     record
         .frames
         .iter()
-        .flat_map(|f| [Some(&f.image), f.exr.as_ref(), f.truth.as_ref()])
+        .flat_map(|f| {
+            [
+                Some(&f.image),
+                f.exr.as_ref(),
+                f.truth.as_ref(),
+                f.original.as_ref(),
+            ]
+        })
         .chain([
             record.hdr.as_ref(),
             record.truth.as_ref(),
@@ -165,14 +241,26 @@ pub fn stored_files(record: &CaptureRecord) -> impl Iterator<Item = &StoredFile>
         .flatten()
 }
 
-/// One capture folder being written.
+/// One capture folder being written; listed as `running` while any clone of it lives.
 #[derive(Debug, Clone)]
 pub struct CaptureDir {
     pub id: String,
     pub path: PathBuf,
+    marker: IncompleteMarker,
+    _token: Arc<ActiveToken>,
 }
 
 impl CaptureDir {
+    /// Mark the folder as ended without a record (`aborted` or `failed`) and say why.
+    pub fn mark_ended(&self, state: IncompleteState, reason: &str) -> Result<(), StorageError> {
+        let marker = IncompleteMarker {
+            state,
+            reason: Some(reason.to_string()),
+            ..self.marker.clone()
+        };
+        incomplete::write_marker(&self.path, &marker)
+    }
+
     /// Store `bytes` as `name` durably and return its checksum record.
     pub fn write(&self, name: &str, bytes: &[u8]) -> Result<StoredFile, StorageError> {
         let (size, sha256) = write_durably(&self.path, name, bytes)?;
@@ -202,14 +290,16 @@ impl CaptureDir {
         Ok(self.stored(name, size, sha256))
     }
 
-    /// Store the record (pretty JSON) durably; it is written last, so its presence marks a complete capture.
+    /// Store the record (pretty JSON) durably, then remove the marker; it is written last,
+    /// so its presence marks a complete capture.
     pub fn write_record(&self, record: &CaptureRecord) -> Result<(), StorageError> {
         let path = self.path.join(RECORD_FILE);
         let json = serde_json::to_vec_pretty(record).map_err(|e| StorageError::Encode {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;
-        self.write(RECORD_FILE, &json).map(|_| ())
+        self.write(RECORD_FILE, &json)?;
+        incomplete::remove_marker(&self.path)
     }
 
     fn stored(&self, name: &str, bytes: u64, sha256: String) -> StoredFile {
@@ -420,8 +510,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let storage = Storage::open(dir.path()).unwrap();
         let t = UNIX_EPOCH + Duration::from_secs(1);
-        let a = storage.new_capture(t).unwrap();
-        let b = storage.new_capture(t).unwrap();
+        let a = storage.new_capture(t, "camera").unwrap();
+        let b = storage.new_capture(t, "camera").unwrap();
         assert_eq!(
             (a.id.as_str(), b.id.as_str()),
             ("19700101-000001-000", "19700101-000001-000-2")

@@ -1,0 +1,88 @@
+//! The real `lumitexel` binary as a child process, and a plain HTTP/1.1 client for it.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+
+pub fn lumitexel() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_lumitexel"))
+}
+
+/// A `lumitexel serve` child, killed (SIGKILL) on drop.
+pub struct Served {
+    pub child: Child,
+    pub address: String,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// `lumitexel serve` on an ephemeral loopback port over `data`, the built-in rig.
+pub fn serve(data: &Path) -> Served {
+    serve_with(data, &[], Stdio::null())
+}
+
+/// `lumitexel serve` with `extra` arguments and its log going to `stderr`.
+pub fn serve_with(data: &Path, extra: &[&str], stderr: Stdio) -> Served {
+    let mut child = lumitexel()
+        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
+        .arg(data)
+        .args(extra)
+        .env_remove("LUMITEXEL_TOKEN")
+        .stdout(Stdio::piped())
+        .stderr(stderr)
+        .spawn()
+        .expect("lumitexel starts");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("first line");
+    let address = line
+        .trim()
+        .strip_prefix("listening on http://")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    Served { child, address }
+}
+
+/// A plain HTTP/1.1 request, returning status and body; status 0 when the connection broke.
+pub fn request(address: &str, method: &str, path: &str, body: &str) -> (u16, String) {
+    let Ok(mut stream) = TcpStream::connect(address) else {
+        return (0, String::new());
+    };
+    let sent = write!(
+        stream,
+        "{method} {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    let mut response = String::new();
+    if sent.is_err() || stream.read_to_string(&mut response).is_err() {
+        return (0, response);
+    }
+    let status = response
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let body = response
+        .split_once("\r\n\r\n")
+        .map(|(_, b)| b.to_string())
+        .unwrap_or_default();
+    (status, body)
+}
+
+pub fn get(address: &str, path: &str) -> (u16, String) {
+    request(address, "GET", path, "")
+}
+
+pub fn post(address: &str, path: &str, body: &str) -> (u16, String) {
+    request(address, "POST", path, body)
+}
