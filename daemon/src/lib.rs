@@ -9,6 +9,7 @@ pub mod capture;
 pub mod config;
 pub mod conform;
 pub mod darks;
+pub mod jobs;
 pub mod latch;
 pub mod motion;
 pub mod prompts;

@@ -10,7 +10,7 @@ use lumitexel_drivers::{AnyDevice, DeviceError, Recovering, Registry};
 use lumitexel_protocol::{
     DeviceFailure, DeviceKind, DeviceStatus, EstopResponse, Event, RigDeviceState,
 };
-use lumitexel_simulator::SimFactory;
+use lumitexel_simulator::{SharedWorld, SimFactory};
 use tokio::sync::broadcast;
 use tokio::task::JoinSet;
 
@@ -91,7 +91,7 @@ impl Rig {
     ) -> Result<(Self, Vec<RigError>), RigError> {
         Self::open_devices(
             config,
-            &configured_registry(config)?,
+            &configured_registry(config)?.0,
             events,
             Unopened::Skip,
         )
@@ -159,13 +159,24 @@ impl Rig {
         config: &RigConfig,
         events: broadcast::Sender<Event>,
     ) -> Result<Self, RigError> {
-        Self::open(config, &configured_registry(config)?, events)
+        Self::open_with_world(config, events).map(|(rig, _)| rig)
+    }
+
+    /// The one composition of a rig from its configuration, which `serve`, the CLI and the
+    /// end-to-end tests all use; also hands back the simulated world (when devices use it) so
+    /// that tests can read its ground truth.
+    pub fn open_with_world(
+        config: &RigConfig,
+        events: broadcast::Sender<Event>,
+    ) -> Result<(Self, Option<SharedWorld>), RigError> {
+        let (registry, world) = configured_registry(config)?;
+        Ok((Self::open(config, &registry, events)?, world))
     }
 
     /// Check every device's driver and options without opening anything; the devices at
     /// fault, each with its error (a driver not built in names its cargo feature).
     pub fn check_configured(config: &RigConfig) -> Result<Vec<DeviceError>, RigError> {
-        let registry = configured_registry(config)?;
+        let (registry, _) = configured_registry(config)?;
         let (events, _) = broadcast::channel(1);
         let manual = ManualFactory::new(Arc::new(PromptQueue::new(events)).operator(None));
         Ok(config
@@ -328,18 +339,21 @@ enum Unopened {
     Skip,
 }
 
-/// The built-in drivers, plus the simulator's on a world from `[simulation]` where devices use it.
-fn configured_registry(config: &RigConfig) -> Result<Registry, RigError> {
+/// The built-in drivers, plus the simulator's on a world from `[simulation]` where devices
+/// use it (and that world).
+fn configured_registry(config: &RigConfig) -> Result<(Registry, Option<SharedWorld>), RigError> {
     let mut registry = Registry::with_builtin_drivers();
     for factory in lumitexel_simulator::emulator_factories() {
         registry.replace(factory);
     }
-    if config.uses_simulator() {
-        let world = lumitexel_simulator::World::from_config(&config.simulation)
-            .map_err(|e| RigError::Simulation(e.to_string()))?;
-        registry.add(Box::new(SimFactory::new(world.shared())));
+    if !config.uses_simulator() {
+        return Ok((registry, None));
     }
-    Ok(registry)
+    let world = lumitexel_simulator::World::new(config.simulation.clone())
+        .map_err(|e| RigError::Simulation(e.to_string()))?
+        .shared();
+    registry.add(Box::new(SimFactory::new(world.clone())));
+    Ok((registry, Some(world)))
 }
 
 #[cfg(test)]

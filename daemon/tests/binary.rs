@@ -32,7 +32,7 @@ fn serve_answers_health_and_devices_on_an_ephemeral_port() {
     }
     let (status, body) = get(&served.address, "/api/v1/openapi.json");
     assert_eq!(status, 200);
-    assert!(body.contains("/api/v1/captures"), "{body}");
+    assert!(body.contains("\"/api/v1/captures\""), "{body}");
 }
 
 #[test]

@@ -102,7 +102,7 @@ fn sigkill_at_ten_random_points_of_a_capture_leaves_no_unmarked_folder() {
     // One undisturbed capture says how long one takes.
     let served = start(&data, &rig);
     let began = Instant::now();
-    let (status, body) = post(&served.address, "/api/v1/captures", CAPTURE);
+    let (status, body) = post(&served.address, "/api/v1/captures?wait=true", CAPTURE);
     assert_eq!(status, 201, "{body}");
     let whole = began.elapsed();
     drop(served);
@@ -119,7 +119,8 @@ fn sigkill_at_ten_random_points_of_a_capture_leaves_no_unmarked_folder() {
         let served = start(&data, &rig);
         let delay = whole.mul_f64(0.05 + 1.0 * next());
         let address = served.address.clone();
-        let capturing = std::thread::spawn(move || post(&address, "/api/v1/captures", CAPTURE));
+        let capturing =
+            std::thread::spawn(move || post(&address, "/api/v1/captures?wait=true", CAPTURE));
         std::thread::sleep(delay);
         let mut served = served;
         served.child.kill().unwrap();
@@ -140,7 +141,7 @@ fn sigkill_at_ten_random_points_of_a_capture_leaves_no_unmarked_folder() {
     // After all that, captures still work and reuse nothing unadmitted.
     let served = start(&data, &rig);
     let reuse = CAPTURE.replace("\"refresh\"", "\"reuse\"");
-    let (status, body) = post(&served.address, "/api/v1/captures", &reuse);
+    let (status, body) = post(&served.address, "/api/v1/captures?wait=true", &reuse);
     assert_eq!(status, 201, "{body}");
     let (complete, _) = check_consistent(&served, &data);
     assert!(complete >= 2);

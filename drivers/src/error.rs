@@ -27,20 +27,26 @@ pub enum DeviceErrorKind {
 impl DeviceErrorKind {
     /// Stable snake_case code used in API errors and events.
     pub fn code(self) -> &'static str {
+        self.error_code().as_str()
+    }
+
+    /// The kind as an API error code.
+    pub fn error_code(self) -> lumitexel_protocol::ErrorCode {
+        use lumitexel_protocol::ErrorCode;
         match self {
-            Self::Timeout => "timeout",
-            Self::Disconnected => "disconnected",
-            Self::Busy => "busy",
-            Self::OutOfRange => "out_of_range",
-            Self::Unsupported => "unsupported",
-            Self::NotHomed => "not_homed",
-            Self::Alarm => "alarm",
-            Self::Protocol => "protocol",
-            Self::PermissionDenied => "permission_denied",
-            Self::Fault => "device_fault",
-            Self::Corrupted => "corrupted",
-            Self::Cancelled => "cancelled",
-            Self::Other => "device_error",
+            Self::Timeout => ErrorCode::Timeout,
+            Self::Disconnected => ErrorCode::Disconnected,
+            Self::Busy => ErrorCode::Busy,
+            Self::OutOfRange => ErrorCode::OutOfRange,
+            Self::Unsupported => ErrorCode::Unsupported,
+            Self::NotHomed => ErrorCode::NotHomed,
+            Self::Alarm => ErrorCode::Alarm,
+            Self::Protocol => ErrorCode::Protocol,
+            Self::PermissionDenied => ErrorCode::PermissionDenied,
+            Self::Fault => ErrorCode::DeviceFault,
+            Self::Corrupted => ErrorCode::Corrupted,
+            Self::Cancelled => ErrorCode::Cancelled,
+            Self::Other => ErrorCode::DeviceError,
         }
     }
 }

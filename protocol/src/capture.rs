@@ -5,22 +5,33 @@ use utoipa::ToSchema;
 
 use crate::PixelFormat;
 
-/// Body of `POST /api/v1/captures`.
+/// Most exposures one capture takes.
+pub const MAX_EXPOSURES: usize = 64;
+/// Most dark frames per exposure.
+pub const MAX_DARKS: u32 = 16;
+
+/// Body of `POST /api/v1/captures`. The exposures and ISO must also lie within the camera's
+/// capabilities (`GET /api/v1/devices/{id}`): `exposure_min_s`..`exposure_max_s`, `iso_values`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"camera": "camera", "exposures_s": [0.004, 0.016], "darks": 1, "hdr": true}))]
 pub struct CaptureRequest {
     /// Id of the camera device.
     pub camera: String,
-    /// Exposure times in seconds, one frame each.
+    /// Exposure times in seconds, one frame each; required unless `auto_bracket`.
     #[serde(default)]
+    #[schema(max_items = 64)]
     pub exposures_s: Vec<f64>,
     /// Let the camera choose a bracket from a metering frame.
     #[serde(default)]
     pub auto_bracket: bool,
-    #[serde(default)]
+    /// One of the camera's `iso_values`; 100 (or its lowest) when absent. `200.0` reads as 200.
+    #[serde(default, deserialize_with = "crate::whole::optional_u32")]
+    #[schema(minimum = 1, maximum = 409600)]
     pub iso: Option<u32>,
     /// Dark frames per exposure time, taken with the lens capped.
     #[serde(default)]
+    #[schema(minimum = 0, maximum = 16)]
     pub darks: u32,
     /// What `darks` do with the camera's dark library (RAW frames only); `reuse` when absent.
     #[serde(default)]
@@ -32,6 +43,7 @@ pub struct CaptureRequest {
     pub format: Option<PixelFormat>,
     /// Spacing of an automatic bracket in stops (EV); 2 when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 3.0)]
     pub ev_step: Option<f64>,
     /// Register the capture to the object's mesh by its silhouette in the HDR (implies `hdr`).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -220,6 +220,7 @@ pub struct CameraStatus {
 /// Body of `POST /api/v1/devices/{id}/move`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"position": 0.5, "wait": false}))]
 pub struct MoveRequest {
     /// Target in radians (rotary) or metres (linear).
     pub position: f64,
@@ -240,6 +241,7 @@ pub struct WaitRequest {
 /// Body of `POST /api/v1/devices/{id}/lamp`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"on": true, "intensity": 0.5}))]
 pub struct LampRequest {
     pub on: bool,
     /// 0..1 of full power; unchanged when absent.

@@ -1,5 +1,5 @@
-//! Capture folders without a complete record: what `GET /api/v1/captures/incomplete` lists and
-//! what `incomplete.json` inside such a folder says.
+//! Where a capture stands: the job `POST /api/v1/captures` starts, and the folders without a
+//! complete record (`GET /api/v1/captures/incomplete`, `incomplete.json` in such a folder).
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -57,4 +57,40 @@ pub struct IncompleteCapture {
     pub files: Vec<IncompleteFile>,
     /// Total size of the files, bytes.
     pub bytes: u64,
+}
+
+/// Where a capture stands, as `GET /api/v1/captures/{id}` shows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum CaptureState {
+    Running,
+    /// The record is written; `record` holds it.
+    Complete,
+    Aborted,
+    Failed,
+    Interrupted,
+    Damaged,
+}
+
+/// A capture as a job: what `POST /api/v1/captures` answers (202) and `GET .../{id}` shows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct CaptureJob {
+    pub id: String,
+    pub state: CaptureState,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub started_unix_s: Option<f64>,
+    /// Frames stored so far (known while this daemon runs the capture, and once complete).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames_done: Option<u32>,
+    /// Frames the capture takes, as now known (darks the library covers drop out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames_total: Option<u32>,
+    /// Why it ended without a record.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<crate::ErrorDetail>,
+    /// The record, once complete.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record: Option<crate::CaptureRecord>,
 }

@@ -10,6 +10,7 @@ pub mod event;
 pub mod health;
 pub mod incomplete;
 pub mod prompt;
+pub mod whole;
 
 pub use capture::*;
 pub use dark::*;

@@ -11,7 +11,7 @@ use lumitexel_drivers::{AnyDevice, Camera, DeviceSpec, Registry};
 use lumitexel_protocol::DeviceKind;
 use lumitexel_simulator::camera::SimCameraConfig;
 use lumitexel_simulator::world::lock;
-use lumitexel_simulator::{Sensor, SensorConfig, SharedWorld, SimFactory, World};
+use lumitexel_simulator::{Sensor, SensorConfig, SharedWorld};
 use serde_json::Value;
 
 /// The built-in rig's configuration as a TOML table, for tests to adjust.
@@ -89,11 +89,6 @@ impl TestDaemon {
     fn start_in(rig: toml::Table, token: Option<&str>, data: tempfile::TempDir) -> Self {
         let text = toml::to_string(&rig).expect("rig serialises");
         let parsed = config::parse(&text, "test rig").expect("test rig is valid");
-        let world = World::from_config(&parsed.simulation)
-            .expect("world")
-            .shared();
-        let mut registry = Registry::with_builtin_drivers();
-        registry.add(Box::new(SimFactory::new(world.clone())));
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()
@@ -101,15 +96,18 @@ impl TestDaemon {
             .expect("runtime");
         let storage = Arc::new(Storage::open(data.path()).expect("storage"));
         let (events, _) = tokio::sync::broadcast::channel(1024);
-        let address = runtime.block_on(async {
-            let rig = Arc::new(Rig::open(&parsed, &registry, events.clone()).expect("rig opens"));
+        let (address, world) = runtime.block_on(async {
+            // The daemon's own composition of the rig, as `serve` makes it.
+            let (rig, world) = Rig::open_with_world(&parsed, events.clone()).expect("rig opens");
+            let world = world.expect("the test rig uses the simulator");
+            let rig = Arc::new(rig);
             let state = AppState::new(rig, storage, token.map(str::to_string));
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
                 .await
                 .expect("bind");
             let address = listener.local_addr().expect("address");
             tokio::spawn(async move { axum::serve(listener, router(state)).await });
-            address
+            (address, world)
         });
         let agent = ureq::Agent::config_builder()
             .http_status_as_error(false)

@@ -61,7 +61,7 @@ fn an_unknown_device_is_named_in_a_404() {
     let reply = daemon.post("/api/v1/devices/rotator/move", r#"{"position": 1.0}"#);
     assert_error(&reply, 404, "not_found", &["rotator"]);
     let reply = daemon.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "webcam", "exposures_s": [0.01]}"#,
     );
     assert_eq!(reply.status, 404, "{:?}", reply.body);
@@ -90,7 +90,7 @@ fn a_target_beyond_the_limits_names_the_field_and_moves_nothing() {
 fn a_negative_exposure_names_the_field_and_captures_nothing() {
     let daemon = daemon();
     let reply = daemon.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01, -0.5]}"#,
     );
     assert!(
@@ -104,7 +104,7 @@ fn a_negative_exposure_names_the_field_and_captures_nothing() {
         reply.body
     );
     let reply = daemon.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [100.0]}"#,
     );
     assert!(

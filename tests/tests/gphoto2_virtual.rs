@@ -225,7 +225,7 @@ fn a_daemon_capture_stores_the_virtual_cameras_file_beside_the_frame() {
         "exposures_s": [exposure_s],
         "format": "rgb8",
     });
-    let reply = daemon.post("/api/v1/captures", &body.to_string());
+    let reply = daemon.post("/api/v1/captures?wait=true", &body.to_string());
     assert_eq!(reply.status, 201, "{:?}", reply.body);
     let frame = &reply.body["frames"][0];
     assert_eq!(frame["settings"]["exposure_s"].as_f64(), Some(exposure_s));

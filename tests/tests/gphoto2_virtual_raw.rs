@@ -222,7 +222,7 @@ fn a_daemon_capture_without_a_format_takes_raw_and_merges_it_into_hdr() {
     let steps = caps["exposure_steps_s"].as_array().expect("steps");
     let exposure_s = steps[steps.len() / 2].as_f64().expect("a step");
     let body = serde_json::json!({ "camera": "camera", "exposures_s": [exposure_s], "hdr": true });
-    let reply = daemon.post("/api/v1/captures", &body.to_string());
+    let reply = daemon.post("/api/v1/captures?wait=true", &body.to_string());
     assert_eq!(reply.status, 201, "{:?}", reply.body);
     let settings = &reply.body["frames"][0]["settings"];
     assert_eq!(

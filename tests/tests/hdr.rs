@@ -31,7 +31,7 @@ fn place(daemon: &TestDaemon, axis: &str, position: f64) {
 }
 
 fn capture(daemon: &TestDaemon, body: Value) -> Value {
-    daemon.post_ok("/api/v1/captures", body)
+    daemon.post_ok("/api/v1/captures?wait=true", body)
 }
 
 /// Values (pixel · 3 + channel) of an image, flattened.

@@ -335,7 +335,7 @@ fn a_camera_that_cannot_cover_its_lens_has_its_darks_capped_by_the_person() {
     let body = json!({"camera": "camera", "exposures_s": [1.0], "darks": 1});
     let mut events = daemon.events.subscribe();
     let reply = std::thread::scope(|scope| {
-        let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
+        let capture = scope.spawn(|| daemon.post("/api/v1/captures?wait=true", &body.to_string()));
         let cover = prompts(&daemon, 1).remove(0);
         assert!(cover.id.ends_with("-cover-lens"), "{cover:?}");
         assert_eq!(cover.device.as_deref(), Some("camera"));
@@ -411,7 +411,7 @@ fn a_lens_said_to_be_covered_but_not_fails_the_capture_naming_the_camera() {
     // A short exposure: the scene is dim, so the dark must be judged against the light frame.
     let body = json!({"camera": "camera", "exposures_s": [0.01], "darks": 1});
     let reply = std::thread::scope(|scope| {
-        let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
+        let capture = scope.spawn(|| daemon.post("/api/v1/captures?wait=true", &body.to_string()));
         let cover = prompts(&daemon, 1).remove(0);
         assert_eq!(
             answer(&daemon, &cover.id, json!({"done": true})).status,
@@ -445,7 +445,7 @@ fn a_lens_said_to_be_covered_but_not_fails_the_capture_naming_the_camera() {
         "dim enough that a bar on the dark's mean alone would have passed it"
     );
     let cancelled = std::thread::scope(|scope| {
-        let capture = scope.spawn(|| daemon.post("/api/v1/captures", &body.to_string()));
+        let capture = scope.spawn(|| daemon.post("/api/v1/captures?wait=true", &body.to_string()));
         let cover = prompts(&daemon, 1).remove(0);
         assert_eq!(
             answer(&daemon, &cover.id, json!({"cancel": true})).status,

@@ -42,7 +42,7 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
         json!({"on": true, "intensity": 1.0}),
     );
     let body = daemon.post_ok(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         json!({"camera": "camera", "exposures_s": BRACKET, "register": {}}),
     );
     let record: CaptureRecord = serde_json::from_value(body).unwrap();
@@ -74,9 +74,9 @@ fn a_registered_capture_stores_the_true_camera_pose_of_the_simulated_rig() {
     assert_eq!(status, 200);
     let stored: RegistrationResult = serde_json::from_slice(&bytes).unwrap();
     assert_eq!(&stored, result);
-    let listed: CaptureRecord =
-        serde_json::from_value(daemon.get(&format!("/api/v1/captures/{}", record.id)).body)
-            .unwrap();
+    let job = daemon.get(&format!("/api/v1/captures/{}", record.id)).body;
+    assert_eq!(job["state"], "complete");
+    let listed: CaptureRecord = serde_json::from_value(job["record"].clone()).unwrap();
     assert_eq!(listed.registration, record.registration);
     // Against the simulator's true camera (the axes miss their targets by up to 0.05°).
     let intrinsics = daemon.intrinsics();
@@ -127,7 +127,7 @@ fn failed_registration(
     field: &str,
 ) -> CaptureRecord {
     let body = daemon.post_ok(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         json!({"camera": "camera", "exposures_s": [0.01], "register": register}),
     );
     let record: CaptureRecord = serde_json::from_value(body).unwrap();
@@ -189,15 +189,15 @@ fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
         ),
     ] {
         let body = json!({"camera": "camera", "exposures_s": [0.01], "register": register});
-        let reply = daemon.post("/api/v1/captures", &body.to_string());
+        let reply = daemon.post("/api/v1/captures?wait=true", &body.to_string());
         assert_eq!(reply.status, 422, "{body}: {:?}", reply.body);
         assert_eq!(reply.body["error"]["field"], field, "{:?}", reply.body);
     }
     let body = json!({"camera": "camera", "exposures_s": [0.01], "register": {"intrinsics": no_focal_length}});
-    let reply = daemon.post("/api/v1/captures", &body.to_string());
+    let reply = daemon.post("/api/v1/captures?wait=true", &body.to_string());
     assert!(reply.error_message().contains("fx"), "{:?}", reply.body);
     let reply = daemon.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01], "register": {"meshh": "x.obj"}}"#,
     );
     assert_eq!(reply.status, 400, "{:?}", reply.body);
@@ -211,7 +211,7 @@ fn registration_inputs_that_are_not_there_are_refused_naming_the_field() {
         rig
     });
     let reply = empty.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01], "register": {}}"#,
     );
     assert_eq!(

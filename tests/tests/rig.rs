@@ -27,7 +27,7 @@ fn lamp_on(daemon: &TestDaemon) {
 }
 
 fn capture(daemon: &TestDaemon, body: Value) -> Value {
-    let reply = daemon.post("/api/v1/captures", &body.to_string());
+    let reply = daemon.post("/api/v1/captures?wait=true", &body.to_string());
     assert_eq!(reply.status, 201, "capture failed: {:?}", reply.body);
     reply.body
 }
@@ -159,7 +159,7 @@ fn moving_the_turntable_changes_the_image_as_predicted() {
     let intrinsics = daemon.intrinsics();
     let config =
         lumitexel_daemon::config::parse(&toml::to_string(&daemon.config).unwrap(), "test").unwrap();
-    let mut predicted_world = World::from_config(&config.simulation).unwrap();
+    let mut predicted_world = World::new(config.simulation.clone()).unwrap();
     predicted_world.set_lamp(true, 1.0);
     predicted_world.set_lamp_intensity(lock(&daemon.world).lamp().intensity_w_sr);
     let options = RenderOptions {
@@ -573,7 +573,7 @@ fn an_injected_camera_fault_is_a_typed_error_and_the_daemon_keeps_serving() {
         injected
     );
     let failed = daemon.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01]}"#,
     );
     assert_eq!(failed.status, 503, "{:?}", failed.body);
@@ -608,7 +608,7 @@ fn an_injected_camera_fault_is_a_typed_error_and_the_daemon_keeps_serving() {
     let cleared = daemon.delete("/api/v1/devices/camera/faults");
     assert!(cleared < 300);
     let ok = daemon.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01]}"#,
     );
     assert_eq!(
@@ -623,7 +623,7 @@ fn an_injected_camera_fault_is_a_typed_error_and_the_daemon_keeps_serving() {
     );
     assert!(injected.status < 300, "{:?}", injected);
     let timed_out = daemon.post(
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01]}"#,
     );
     assert_eq!(timed_out.status, 504, "{:?}", timed_out.body);

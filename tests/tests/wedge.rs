@@ -37,14 +37,14 @@ const CAPTURE: &str = r#"{"camera": "camera", "exposures_s": [0.01, 0.02]}"#;
 #[test]
 fn a_wedged_camera_is_reset_and_the_capture_succeeds_without_a_restart() {
     let daemon = daemon();
-    let before = daemon.post("/api/v1/captures", CAPTURE);
+    let before = daemon.post("/api/v1/captures?wait=true", CAPTURE);
     assert_eq!(before.status, 201, "{:?}", before.body);
 
     // Two resets bring it back: within the first command's three.
     wedge(&daemon, 2);
     let wedged = daemon.get("/api/v1/devices/camera");
     assert_eq!(wedged.body["driver"], "sim");
-    let capture = daemon.post("/api/v1/captures", CAPTURE);
+    let capture = daemon.post("/api/v1/captures?wait=true", CAPTURE);
     assert_eq!(capture.status, 201, "recovered: {:?}", capture.body);
     let frames = capture.body["frames"].as_array().expect("frames");
     assert_eq!(frames.len(), 2);
@@ -72,7 +72,7 @@ fn a_wedged_camera_is_reset_and_the_capture_succeeds_without_a_restart() {
 
     // A wedge that comes back later is reset again.
     wedge(&daemon, 1);
-    let again = daemon.post("/api/v1/captures", CAPTURE);
+    let again = daemon.post("/api/v1/captures?wait=true", CAPTURE);
     assert_eq!(again.status, 201, "{:?}", again.body);
 }
 
@@ -81,7 +81,7 @@ fn a_wedge_that_outlasts_the_resets_fails_with_a_typed_error_in_bounded_time() {
     let daemon = daemon();
     wedge(&daemon, 1000);
     let start = Instant::now();
-    let failed = daemon.post("/api/v1/captures", CAPTURE);
+    let failed = daemon.post("/api/v1/captures?wait=true", CAPTURE);
     let took = start.elapsed();
     assert_eq!(failed.status, 409, "{:?}", failed.body);
     assert_eq!(failed.error_code(), "busy");
@@ -112,6 +112,6 @@ fn a_wedge_that_outlasts_the_resets_fails_with_a_typed_error_in_bounded_time() {
     // The daemon keeps serving; once the camera answers again, captures work.
     assert_eq!(daemon.get("/api/v1/health").status, 200);
     assert!(daemon.delete("/api/v1/devices/camera/faults") < 300);
-    let ok = daemon.post("/api/v1/captures", CAPTURE);
+    let ok = daemon.post("/api/v1/captures?wait=true", CAPTURE);
     assert_eq!(ok.status, 201, "{:?}", ok.body);
 }

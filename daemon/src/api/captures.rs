@@ -1,42 +1,117 @@
-//! `/api/v1/captures`: take a capture, list and read records, download stored files (with
-//! HTTP Range and a SHA-256 header).
+//! `/api/v1/captures`: start a capture as a job, follow and cancel it, list and read records,
+//! list and remove incomplete folders, download stored files (HTTP Range, a SHA-256 header).
 
 use axum::Json;
 use axum::body::Body;
-use axum::extract::{Path, Request, State};
-use axum::http::{HeaderValue, StatusCode};
+use std::sync::Arc;
+
+use axum::extract::{Path, Query, Request, State};
+use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use lumitexel_protocol::{CaptureRecord, CaptureRequest, ErrorBody, IncompleteCapture};
+use lumitexel_protocol::{CaptureJob, CaptureRecord, CaptureRequest, ErrorBody, IncompleteCapture};
+use serde::Deserialize;
 use tower::ServiceExt;
 use tower_http::services::ServeFile;
 
 use super::{ApiError, AppJson, AppState, range};
 use crate::capture;
+use crate::jobs::Job;
+use lumitexel_protocol::ErrorCode;
 
-/// Take a capture: check the request, then expose, verify and store every frame (darks, HDR).
-/// The capture runs to its end even when the client goes away.
+/// `?wait=true` on `POST /api/v1/captures`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CreateOptions {
+    #[serde(default)]
+    pub wait: bool,
+}
+
+/// Start a capture: the request is checked, the rig claimed and the folder made before the
+/// answer; then the frames are taken in a job of their own (it runs to its end even when the
+/// client goes away). 202 with the job and a `Location` to poll; with `?wait=true`, 201 with
+/// the record once it is complete (or the error it ended with).
 #[utoipa::path(post, path = "/api/v1/captures", tag = "captures",
     request_body = CaptureRequest,
-    responses((status = 201, description = "Stored; the record lists every file", body = CaptureRecord),
-        (status = 400, description = "Malformed body", body = ErrorBody),
+    params(("wait" = Option<bool>, Query, description = "Answer only when the capture has ended (default false)")),
+    responses((status = 202, description = "Started; poll `Location`", body = CaptureJob,
+            headers(("location" = String, description = "`/api/v1/captures/{id}`"))),
+        (status = 201, description = "With `wait`: stored; the record lists every file", body = CaptureRecord),
+        (status = 400, description = "Malformed body or query", body = ErrorBody),
         (status = 404, description = "No such camera", body = ErrorBody),
-        (status = 409, description = "Not a camera, or busy", body = ErrorBody),
+        (status = 409, description = "Not a camera (`wrong_kind`), the rig busy (`busy`), the e-stop latched (`estopped`); with `wait`, ended by an e-stop or cancel (`aborted`) or the rig moved (`rig_changed`)", body = ErrorBody),
         (status = 422, description = "Settings outside the camera's range", body = ErrorBody),
-        (status = 502, description = "The camera failed or frames came out wrong", body = ErrorBody),
+        (status = 502, description = "With `wait`: the camera failed or frames came out wrong", body = ErrorBody),
+        (status = 503, description = "The camera is disconnected", body = ErrorBody),
         (status = 504, description = "The camera did not answer", body = ErrorBody)))]
 pub async fn create(
     State(state): State<AppState>,
+    Query(options): Query<CreateOptions>,
     AppJson(request): AppJson<CaptureRequest>,
-) -> Result<(StatusCode, Json<CaptureRecord>), ApiError> {
-    let task = tokio::spawn(capture::run(
-        state.rig.clone(),
-        state.storage.clone(),
-        request,
-    ));
-    let record = task
-        .await
-        .map_err(|e| ApiError::internal(format!("capture task: {e}")))??;
-    Ok((StatusCode::CREATED, Json(record)))
+) -> Result<Response, ApiError> {
+    let library = state.storage.darks_folder(&request.camera);
+    let started =
+        capture::begin(state.rig.clone(), state.storage.clone(), request, library).await?;
+    let job = Arc::new(Job::new(&started));
+    state.jobs.insert(job.clone());
+    let task = tokio::spawn({
+        let job = job.clone();
+        async move {
+            match started.finish(job.control().clone()).await {
+                Ok(record) => {
+                    job.complete(record.clone());
+                    Ok(record)
+                }
+                Err(e) => {
+                    let aborted = matches!(e, capture::CaptureError::Aborted { .. });
+                    let error = ApiError::from(e);
+                    job.fail(aborted, error.detail.clone());
+                    Err(error)
+                }
+            }
+        }
+    });
+    if options.wait {
+        let record = task
+            .await
+            .map_err(|e| ApiError::internal(format!("capture task: {e}")))??;
+        return Ok((StatusCode::CREATED, Json(record)).into_response());
+    }
+    let view = job.view();
+    let location = format!("/api/v1/captures/{}", view.id);
+    Ok((
+        StatusCode::ACCEPTED,
+        [(header::LOCATION, location)],
+        Json(view),
+    )
+        .into_response())
+}
+
+/// Stop a running capture before its next frame; it ends `aborted`, its frames kept.
+#[utoipa::path(post, path = "/api/v1/captures/{id}/cancel", tag = "captures",
+    params(("id" = String, Path, description = "Capture id")),
+    responses((status = 202, description = "Asked to stop; poll the capture", body = CaptureJob),
+        (status = 404, body = ErrorBody),
+        (status = 409, description = "Not running (`not_running`)", body = ErrorBody)))]
+pub async fn cancel(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<(StatusCode, Json<CaptureJob>), ApiError> {
+    let job = state.jobs.get(&id).ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            ErrorCode::NotFound,
+            format!("no capture `{id}` is running in this daemon"),
+        )
+    })?;
+    if !job.is_running() {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            ErrorCode::NotRunning,
+            format!("capture `{id}` has ended"),
+        ));
+    }
+    job.control().cancel();
+    Ok((StatusCode::ACCEPTED, Json(job.view())))
 }
 
 /// Every complete capture, oldest first.
@@ -84,27 +159,34 @@ pub async fn remove(
     Ok(StatusCode::NO_CONTENT)
 }
 
-/// The record of one capture.
+/// Where a capture stands: a job's progress while it runs, then its record (`complete`) or
+/// why it ended without one; folders of earlier runs show `complete` or their incomplete state.
 #[utoipa::path(get, path = "/api/v1/captures/{id}", tag = "captures",
     params(("id" = String, Path, description = "Capture id")),
-    responses((status = 200, body = CaptureRecord), (status = 404, body = ErrorBody)))]
+    responses((status = 200, body = CaptureJob),
+        (status = 400, description = "Not a capture id", body = ErrorBody),
+        (status = 404, body = ErrorBody)))]
 pub async fn get_one(
     State(state): State<AppState>,
     Path(id): Path<String>,
-) -> Result<Json<CaptureRecord>, ApiError> {
+) -> Result<Json<CaptureJob>, ApiError> {
+    if let Some(job) = state.jobs.get(&id) {
+        return Ok(Json(job.view()));
+    }
     let storage = state.storage.clone();
-    let record = tokio::task::spawn_blocking(move || storage.record(&id))
+    let view = tokio::task::spawn_blocking(move || storage.capture_state(&id))
         .await
         .map_err(|e| ApiError::internal(format!("record task: {e}")))??;
-    Ok(Json(record))
+    Ok(Json(view))
 }
 
 /// A file of a capture (only those its record lists, and `capture.json`); supports `Range`.
 #[utoipa::path(get, path = "/api/v1/captures/{id}/files/{name}", tag = "captures",
     params(("id" = String, Path, description = "Capture id"), ("name" = String, Path, description = "File name")),
-    responses((status = 200, description = "The file; `x-checksum-sha256` carries its SHA-256",
-            content_type = "application/octet-stream"),
-        (status = 206, description = "The requested byte range"),
+    responses((status = 200, description = "The file (PNG frames as `image/png`, everything else as bytes); `x-checksum-sha256` carries its SHA-256",
+            content((Vec<u8> = "application/octet-stream"), (Vec<u8> = "image/png"))),
+        (status = 206, description = "The requested byte range",
+            content((Vec<u8> = "application/octet-stream"), (Vec<u8> = "image/png"))),
         (status = 400, description = "Not a file name", body = ErrorBody),
         (status = 404, body = ErrorBody),
         (status = 416, description = "Range outside the file")))]
@@ -128,11 +210,22 @@ pub async fn file(
     .await
     .map_err(|e| ApiError::internal(format!("file task: {e}")))??;
     range::normalise(request.headers_mut(), len);
-    let served = ServeFile::new(path)
+    let served = ServeFile::new(&path)
         .oneshot(request)
         .await
         .map_err(|e| ApiError::internal(e.to_string()))?;
     let mut response = served.map(Body::new).into_response();
+    if response.headers().contains_key(header::CONTENT_TYPE) {
+        let png = path.extension().is_some_and(|e| e == "png");
+        let content_type = if png {
+            "image/png"
+        } else {
+            "application/octet-stream"
+        };
+        response
+            .headers_mut()
+            .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+    }
     if let Some(value) = sha256.and_then(|s| HeaderValue::from_str(&s).ok()) {
         response.headers_mut().insert("x-checksum-sha256", value);
     }
@@ -151,7 +244,7 @@ mod tests {
     use crate::storage::sha256_hex;
 
     async fn capture(state: &crate::api::AppState, body: &str) -> CaptureRecord {
-        let (status, record) = post(state, "/api/v1/captures", body).await;
+        let (status, record) = post(state, "/api/v1/captures?wait=true", body).await;
         assert_eq!(status, StatusCode::CREATED, "{record}");
         serde_json::from_value(record).unwrap()
     }
@@ -235,7 +328,11 @@ mod tests {
         let (_, listed) = get(&state, "/api/v1/captures").await;
         assert_eq!(listed[0]["id"], record.id.as_str());
         let (status, one) = get(&state, &format!("/api/v1/captures/{}", record.id)).await;
-        assert_eq!((status, &one), (StatusCode::OK, &on_disk));
+        assert_eq!(
+            (status, &one["state"]),
+            (StatusCode::OK, &"complete".into())
+        );
+        assert_eq!(one["record"], on_disk);
     }
 
     #[tokio::test]
@@ -259,7 +356,7 @@ mod tests {
         }
         let (status, body) = post(
             &state,
-            "/api/v1/captures",
+            "/api/v1/captures?wait=true",
             r#"{"camera": "camera", "exposures_s": [0.1], "hdr": true, "format": "rgb8"}"#,
         )
         .await;
@@ -329,11 +426,11 @@ mod tests {
             ),
         ];
         for (body, status, field) in cases {
-            let (got, answer) = post(&state, "/api/v1/captures", body).await;
+            let (got, answer) = post(&state, "/api/v1/captures?wait=true", body).await;
             assert_eq!(got, status, "{body}: {answer}");
             assert_eq!(error_of(&answer).1.as_deref(), Some(field), "{body}");
         }
-        let (_, answer) = post(&state, "/api/v1/captures", cases[1].0).await;
+        let (_, answer) = post(&state, "/api/v1/captures?wait=true", cases[1].0).await;
         assert_eq!(
             answer["error"]["message"],
             "exposures_s[0]: exposure 40 s exceeds camera `camera` maximum 30 s"
@@ -362,7 +459,7 @@ mod tests {
         world.knobs().wrong_read_back = 2;
         let (status, body) = post(
             &state,
-            "/api/v1/captures",
+            "/api/v1/captures?wait=true",
             r#"{"camera": "camera", "exposures_s": [0.1]}"#,
         )
         .await;
@@ -387,7 +484,7 @@ mod tests {
         world.stall("camera");
         let (status, body) = post(
             &state,
-            "/api/v1/captures",
+            "/api/v1/captures?wait=true",
             r#"{"camera": "camera", "exposures_s": [0.01]}"#,
         )
         .await;

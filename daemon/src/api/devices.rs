@@ -13,6 +13,7 @@ use lumitexel_protocol::{
 use super::error::OptionalJson;
 use super::{ApiError, AppJson, AppState};
 use crate::motion;
+use lumitexel_protocol::ErrorCode;
 
 /// Every device with its last known state.
 #[utoipa::path(get, path = "/api/v1/devices", tag = "devices",
@@ -23,7 +24,7 @@ pub async fn list(State(state): State<AppState>) -> Json<Vec<DeviceDescription>>
 
 /// One device; axes and lamps are polled first so the status is current.
 #[utoipa::path(get, path = "/api/v1/devices/{id}", tag = "devices",
-    params(("id" = String, Path, description = "Device id")),
+    params(("id" = String, Path, description = "Device id (`camera`, `turntable`, `lamp`, … on the built-in rig)", example = "camera")),
     responses((status = 200, body = DeviceDescription),
         (status = 404, description = "No such device", body = ErrorBody),
         (status = 504, description = "The device did not answer", body = ErrorBody)))]
@@ -46,7 +47,7 @@ pub async fn get_one(
 
 /// Move an axis to `position` (radians or metres), checked against its travel first.
 #[utoipa::path(post, path = "/api/v1/devices/{id}/move", tag = "devices",
-    params(("id" = String, Path, description = "Axis id")),
+    params(("id" = String, Path, description = "Axis id (`turntable` on the built-in rig)", example = "turntable")),
     request_body = MoveRequest,
     responses((status = 200, description = "Where the axis is now", body = AxisStatus),
         (status = 400, description = "Malformed body", body = ErrorBody),
@@ -66,7 +67,7 @@ pub async fn move_axis(
 
 /// Home an axis; the body (`{"wait": false}`) may be left out.
 #[utoipa::path(post, path = "/api/v1/devices/{id}/home", tag = "devices",
-    params(("id" = String, Path, description = "Axis id")),
+    params(("id" = String, Path, description = "Axis id (`turntable` on the built-in rig)", example = "turntable")),
     request_body(content = Option<WaitRequest>, description = "Optional; empty means wait until homed"),
     responses((status = 200, description = "Where the axis is now", body = AxisStatus),
         (status = 400, description = "Malformed body", body = ErrorBody),
@@ -85,7 +86,7 @@ pub async fn home(
 
 /// Stop an axis where it is, whoever moves it; the body (`{"wait": false}`) may be left out.
 #[utoipa::path(post, path = "/api/v1/devices/{id}/stop", tag = "devices",
-    params(("id" = String, Path, description = "Axis id")),
+    params(("id" = String, Path, description = "Axis id (`turntable` on the built-in rig)", example = "turntable")),
     request_body(content = Option<WaitRequest>, description = "Optional; empty means wait until the axis stands"),
     responses((status = 200, description = "Where the axis is now", body = AxisStatus),
         (status = 400, description = "Malformed body", body = ErrorBody),
@@ -102,7 +103,7 @@ pub async fn stop(
 
 /// Switch a lamp on or off; `intensity` (0..1) stays as it was when absent.
 #[utoipa::path(post, path = "/api/v1/devices/{id}/lamp", tag = "devices",
-    params(("id" = String, Path, description = "Lamp id")),
+    params(("id" = String, Path, description = "Lamp id (`lamp` on the built-in rig)", example = "lamp")),
     request_body = LampRequest,
     responses((status = 200, description = "What the lamp reports", body = LampStatus),
         (status = 400, body = ErrorBody), (status = 404, body = ErrorBody),
@@ -123,7 +124,7 @@ pub async fn lamp(
     {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
-            "out_of_range",
+            ErrorCode::OutOfRange,
             format!("intensity {i} outside 0..1 (fraction of full power)"),
         )
         .field("intensity")
@@ -139,7 +140,7 @@ pub async fn lamp(
         Some(device.try_claim().ok_or_else(|| {
             ApiError::new(
                 StatusCode::CONFLICT,
-                "busy",
+                ErrorCode::Busy,
                 format!("lamp `{id}` is held by a capture; wait for it to end"),
             )
             .device(&id)
@@ -152,7 +153,7 @@ pub async fn lamp(
 
 /// Inject a fault into a device that supports it (simulated devices, emulators).
 #[utoipa::path(post, path = "/api/v1/devices/{id}/faults", tag = "devices",
-    params(("id" = String, Path, description = "Device id")),
+    params(("id" = String, Path, description = "Device id (`camera`, `turntable`, `lamp`, … on the built-in rig)", example = "camera")),
     request_body = FaultRequest,
     responses((status = 204, description = "Fault armed"),
         (status = 400, body = ErrorBody), (status = 404, body = ErrorBody),
@@ -165,9 +166,13 @@ pub async fn inject_fault(
 ) -> Result<StatusCode, ApiError> {
     let device = state.rig.device(&id)?;
     let invalid = |field: &str, message: String| {
-        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "out_of_range", message)
-            .field(field)
-            .device(id.clone())
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            ErrorCode::OutOfRange,
+            message,
+        )
+        .field(field)
+        .device(id.clone())
     };
     if request.count == Some(0) {
         return Err(invalid(
@@ -191,7 +196,7 @@ pub async fn inject_fault(
 /// Clear every injected fault (and reconnect a device disconnected by one); a stall in
 /// progress on a simulated device ends at once.
 #[utoipa::path(delete, path = "/api/v1/devices/{id}/faults", tag = "devices",
-    params(("id" = String, Path, description = "Device id")),
+    params(("id" = String, Path, description = "Device id (`camera`, `turntable`, `lamp`, … on the built-in rig)", example = "camera")),
     responses((status = 204, description = "Faults cleared"),
         (status = 404, body = ErrorBody), (status = 409, body = ErrorBody),
         (status = 504, description = "The device did not answer", body = ErrorBody)))]
@@ -218,7 +223,7 @@ async fn detached(
 fn wrong_kind(id: &str, kind: DeviceKind, wanted: &str) -> ApiError {
     ApiError::new(
         StatusCode::CONFLICT,
-        "wrong_kind",
+        ErrorCode::WrongKind,
         format!("device `{id}` is a {kind}, not {wanted}"),
     )
     .device(id)
@@ -474,6 +479,12 @@ mod tests {
         let (status, body) = post(&state, "/api/v1/devices/arm/stop", "{\"wiat\": true}").await;
         assert_eq!(status, StatusCode::BAD_REQUEST);
         assert_eq!(error_of(&body).1.as_deref(), Some("wiat"));
+        // The document allows a `null` body where the body is optional.
+        for action in ["home", "stop"] {
+            let (status, body) =
+                post(&state, &format!("/api/v1/devices/arm/{action}"), "null").await;
+            assert_eq!(status, StatusCode::OK, "{action}: {body}");
+        }
     }
 
     #[tokio::test]

@@ -8,7 +8,7 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use lumitexel_drivers::{DeviceError, DeviceErrorKind};
-use lumitexel_protocol::{ErrorBody, ErrorDetail};
+use lumitexel_protocol::{ErrorBody, ErrorCode, ErrorDetail};
 use serde::de::DeserializeOwned;
 
 use crate::actor::{self, CommandError};
@@ -31,11 +31,11 @@ pub struct ApiError {
 struct AlreadyLogged;
 
 impl ApiError {
-    pub fn new(status: StatusCode, code: &str, message: impl Into<String>) -> Self {
+    pub fn new(status: StatusCode, code: ErrorCode, message: impl Into<String>) -> Self {
         Self {
             status,
             detail: ErrorDetail {
-                code: code.into(),
+                code,
                 message: message.into(),
                 field: None,
                 device: None,
@@ -59,13 +59,17 @@ impl ApiError {
     pub fn unauthorized() -> Self {
         Self::new(
             StatusCode::UNAUTHORIZED,
-            "unauthorized",
+            ErrorCode::Unauthorized,
             "missing or wrong token; send `Authorization: Bearer <token>` (`?token=<token>` works only for the dashboard and the events WebSocket)",
         )
     }
 
     pub fn internal(message: impl Into<String>) -> Self {
-        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", message)
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            ErrorCode::Internal,
+            message,
+        )
     }
 }
 
@@ -97,7 +101,7 @@ impl From<DeviceError> for ApiError {
             DeviceErrorKind::OutOfRange => StatusCode::UNPROCESSABLE_ENTITY,
             _ => StatusCode::BAD_GATEWAY,
         };
-        let mut error = Self::new(status, e.kind.code(), e.to_string()).device(e.device);
+        let mut error = Self::new(status, e.kind.error_code(), e.to_string()).device(e.device);
         error.logged = actor::is_failure(e.kind);
         error
     }
@@ -114,14 +118,15 @@ impl From<CommandError> for ApiError {
 }
 
 fn estopped(message: String, device: String) -> ApiError {
-    ApiError::new(StatusCode::CONFLICT, "estopped", message).device(device)
+    ApiError::new(StatusCode::CONFLICT, ErrorCode::Estopped, message).device(device)
 }
 
 impl From<RigError> for ApiError {
     fn from(e: RigError) -> Self {
         match &e {
             RigError::UnknownDevice { id, .. } => {
-                Self::new(StatusCode::NOT_FOUND, "not_found", e.to_string()).device(id.clone())
+                Self::new(StatusCode::NOT_FOUND, ErrorCode::NotFound, e.to_string())
+                    .device(id.clone())
             }
             _ => Self::internal(e.to_string()),
         }
@@ -132,24 +137,26 @@ impl From<MotionError> for ApiError {
     fn from(e: MotionError) -> Self {
         let message = e.to_string();
         match e {
-            MotionError::OutOfRange { device, .. } => {
-                Self::new(StatusCode::UNPROCESSABLE_ENTITY, "out_of_range", message)
-                    .field("position")
-                    .device(device)
-            }
+            MotionError::OutOfRange { device, .. } => Self::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                ErrorCode::OutOfRange,
+                message,
+            )
+            .field("position")
+            .device(device),
             MotionError::NotAnAxis { device, .. } => {
-                Self::new(StatusCode::CONFLICT, "wrong_kind", message).device(device)
+                Self::new(StatusCode::CONFLICT, ErrorCode::WrongKind, message).device(device)
             }
             MotionError::Busy { device } => {
-                Self::new(StatusCode::CONFLICT, "busy", message).device(device)
+                Self::new(StatusCode::CONFLICT, ErrorCode::Busy, message).device(device)
             }
             MotionError::Estopped { device } => estopped(message, device),
             MotionError::Stuck { device, .. } => {
-                Self::new(StatusCode::GATEWAY_TIMEOUT, "timeout", message).device(device)
+                Self::new(StatusCode::GATEWAY_TIMEOUT, ErrorCode::Timeout, message).device(device)
             }
             MotionError::Interrupted { device, .. }
             | MotionError::HomingInterrupted { device, .. } => {
-                Self::new(StatusCode::CONFLICT, "interrupted", message).device(device)
+                Self::new(StatusCode::CONFLICT, ErrorCode::Interrupted, message).device(device)
             }
             MotionError::Internal(_) => Self::internal(message),
             MotionError::Device(e) => e.into(),
@@ -162,13 +169,17 @@ impl From<StorageError> for ApiError {
         let message = e.to_string();
         match e {
             StorageError::NoCapture { .. } | StorageError::NoFile { .. } => {
-                Self::new(StatusCode::NOT_FOUND, "not_found", message)
+                Self::new(StatusCode::NOT_FOUND, ErrorCode::NotFound, message)
             }
             StorageError::BadName { .. } => {
-                Self::new(StatusCode::BAD_REQUEST, "bad_request", message)
+                Self::new(StatusCode::BAD_REQUEST, ErrorCode::BadRequest, message)
             }
-            StorageError::Running { .. } => Self::new(StatusCode::CONFLICT, "busy", message),
-            StorageError::Complete { .. } => Self::new(StatusCode::CONFLICT, "complete", message),
+            StorageError::Running { .. } => {
+                Self::new(StatusCode::CONFLICT, ErrorCode::Busy, message)
+            }
+            StorageError::Complete { .. } => {
+                Self::new(StatusCode::CONFLICT, ErrorCode::Complete, message)
+            }
             _ => Self::internal(message),
         }
     }
@@ -190,32 +201,37 @@ impl From<CaptureError> for ApiError {
             .field(field),
             CaptureError::UnknownDevice(e) => ApiError::from(e).field("camera"),
             CaptureError::NotACamera { device, .. } => {
-                Self::new(StatusCode::CONFLICT, "wrong_kind", message)
+                Self::new(StatusCode::CONFLICT, ErrorCode::WrongKind, message)
                     .field("camera")
                     .device(device)
             }
             CaptureError::Busy { camera } => {
-                Self::new(StatusCode::CONFLICT, "busy", message).device(camera)
+                Self::new(StatusCode::CONFLICT, ErrorCode::Busy, message).device(camera)
             }
             CaptureError::DeviceBusy { device, .. } => {
-                Self::new(StatusCode::CONFLICT, "busy", message).device(device)
+                Self::new(StatusCode::CONFLICT, ErrorCode::Busy, message).device(device)
             }
             CaptureError::Estopped { camera } => estopped(message, camera),
-            CaptureError::Aborted { .. } => Self::new(StatusCode::CONFLICT, "aborted", message),
+            CaptureError::Aborted { .. } => {
+                Self::new(StatusCode::CONFLICT, ErrorCode::Aborted, message)
+            }
             CaptureError::Device(e) => e.into(),
             CaptureError::LensUncovered { camera, .. } => {
-                Self::new(StatusCode::CONFLICT, "lens_uncovered", message).device(camera)
+                Self::new(StatusCode::CONFLICT, ErrorCode::LensUncovered, message).device(camera)
             }
             CaptureError::Verify { camera, .. } => {
-                Self::new(StatusCode::BAD_GATEWAY, "verify_failed", message).device(camera)
+                Self::new(StatusCode::BAD_GATEWAY, ErrorCode::VerifyFailed, message).device(camera)
             }
             CaptureError::RigChanged { .. } => {
-                Self::new(StatusCode::CONFLICT, "rig_changed", message)
+                Self::new(StatusCode::CONFLICT, ErrorCode::RigChanged, message)
             }
             CaptureError::Storage(e) => e.into(),
-            CaptureError::Hdr(_) => {
-                Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid", message).field("hdr")
-            }
+            CaptureError::Hdr(_) => Self::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                ErrorCode::Invalid,
+                message,
+            )
+            .field("hdr"),
             CaptureError::Internal(_) => Self::internal(message),
         }
     }
@@ -235,7 +251,7 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for AppJson<T> {
             if !(essence == "application/json" || essence.ends_with("+json")) {
                 return Err(ApiError::new(
                     StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                    "unsupported_media_type",
+                    ErrorCode::UnsupportedMediaType,
                     format!("body of type `{kind}`; send `application/json`"),
                 ));
             }
@@ -247,7 +263,8 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for AppJson<T> {
     }
 }
 
-/// A JSON request body that may be left out: an empty body gives `T::default()`.
+/// A JSON request body that may be left out: an empty body (or `null`, as the document's
+/// optional body allows) gives `T::default()`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct OptionalJson<T>(pub T);
 
@@ -259,7 +276,8 @@ impl<T: DeserializeOwned + Default, S: Send + Sync> FromRequest<S> for OptionalJ
         let bytes = Bytes::from_request(Request::from_parts(parts.clone(), body), state)
             .await
             .map_err(|e| ApiError::new(e.status(), code_for(e.status()), e.body_text()))?;
-        if bytes.iter().all(u8::is_ascii_whitespace) {
+        let text = String::from_utf8_lossy(&bytes);
+        if text.trim().is_empty() || text.trim() == "null" {
             return Ok(Self(T::default()));
         }
         let request = Request::from_parts(parts, axum::body::Body::from(bytes));
@@ -271,7 +289,8 @@ impl<T: DeserializeOwned + Default, S: Send + Sync> FromRequest<S> for OptionalJ
 
 /// Parse a JSON body, naming the field for wrong types, missing and unknown fields.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
-    let bad = |message: String| ApiError::new(StatusCode::BAD_REQUEST, "bad_request", message);
+    let bad =
+        |message: String| ApiError::new(StatusCode::BAD_REQUEST, ErrorCode::BadRequest, message);
     if bytes.iter().all(u8::is_ascii_whitespace) {
         return Err(bad("the body is empty; send a JSON object".into()));
     }
@@ -359,15 +378,16 @@ pub async fn shape_errors(req: Request, next: Next) -> Response {
     response
 }
 
-fn code_for(status: StatusCode) -> &'static str {
+fn code_for(status: StatusCode) -> ErrorCode {
     match status {
-        StatusCode::NOT_FOUND => "not_found",
-        StatusCode::METHOD_NOT_ALLOWED => "method_not_allowed",
-        StatusCode::PAYLOAD_TOO_LARGE => "payload_too_large",
-        StatusCode::UNAUTHORIZED => "unauthorized",
-        StatusCode::RANGE_NOT_SATISFIABLE => "range_not_satisfiable",
-        s if s.is_server_error() => "internal",
-        _ => "bad_request",
+        StatusCode::NOT_FOUND => ErrorCode::NotFound,
+        StatusCode::METHOD_NOT_ALLOWED => ErrorCode::MethodNotAllowed,
+        StatusCode::PAYLOAD_TOO_LARGE => ErrorCode::PayloadTooLarge,
+        StatusCode::UNSUPPORTED_MEDIA_TYPE => ErrorCode::UnsupportedMediaType,
+        StatusCode::UNAUTHORIZED => ErrorCode::Unauthorized,
+        StatusCode::RANGE_NOT_SATISFIABLE => ErrorCode::RangeNotSatisfiable,
+        s if s.is_server_error() => ErrorCode::Internal,
+        _ => ErrorCode::BadRequest,
     }
 }
 

@@ -50,7 +50,7 @@ mod tests {
             async move {
                 post(
                     &state,
-                    "/api/v1/captures",
+                    "/api/v1/captures?wait=true",
                     r#"{"camera": "camera", "exposures_s": [0.01]}"#,
                 )
                 .await

@@ -42,6 +42,8 @@ pub struct AppState {
     pub events: broadcast::Sender<Event>,
     /// When set, every request must carry it.
     pub token: Option<Arc<str>>,
+    /// Captures started over the API.
+    pub jobs: Arc<crate::jobs::Jobs>,
 }
 
 impl AppState {
@@ -52,6 +54,7 @@ impl AppState {
             storage,
             events,
             token: token.map(Arc::from),
+            jobs: Arc::default(),
         }
     }
 }
@@ -69,6 +72,7 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(devices::inject_fault, devices::clear_faults))
         .routes(routes!(captures::create, captures::list))
         .routes(routes!(captures::incomplete))
+        .routes(routes!(captures::cancel))
         .routes(routes!(captures::get_one, captures::remove))
         .routes(routes!(captures::file))
         .routes(routes!(previews::preview))
@@ -78,6 +82,8 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(prompts::answer))
         .routes(routes!(events::events))
         .split_for_parts();
+    let mut document = document;
+    openapi::add_shared_statuses(&mut document);
     let document = Arc::new(document.to_pretty_json().unwrap_or_default());
     api.route(
         "/api/v1/openapi.json",
@@ -95,7 +101,7 @@ pub fn router(state: AppState) -> Router {
     .fallback(|| async {
         ApiError::new(
             axum::http::StatusCode::NOT_FOUND,
-            "not_found",
+            lumitexel_protocol::ErrorCode::NotFound,
             "no such route",
         )
     })

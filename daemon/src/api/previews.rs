@@ -5,7 +5,7 @@ use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use lumitexel_core::linear_image::LinearImage;
-use lumitexel_protocol::{ErrorBody, FrameRole};
+use lumitexel_protocol::{ErrorBody, ErrorCode, FrameRole};
 
 use crate::api::{ApiError, AppState};
 
@@ -34,7 +34,7 @@ pub async fn preview(
         let Some(file) = linear else {
             return Err(ApiError::new(
                 StatusCode::CONFLICT,
-                "no_preview",
+                ErrorCode::NoPreview,
                 format!("capture `{id}` has no linear frame or HDR image to preview"),
             ));
         };

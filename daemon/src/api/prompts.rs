@@ -10,6 +10,7 @@ use lumitexel_protocol::{DeviceKind, ErrorBody, Prompt, PromptAnswer, PromptClos
 use super::{ApiError, AppJson, AppState};
 use crate::motion::{self, MotionError};
 use crate::prompts::PromptError;
+use lumitexel_protocol::ErrorCode;
 
 /// The open prompts, oldest first.
 #[utoipa::path(get, path = "/api/v1/prompts", tag = "prompts",
@@ -35,7 +36,7 @@ pub async fn answer(
     let queue = state.rig.prompts();
     let prompt = queue.get(&id)?;
     let bad = |field: &str, message: &str| {
-        ApiError::new(StatusCode::BAD_REQUEST, "bad_request", message).field(field)
+        ApiError::new(StatusCode::BAD_REQUEST, ErrorCode::BadRequest, message).field(field)
     };
     let answer = match (request.done, request.cancel) {
         (Some(true), Some(true)) => {
@@ -74,7 +75,7 @@ fn check_reported(state: &AppState, prompt: &Prompt, position: f64) -> Result<()
         .ok_or_else(|| {
             ApiError::new(
                 StatusCode::BAD_REQUEST,
-                "bad_request",
+                ErrorCode::BadRequest,
                 format!("prompt `{}` is not about an axis position", prompt.id),
             )
             .field("reported_position")
@@ -82,7 +83,7 @@ fn check_reported(state: &AppState, prompt: &Prompt, position: f64) -> Result<()
     motion::check_position(axis, position).map_err(|e| match e {
         MotionError::OutOfRange { .. } => ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
-            "out_of_range",
+            ErrorCode::OutOfRange,
             format!("reported_position: {e}"),
         )
         .field("reported_position")
@@ -93,6 +94,6 @@ fn check_reported(state: &AppState, prompt: &Prompt, position: f64) -> Result<()
 
 impl From<PromptError> for ApiError {
     fn from(e: PromptError) -> Self {
-        ApiError::new(StatusCode::NOT_FOUND, "not_found", e.to_string())
+        ApiError::new(StatusCode::NOT_FOUND, ErrorCode::NotFound, e.to_string())
     }
 }

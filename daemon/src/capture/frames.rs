@@ -13,7 +13,9 @@ use lumitexel_protocol::{
 use tokio::sync::broadcast;
 
 use super::lens_by_hand::{self, Lens};
-use super::{CaptureError, Library, Plan, blocking, bracket, darks, hdr, plan, unix_now, verify};
+use super::{
+    CaptureError, Control, Library, Plan, blocking, bracket, darks, hdr, plan, unix_now, verify,
+};
 use crate::actor::{self, CommandError, DeviceHandle, Exposure};
 use crate::storage::{self, CaptureDir, StorageError};
 
@@ -37,6 +39,7 @@ pub(super) async fn take_frames(
     events: &broadcast::Sender<Event>,
     library: &Library,
     operator: Arc<dyn Operator>,
+    control: &Control,
 ) -> Result<Shots, CaptureError> {
     let mut shots = Shots {
         records: Vec::with_capacity(plan.frame_count() as usize),
@@ -48,7 +51,9 @@ pub(super) async fn take_frames(
         next: 0,
         of: plan.frame_count(),
         sequence: None,
+        control,
     };
+    control.note(0, counter.of);
     let mut seen = Vec::new();
     // By exposure, the most signal a dark capped by hand may show (from the light frames).
     let mut dark_limits = Vec::new();
@@ -88,6 +93,7 @@ pub(super) async fn take_frames(
         .as_ref()
         .map_or_else(|| plan.exposures_s.clone(), |p| p.missing.clone());
     counter.of = counter.next + dark_exposures.len() as u32 * plan.darks;
+    counter.control.note(counter.next, counter.of);
     let dark_count = dark_exposures.len() * plan.darks as usize;
     let by_hand = plan.darks_by_hand && dark_count > 0;
     let camera_id = plan.camera.id().to_string();
@@ -145,11 +151,13 @@ pub(super) async fn take_frames(
     Ok(shots)
 }
 
-/// Frame numbering of a capture: the next index, the total so far known, the last sequence.
-struct Counter {
+/// Frame numbering of a capture: the next index, the total so far known, the last sequence;
+/// and where others read the progress and may cancel.
+struct Counter<'c> {
     next: u32,
     of: u32,
     sequence: Option<u64>,
+    control: &'c Control,
 }
 
 /// Take, store and announce the next frame; its record goes to `records`.
@@ -157,11 +165,17 @@ async fn shoot(
     plan: &Plan,
     dir: &CaptureDir,
     events: &broadcast::Sender<Event>,
-    counter: &mut Counter,
+    counter: &mut Counter<'_>,
     exposure_s: f64,
     role: FrameRole,
     records: &mut Vec<FrameRecord>,
 ) -> Result<(u32, Frame), CaptureError> {
+    if counter.control.is_cancelled() {
+        return Err(CaptureError::Aborted {
+            capture: dir.id.clone(),
+            reason: "a cancel request".into(),
+        });
+    }
     let index = counter.next;
     let (frame, retakes) = take(plan, &dir.id, exposure_s, role, counter.sequence).await?;
     counter.sequence = Some(frame.sequence);
@@ -178,6 +192,7 @@ async fn shoot(
     });
     records.push(record);
     counter.next += 1;
+    counter.control.note(counter.next, counter.of);
     Ok((index, frame))
 }
 

@@ -17,6 +17,7 @@ pub mod verify;
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use lumitexel_core::linear_image::LinearImage;
@@ -41,7 +42,7 @@ pub enum CaptureError {
     #[error("{field}: {message}")]
     Invalid {
         field: String,
-        code: &'static str,
+        code: lumitexel_protocol::ErrorCode,
         message: String,
     },
     #[error(transparent)]
@@ -102,6 +103,59 @@ pub async fn run_with_library(
     request: CaptureRequest,
     library: PathBuf,
 ) -> Result<CaptureRecord, CaptureError> {
+    begin(rig, storage, request, library)
+        .await?
+        .finish(Arc::default())
+        .await
+}
+
+/// Progress of a capture that others can read, and its cancel switch.
+#[derive(Debug, Default)]
+pub struct Control {
+    frames_done: AtomicU32,
+    frames_total: AtomicU32,
+    cancelled: AtomicBool,
+}
+
+impl Control {
+    /// No frame stored yet of `total`.
+    pub fn with_total(total: u32) -> Self {
+        let control = Self::default();
+        control.note(0, total);
+        control
+    }
+
+    /// Frames stored so far and the total now known (darks the library covers drop out).
+    pub fn progress(&self) -> (u32, u32) {
+        (
+            self.frames_done.load(Ordering::SeqCst),
+            self.frames_total.load(Ordering::SeqCst),
+        )
+    }
+
+    /// Ask the capture to stop before its next frame; it ends `aborted`.
+    pub fn cancel(&self) {
+        self.cancelled.store(true, Ordering::SeqCst);
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.cancelled.load(Ordering::SeqCst)
+    }
+
+    fn note(&self, done: u32, total: u32) {
+        self.frames_done.store(done, Ordering::SeqCst);
+        self.frames_total.store(total, Ordering::SeqCst);
+    }
+}
+
+/// Check the request, claim the rig and make the folder: everything that can refuse a capture
+/// before anything is taken. The frames follow in `Started::finish`.
+pub async fn begin(
+    rig: Arc<Rig>,
+    storage: Arc<Storage>,
+    request: CaptureRequest,
+    library: PathBuf,
+) -> Result<Started, CaptureError> {
     let library = Library {
         shown: library
             .strip_prefix(storage.root())
@@ -139,46 +193,87 @@ pub async fn run_with_library(
         }
     })
     .await?;
-    let events = rig.events().clone();
-    let taking = Taking {
-        rig: &rig,
+    Ok(Started {
+        rig,
         plan,
-        dir: &dir,
+        dir,
         rig_state,
         estops,
-        library: &library,
+        library,
         registration,
         started,
         request,
-    };
-    match taking.complete(claims).await {
-        Ok(record) => {
-            let _ = events.send(Event::CaptureDone {
-                capture: dir.id.clone(),
-            });
-            tracing::info!(capture = %dir.id, "capture done");
-            Ok(record)
-        }
-        Err(e) => {
-            let state = match e {
-                CaptureError::Aborted { .. } => IncompleteState::Aborted,
-                _ => IncompleteState::Failed,
-            };
-            let message = e.to_string();
-            tracing::warn!(capture = %dir.id, "capture ended without a record: {message}");
-            let marked = blocking({
-                let (dir, message) = (dir.clone(), message.clone());
-                move || dir.mark_ended(state, &message).map_err(CaptureError::from)
-            })
-            .await;
-            if let Err(mark) = marked {
-                tracing::warn!(capture = %dir.id, "cannot mark the folder as ended: {mark}");
+        claims,
+    })
+}
+
+/// A capture whose folder exists: everything from the bracket to the record.
+pub struct Started {
+    rig: Arc<Rig>,
+    plan: Plan,
+    dir: CaptureDir,
+    rig_state: Vec<lumitexel_protocol::RigDeviceState>,
+    estops: u64,
+    library: Library,
+    registration: Option<register::Prepared>,
+    started: SystemTime,
+    request: CaptureRequest,
+    claims: Vec<actor::Claim>,
+}
+
+impl Started {
+    /// The capture's id (its folder's name).
+    pub fn id(&self) -> &str {
+        &self.dir.id
+    }
+
+    pub fn camera(&self) -> &str {
+        self.plan.camera.id()
+    }
+
+    pub fn started_unix_s(&self) -> f64 {
+        unix_seconds(self.started)
+    }
+
+    /// Frames the plan takes (an automatic bracket's are known only once metered).
+    pub fn frame_count(&self) -> u32 {
+        self.plan.frame_count()
+    }
+
+    /// Take the frames, register, write the record; on failure mark the folder as ended.
+    /// `control` shows the progress and may cancel between frames.
+    pub async fn finish(self, control: Arc<Control>) -> Result<CaptureRecord, CaptureError> {
+        let events = self.rig.events().clone();
+        let dir = self.dir.clone();
+        match self.complete(&control).await {
+            Ok(record) => {
+                let _ = events.send(Event::CaptureDone {
+                    capture: dir.id.clone(),
+                });
+                tracing::info!(capture = %dir.id, "capture done");
+                Ok(record)
             }
-            let _ = events.send(Event::CaptureFailed {
-                capture: dir.id.clone(),
-                message,
-            });
-            Err(e)
+            Err(e) => {
+                let state = match e {
+                    CaptureError::Aborted { .. } => IncompleteState::Aborted,
+                    _ => IncompleteState::Failed,
+                };
+                let message = e.to_string();
+                tracing::warn!(capture = %dir.id, "capture ended without a record: {message}");
+                let marked = blocking({
+                    let (dir, message) = (dir.clone(), message.clone());
+                    move || dir.mark_ended(state, &message).map_err(CaptureError::from)
+                })
+                .await;
+                if let Err(mark) = marked {
+                    tracing::warn!(capture = %dir.id, "cannot mark the folder as ended: {mark}");
+                }
+                let _ = events.send(Event::CaptureFailed {
+                    capture: dir.id.clone(),
+                    message,
+                });
+                Err(e)
+            }
         }
     }
 }
@@ -201,23 +296,10 @@ fn claim_rig(rig: &Rig, camera: &Arc<DeviceHandle>) -> Result<Vec<actor::Claim>,
     Ok(claims)
 }
 
-/// A capture whose folder exists: everything from the bracket to the record.
-struct Taking<'a> {
-    rig: &'a Rig,
-    plan: Plan,
-    dir: &'a CaptureDir,
-    rig_state: Vec<lumitexel_protocol::RigDeviceState>,
-    estops: u64,
-    library: &'a Library,
-    registration: Option<register::Prepared>,
-    started: SystemTime,
-    request: CaptureRequest,
-}
-
-impl Taking<'_> {
-    /// Take the frames holding `claims`, register, write the record, then admit the masters.
-    async fn complete(self, claims: Vec<actor::Claim>) -> Result<CaptureRecord, CaptureError> {
-        let Taking {
+impl Started {
+    /// Take the frames holding the claims, register, write the record, then admit the masters.
+    async fn complete(self, control: &Control) -> Result<CaptureRecord, CaptureError> {
+        let Started {
             rig,
             mut plan,
             dir,
@@ -227,7 +309,9 @@ impl Taking<'_> {
             registration,
             started,
             request,
+            claims,
         } = self;
+        let (rig, dir, library) = (rig.as_ref(), &dir, &library);
         let events = rig.events();
         let camera = plan.camera.clone();
         let bracket = if plan.auto_bracket {
@@ -245,7 +329,7 @@ impl Taking<'_> {
         });
         tracing::info!(capture = %dir.id, camera = camera.id(), frames = plan.frame_count(), "capture started");
         camera.observe(DeviceState::Busy, None);
-        let result = take_all(rig, &plan, dir, &rig_state, estops, library).await;
+        let result = take_all(rig, &plan, dir, &rig_state, estops, library, control).await;
         if camera.state() == DeviceState::Busy {
             camera.observe(DeviceState::Idle, None);
         }
@@ -279,10 +363,7 @@ impl Taking<'_> {
         let record = CaptureRecord {
             id: dir.id.clone(),
             camera: camera.id().to_string(),
-            started_unix_s: started
-                .duration_since(UNIX_EPOCH)
-                .unwrap_or_default()
-                .as_secs_f64(),
+            started_unix_s: unix_seconds(started),
             request: resolved,
             frames,
             hdr,
@@ -338,9 +419,10 @@ async fn take_all(
     before: &[lumitexel_protocol::RigDeviceState],
     estops: u64,
     library: &Library,
+    control: &Control,
 ) -> Result<Taken, CaptureError> {
     let operator = rig.prompts().operator(None);
-    let shots = frames::take_frames(plan, dir, rig.events(), library, operator).await?;
+    let shots = frames::take_frames(plan, dir, rig.events(), library, operator, control).await?;
     if rig.latch().trips() != estops {
         return Err(CaptureError::Aborted {
             capture: dir.id.clone(),
@@ -396,6 +478,12 @@ async fn take_all(
         })
     })
     .await
+}
+
+fn unix_seconds(time: SystemTime) -> f64 {
+    time.duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_secs_f64()
 }
 
 fn unix_now() -> u64 {
@@ -482,7 +570,7 @@ mod tests {
     use crate::fake;
 
     async fn capture(state: &AppState, body: &str) -> CaptureRecord {
-        let (status, record) = post(state, "/api/v1/captures", body).await;
+        let (status, record) = post(state, "/api/v1/captures?wait=true", body).await;
         assert_eq!(status, StatusCode::CREATED, "{record}");
         serde_json::from_value(record).unwrap()
     }
@@ -512,7 +600,7 @@ mod tests {
         inject(&state, r#"{"fault": "corrupt_frame", "count": 2}"#).await;
         let (status, body) = post(
             &state,
-            "/api/v1/captures",
+            "/api/v1/captures?wait=true",
             r#"{"camera": "camera", "exposures_s": [0.01]}"#,
         )
         .await;
@@ -742,7 +830,7 @@ mod tests {
         inject(&state, r#"{"fault": "corrupt_frame", "count": 2}"#).await;
         let (status, body) = post(
             &state,
-            "/api/v1/captures",
+            "/api/v1/captures?wait=true",
             r#"{"camera": "camera", "exposures_s": [0.01], "format": "rgb8"}"#,
         )
         .await;
@@ -766,7 +854,7 @@ mod tests {
         world.knobs().nudge_on_frame = Some(("turntable".into(), 0.1));
         let (status, body) = post(
             &state,
-            "/api/v1/captures",
+            "/api/v1/captures?wait=true",
             r#"{"camera": "camera", "exposures_s": [0.01, 0.1]}"#,
         )
         .await;
@@ -825,7 +913,7 @@ mod tests {
         let (state, _world, dir) = fake::state(None);
         let (status, body) = post(
             &state,
-            "/api/v1/captures",
+            "/api/v1/captures?wait=true",
             r#"{"camera": "camera", "exposures_s": [0.1], "format": "rgb8"}"#,
         )
         .await;
@@ -868,7 +956,8 @@ mod tests {
                 "register.start",
             ),
         ] {
-            let (status, answer) = post(&state, "/api/v1/captures", &body(register)).await;
+            let (status, answer) =
+                post(&state, "/api/v1/captures?wait=true", &body(register)).await;
             assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
             assert_eq!(error_of(&answer).1.as_deref(), Some(field), "{answer}");
         }
@@ -911,7 +1000,7 @@ mod tests {
                 "out_of_range",
             ),
         ] {
-            let (status, answer) = post(&state, "/api/v1/captures", body).await;
+            let (status, answer) = post(&state, "/api/v1/captures?wait=true", body).await;
             assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {answer}");
             assert_eq!(
                 error_of(&answer),

@@ -12,17 +12,15 @@ use super::bracket::{DEFAULT_EV_STEP, MAX_EV_STEP};
 use super::hdr::{MIN_CURVE_EXPOSURES, MergeError};
 use crate::actor::DeviceHandle;
 use crate::rig::Rig;
+use lumitexel_protocol::ErrorCode;
+pub use lumitexel_protocol::{MAX_DARKS, MAX_EXPOSURES};
 
-/// Most exposures one capture may ask for.
-pub const MAX_EXPOSURES: usize = 64;
-/// Most dark frames per exposure.
-pub const MAX_DARKS: u32 = 16;
 /// Relative difference between asked and read-back exposure that counts as not applied.
 pub const EXPOSURE_TOLERANCE: f64 = 0.01;
 
 fn invalid(
     field: impl Into<String>,
-    code: &'static str,
+    code: lumitexel_protocol::ErrorCode,
     message: impl Into<String>,
 ) -> CaptureError {
     CaptureError::Invalid {
@@ -84,7 +82,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
     if request.auto_bracket && !request.exposures_s.is_empty() {
         return Err(invalid(
             "auto_bracket",
-            "invalid",
+            ErrorCode::Invalid,
             "give exposures_s or auto_bracket, not both",
         ));
     }
@@ -92,14 +90,14 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         Some(_) if !request.auto_bracket => {
             return Err(invalid(
                 "ev_step",
-                "invalid",
+                ErrorCode::Invalid,
                 "ev_step spaces an automatic bracket; set auto_bracket too",
             ));
         }
         Some(ev) if !(ev > 0.0 && ev <= MAX_EV_STEP) => {
             return Err(invalid(
                 "ev_step",
-                "out_of_range",
+                ErrorCode::OutOfRange,
                 format!(
                     "ev_step {ev} must lie in (0, {MAX_EV_STEP}] stops so that neighbouring frames overlap"
                 ),
@@ -111,14 +109,14 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
     if request.exposures_s.is_empty() && !request.auto_bracket {
         return Err(invalid(
             "exposures_s",
-            "invalid",
+            ErrorCode::Invalid,
             "give at least one exposure time in seconds",
         ));
     }
     if request.exposures_s.len() > MAX_EXPOSURES {
         return Err(invalid(
             "exposures_s",
-            "out_of_range",
+            ErrorCode::OutOfRange,
             format!(
                 "{} exposures asked, at most {MAX_EXPOSURES} per capture",
                 request.exposures_s.len()
@@ -127,12 +125,12 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
     }
     for (i, &e) in request.exposures_s.iter().enumerate() {
         check_exposure(id, &capabilities, e)
-            .map_err(|m| invalid(format!("exposures_s[{i}]"), "out_of_range", m))?;
+            .map_err(|m| invalid(format!("exposures_s[{i}]"), ErrorCode::OutOfRange, m))?;
     }
     if request.iso == Some(0) {
         return Err(invalid(
             "iso",
-            "out_of_range",
+            ErrorCode::OutOfRange,
             "iso 0: the gain must be positive",
         ));
     }
@@ -143,7 +141,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
             let offered: Vec<String> = capabilities.iso_values.iter().map(u32::to_string).collect();
             return Err(invalid(
                 "iso",
-                "out_of_range",
+                ErrorCode::OutOfRange,
                 format!(
                     "iso {iso} is not offered by camera `{id}` ({})",
                     offered.join(", ")
@@ -158,7 +156,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         Some(f) if !capabilities.formats.is_empty() && !capabilities.formats.contains(&f) => {
             return Err(invalid(
                 "format",
-                "invalid",
+                ErrorCode::Invalid,
                 format!("camera `{id}` does not deliver {f:?} frames"),
             ));
         }
@@ -173,7 +171,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
     if request.darks > MAX_DARKS {
         return Err(invalid(
             "darks",
-            "out_of_range",
+            ErrorCode::OutOfRange,
             format!(
                 "{} dark frames asked, at most {MAX_DARKS} per exposure",
                 request.darks
@@ -186,7 +184,7 @@ pub fn plan(rig: &Rig, request: &CaptureRequest) -> Result<Plan, CaptureError> {
         distinct.dedup_by(|a, b| close(*a, *b));
         if distinct.len() < MIN_CURVE_EXPOSURES {
             let e = MergeError::TooFewExposures(distinct.len());
-            return Err(invalid("hdr", "invalid", e.to_string()));
+            return Err(invalid("hdr", ErrorCode::Invalid, e.to_string()));
         }
     }
     let darks_by_hand = request.darks > 0 && !capabilities.lens_cap;

@@ -14,10 +14,10 @@ use lumitexel_core::registration::{
     RegistrationError, RegistrationOptions, Silhouette, SilhouetteMesh, Start, register,
 };
 use lumitexel_protocol::{
-    CameraPose, CaptureRegistration, DeviceKind, DeviceStatus, RegisterRequest,
+    CameraPose, CaptureRegistration, DeviceKind, DeviceStatus, ErrorCode, RegisterRequest,
     RegistrationFailure, RegistrationStart, RigDeviceState,
 };
-use lumitexel_simulator::{ArmGeometry, Joint, SimCameraConfig, SimulationConfig, arm_centre};
+use lumitexel_simulator::{ArmGeometry, Joint, SimCameraConfig, arm_centre};
 
 use super::CaptureError;
 use crate::camera_files::registration_result;
@@ -100,8 +100,7 @@ impl RigRegistration {
             .collect();
         let simulated = config
             .uses_simulator()
-            .then(|| SimulationConfig::from_table(&config.simulation).ok())
-            .flatten()
+            .then(|| config.simulation.clone())
             .map(|sim| SimulatedRig {
                 object: sim.object,
                 camera_distance_m: sim.camera_distance_m,
@@ -149,7 +148,7 @@ enum StartPlan {
 fn invalid(field: &str, message: impl Into<String>) -> CaptureError {
     CaptureError::Invalid {
         field: field.to_owned(),
-        code: "invalid",
+        code: ErrorCode::Invalid,
         message: message.into(),
     }
 }

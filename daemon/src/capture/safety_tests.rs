@@ -36,7 +36,7 @@ async fn an_estop_ends_a_twenty_frame_capture_within_one_frame_and_marks_it_abor
     let mut events = state.events.subscribe();
     let capturing = tokio::spawn({
         let state = state.clone();
-        async move { post(&state, "/api/v1/captures", TWENTY_EXPOSURES).await }
+        async move { post(&state, "/api/v1/captures?wait=true", TWENTY_EXPOSURES).await }
     });
     // E-stop through the API once the fifth frame is stored.
     loop {
@@ -86,7 +86,7 @@ async fn an_estop_ends_a_twenty_frame_capture_within_one_frame_and_marks_it_abor
     );
 
     // Latched: no capture, no move, no lamp on; and no folder is made for the refusal.
-    let (status, body) = post(&state, "/api/v1/captures", TWENTY_EXPOSURES).await;
+    let (status, body) = post(&state, "/api/v1/captures?wait=true", TWENTY_EXPOSURES).await;
     assert_eq!(
         (status, error_of(&body).0.as_str()),
         (StatusCode::CONFLICT, "estopped"),
@@ -118,7 +118,7 @@ async fn an_estop_ends_a_twenty_frame_capture_within_one_frame_and_marks_it_abor
     assert_eq!(status, StatusCode::OK);
     let (status, body) = post(
         &state,
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01]}"#,
     )
     .await;
@@ -136,7 +136,7 @@ async fn an_estop_while_the_camera_exposes_discards_that_frame() {
         async move {
             post(
                 &state,
-                "/api/v1/captures",
+                "/api/v1/captures?wait=true",
                 r#"{"camera": "camera", "exposures_s": [0.01, 0.02]}"#,
             )
             .await
@@ -166,7 +166,7 @@ async fn moves_and_lamp_switches_during_a_capture_are_refused_and_do_not_spoil_i
         async move {
             post(
                 &state,
-                "/api/v1/captures",
+                "/api/v1/captures?wait=true",
                 r#"{"camera": "camera", "exposures_s": [0.01]}"#,
             )
             .await
@@ -209,7 +209,7 @@ async fn unfinished_copied_and_failed_folders_are_listed_and_removed_on_request(
     let (state, world, dir) = fake::state(None);
     let (status, body) = post(
         &state,
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01]}"#,
     )
     .await;
@@ -242,7 +242,7 @@ async fn unfinished_copied_and_failed_folders_are_listed_and_removed_on_request(
     world.knobs().nudge_on_frame = Some(("turntable".into(), 0.1));
     let (status, _) = post(
         &state,
-        "/api/v1/captures",
+        "/api/v1/captures?wait=true",
         r#"{"camera": "camera", "exposures_s": [0.01]}"#,
     )
     .await;
@@ -251,8 +251,12 @@ async fn unfinished_copied_and_failed_folders_are_listed_and_removed_on_request(
     let (_, listed) = get(&state, "/api/v1/captures").await;
     assert_eq!(listed.as_array().unwrap().len(), 1, "{listed}");
     assert_eq!(listed[0]["id"], record.id.as_str());
-    let (status, _) = get(&state, "/api/v1/captures/20990101-000000-000").await;
-    assert_eq!(status, StatusCode::NOT_FOUND);
+    let (status, copied) = get(&state, "/api/v1/captures/20990101-000000-000").await;
+    assert_eq!(
+        (status, &copied["state"]),
+        (StatusCode::OK, &"damaged".into())
+    );
+    assert!(copied["record"].is_null(), "{copied}");
     let (_, incomplete) = get(&state, "/api/v1/captures/incomplete").await;
     let states: Vec<(&str, &str)> = incomplete
         .as_array()
@@ -304,10 +308,11 @@ async fn a_capture_that_does_not_finish_adds_no_master_to_the_dark_library() {
     let body = r#"{"camera": "camera", "exposures_s": [0.01, 0.1], "darks": 2, "hdr": true}"#;
     // The rig changes during the capture: its darks are taken, but it fails.
     world.knobs().nudge_on_frame = Some(("turntable".into(), 0.1));
-    let (status, answer) = post(&state, "/api/v1/captures", body).await;
+    let (status, answer) = post(&state, "/api/v1/captures?wait=true", body).await;
     assert_eq!(
         (status, error_of(&answer).0.as_str()),
-        (StatusCode::CONFLICT, "rig_changed")
+        (StatusCode::CONFLICT, "rig_changed"),
+        "{answer}"
     );
     let index = dir.path().join("darks/camera/index.json");
     if let Ok(text) = std::fs::read_to_string(&index) {
@@ -315,7 +320,7 @@ async fn a_capture_that_does_not_finish_adds_no_master_to_the_dark_library() {
         assert_eq!(parsed["masters"], serde_json::json!([]), "{text}");
     }
     world.knobs().nudge_on_frame = None;
-    let (status, answer) = post(&state, "/api/v1/captures", body).await;
+    let (status, answer) = post(&state, "/api/v1/captures?wait=true", body).await;
     assert_eq!(status, StatusCode::CREATED, "{answer}");
     let record: CaptureRecord = serde_json::from_value(answer).unwrap();
     let library = record.dark_library.unwrap();
@@ -328,7 +333,7 @@ async fn a_capture_that_does_not_finish_adds_no_master_to_the_dark_library() {
         library.masters
     );
     // Once complete, its masters serve the next capture.
-    let (_, answer) = post(&state, "/api/v1/captures", body).await;
+    let (_, answer) = post(&state, "/api/v1/captures?wait=true", body).await;
     let record: CaptureRecord = serde_json::from_value(answer).unwrap();
     assert!(
         record
@@ -338,4 +343,101 @@ async fn a_capture_that_does_not_finish_adds_no_master_to_the_dark_library() {
             .iter()
             .all(|m| m.origin == DarkOrigin::Reused)
     );
+}
+
+/// Poll `GET /api/v1/captures/{id}` until the capture has ended.
+async fn until_ended(state: &crate::api::AppState, id: &str) -> serde_json::Value {
+    loop {
+        let (status, job) = get(state, &format!("/api/v1/captures/{id}")).await;
+        assert_eq!(status, StatusCode::OK, "{job}");
+        if job["state"] != "running" {
+            return job;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+}
+
+#[tokio::test]
+async fn a_capture_is_a_job_answered_at_once_with_progress_then_the_record() {
+    let (state, _world, dir) = fake::state(None);
+    let request = axum::http::Request::post("/api/v1/captures")
+        .header("content-type", "application/json")
+        .body(axum::body::Body::from(TWENTY_EXPOSURES))
+        .unwrap();
+    let (status, headers, body) = send(&state, request).await;
+    assert_eq!(status, StatusCode::ACCEPTED);
+    let job: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    assert_eq!(
+        headers["location"],
+        format!("/api/v1/captures/{id}").as_str()
+    );
+    assert_eq!(job["state"], "running");
+    assert_eq!(job["frames_total"], 20);
+    let mut seen_progress = Vec::new();
+    let ended = loop {
+        let (_, job) = get(&state, &format!("/api/v1/captures/{id}")).await;
+        seen_progress.push(job["frames_done"].as_u64().unwrap());
+        if job["state"] != "running" {
+            break job;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(2)).await;
+    };
+    assert_eq!(ended["state"], "complete", "{ended}");
+    assert_eq!(ended["frames_done"], 20);
+    assert_eq!(ended["record"]["frames"].as_array().unwrap().len(), 20);
+    assert!(
+        seen_progress.windows(2).all(|w| w[0] <= w[1]),
+        "{seen_progress:?}"
+    );
+    // After a restart the job is gone; the folder still answers as complete.
+    let reopened = crate::api::AppState::new(
+        state.rig.clone(),
+        std::sync::Arc::new(crate::storage::Storage::open(dir.path()).unwrap()),
+        None,
+    );
+    let (_, again) = get(&reopened, &format!("/api/v1/captures/{id}")).await;
+    assert_eq!(again["state"], "complete");
+    assert_eq!(again["record"], ended["record"]);
+    let (status, _) = post(&state, &format!("/api/v1/captures/{id}/cancel"), "").await;
+    assert_eq!(
+        status,
+        StatusCode::CONFLICT,
+        "an ended capture is not cancelled"
+    );
+}
+
+#[tokio::test]
+async fn a_cancelled_capture_stops_between_frames_and_is_kept_as_aborted() {
+    let (state, _world, dir) = fake::state(None);
+    let mut events = state.events.subscribe();
+    let (status, job) = post(&state, "/api/v1/captures", TWENTY_EXPOSURES).await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    loop {
+        if let Event::FrameStored { index: 2, .. } = events.recv().await.unwrap() {
+            break;
+        }
+    }
+    let (status, job) = post(&state, &format!("/api/v1/captures/{id}/cancel"), "").await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{job}");
+    let ended = until_ended(&state, &id).await;
+    assert_eq!(ended["state"], "aborted", "{ended}");
+    assert_eq!(ended["error"]["code"], "aborted");
+    let taken = frames_on_disk(&dir.path().join("captures").join(&id));
+    assert!(
+        (3..=4).contains(&taken),
+        "{taken} frames after a cancel at the third"
+    );
+    assert_eq!(ended["frames_done"].as_u64().unwrap() as usize, taken);
+    let (_, incomplete) = get(&state, "/api/v1/captures/incomplete").await;
+    assert_eq!(incomplete[0]["state"], "aborted");
+    // The rig is free again.
+    let (status, body) = post(
+        &state,
+        "/api/v1/devices/turntable/move",
+        r#"{"position": 0.5}"#,
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
 }

@@ -99,10 +99,7 @@ mod tests {
             ]
         );
         assert!(rig.uses_simulator());
-        assert_eq!(
-            rig.simulation.get("object").and_then(|v| v.as_str()),
-            Some("figurine")
-        );
+        assert_eq!(rig.simulation.object.as_deref(), Some("figurine"));
         assert_eq!(
             rig.kinematics.camera_elevation.as_deref(),
             Some("camera_arc")
@@ -276,6 +273,11 @@ mod tests {
 
     #[test]
     fn errors_name_the_key() {
+        // `[simulation]` is read once, with the configuration, and its errors are not dropped.
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\n[simulation]\nobject = \"teapot\"\n",
+            &["simulation", "teapot"],
+        );
         check_error(
             "[devics.camera]\nkind = \"camera\"\n",
             &["test.toml", "devics"],

@@ -22,8 +22,8 @@ pub const DEFAULT_CAMERA_TIMEOUT: Duration = Duration::from_secs(30);
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigConfig {
     pub name: String,
-    /// The `[simulation]` table, empty when absent.
-    pub simulation: toml::Table,
+    /// The `[simulation]` table, read once (its defaults when absent).
+    pub simulation: lumitexel_simulator::SimulationConfig,
     /// Devices in id order.
     pub devices: Vec<DeviceConfig>,
     pub kinematics: Kinematics,
@@ -196,9 +196,12 @@ pub fn validate(
     }
     let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;
     let darks = darks(&raw.darks).map_err(|(k, m)| invalid(k, m))?;
+    let simulation =
+        lumitexel_simulator::SimulationConfig::from_table(&raw.simulation.unwrap_or_default())
+            .map_err(|e| invalid("simulation".into(), e.to_string()))?;
     Ok(RigConfig {
         name: raw.rig.name,
-        simulation: raw.simulation.unwrap_or_default(),
+        simulation,
         devices,
         kinematics,
         darks,

@@ -37,7 +37,7 @@ impl Active {
         }
     }
 
-    fn contains(&self, id: &str) -> bool {
+    pub(super) fn contains(&self, id: &str) -> bool {
         lock(&self.0).contains(id)
     }
 }
@@ -113,7 +113,8 @@ pub(super) fn list(
     Ok(found)
 }
 
-fn describe(
+/// What is in the incomplete folder `id` and why it is incomplete.
+pub(super) fn describe(
     captures: &Path,
     id: &str,
     why: String,

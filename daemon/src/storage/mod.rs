@@ -12,7 +12,10 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 pub use incomplete::INCOMPLETE_FILE;
 use incomplete::{Active, ActiveToken};
-use lumitexel_protocol::{IncompleteCapture, IncompleteMarker, IncompleteState};
+use lumitexel_protocol::{
+    CaptureJob, CaptureState, ErrorCode, ErrorDetail, IncompleteCapture, IncompleteMarker,
+    IncompleteState,
+};
 
 use lumitexel_core::hdr::merged::MergedHdr;
 use lumitexel_core::linear_image::LinearImage;
@@ -156,6 +159,55 @@ impl Storage {
     /// interrupted by a kill, damaged), with what is in it; oldest first.
     pub fn incomplete(&self) -> Result<Vec<IncompleteCapture>, StorageError> {
         incomplete::list(&self.captures, &self.active)
+    }
+
+    /// Where capture `id` stands: its record when complete, else its incomplete state.
+    pub fn capture_state(&self, id: &str) -> Result<CaptureJob, StorageError> {
+        match self.record(id) {
+            Ok(record) => {
+                let frames = record.frames.len() as u32;
+                return Ok(CaptureJob {
+                    id: record.id.clone(),
+                    state: CaptureState::Complete,
+                    camera: Some(record.camera.clone()),
+                    started_unix_s: Some(record.started_unix_s),
+                    frames_done: Some(frames),
+                    frames_total: Some(frames),
+                    error: None,
+                    record: Some(record),
+                });
+            }
+            Err(StorageError::NoCapture { .. }) => {}
+            Err(e) => return Err(e),
+        }
+        let is_dir = fs::symlink_metadata(self.captures.join(id)).is_ok_and(|m| m.is_dir());
+        let why = incomplete::why_incomplete(&self.captures, id);
+        let (Some(why), true) = (why, is_dir) else {
+            return Err(StorageError::NoCapture { id: id.to_string() });
+        };
+        let folder = incomplete::describe(&self.captures, id, why, self.active.contains(id))?;
+        let (state, code) = match folder.state {
+            IncompleteState::Running => (CaptureState::Running, ErrorCode::Busy),
+            IncompleteState::Aborted => (CaptureState::Aborted, ErrorCode::Aborted),
+            IncompleteState::Failed => (CaptureState::Failed, ErrorCode::DeviceError),
+            IncompleteState::Interrupted => (CaptureState::Interrupted, ErrorCode::Interrupted),
+            IncompleteState::Damaged => (CaptureState::Damaged, ErrorCode::Invalid),
+        };
+        Ok(CaptureJob {
+            id: folder.id,
+            state,
+            camera: folder.camera,
+            started_unix_s: folder.started_unix_s,
+            frames_done: None,
+            frames_total: None,
+            error: folder.reason.map(|message| ErrorDetail {
+                code,
+                message,
+                field: None,
+                device: None,
+            }),
+            record: None,
+        })
     }
 
     /// Delete the incomplete folder `id` and everything in it.
