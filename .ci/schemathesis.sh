@@ -10,13 +10,16 @@ binary=${1:?usage: $0 BINARY WORKDIR [MAX_EXAMPLES]}
 work=${2:?usage: $0 BINARY WORKDIR [MAX_EXAMPLES]}
 examples=${3:-60}
 version=4.32.5
+binary=$(cd "$(dirname "$binary")" && pwd)/$(basename "$binary")
 mkdir -p "$work"
 work=$(cd "$work" && pwd)
-if [ ! -x "$work/venv/bin/schemathesis" ]; then
+cd "$(dirname "$0")/.."
+if ! "$work/venv/bin/schemathesis" --version 2>/dev/null | grep -q "version $version\$"; then
+  rm -rf "$work/venv"
   python3 -m venv "$work/venv"
   "$work/venv/bin/pip" install --quiet "schemathesis==$version"
 fi
-rm -rf "$work/data" && mkdir -p "$work/data"
+rm -rf "$work/data" "$work/report" && mkdir -p "$work/data"
 sed -e 's/^width = 1024/width = 128/' -e 's/^height = 768/height = 96/' \
   daemon/src/config/default_rig.toml > "$work/rig.toml"
 "$binary" serve --config "$work/rig.toml" --data "$work/data" --listen 127.0.0.1:0 \
@@ -29,9 +32,11 @@ for _ in $(seq 100); do
 done
 base=$(sed -n 's/^listening on //p' "$work/serve.out")
 [ -n "$base" ] || { echo "schemathesis: the daemon did not start:" >&2; cat "$work/serve.log" >&2; exit 1; }
-# Faults are injected for at most a second, so that the run goes on reaching working devices.
+# The fault-injection routes are left out: the simulated devices then never fail, so any 5xx
+# is the daemon's own. Every status the document lists is still checked.
 "$work/venv/bin/schemathesis" run "$base/api/v1/openapi.json" \
   --checks not_a_server_error,status_code_conformance,content_type_conformance,response_schema_conformance \
+  --exclude-path-regex '/faults$' \
   --phases examples,coverage,fuzzing --max-examples "$examples" --workers 1 \
   --request-timeout 60 --seed 7 --report ndjson --report-dir "$work/report" \
   --suppress-health-check all

@@ -123,6 +123,10 @@ impl DarkStore {
         Ok(store)
     }
 
+    pub fn policy(&self) -> DarkPolicy {
+        self.policy
+    }
+
     pub fn folder(&self) -> &Path {
         &self.folder
     }

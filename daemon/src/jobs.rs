@@ -92,6 +92,25 @@ impl Job {
     }
 }
 
+/// Fails its job if dropped while the job still runs (its task panicked or was dropped).
+pub struct EndGuard(pub Arc<Job>);
+
+impl Drop for EndGuard {
+    fn drop(&mut self) {
+        if self.0.is_running() {
+            self.0.fail(
+                false,
+                ErrorDetail {
+                    code: lumitexel_protocol::ErrorCode::Internal,
+                    message: format!("capture `{}`: its task ended unexpectedly", self.0.id),
+                    field: None,
+                    device: None,
+                },
+            );
+        }
+    }
+}
+
 /// Every job of this daemon run, by capture id.
 #[derive(Debug, Default)]
 pub struct Jobs(Mutex<HashMap<String, Arc<Job>>>);
@@ -104,10 +123,10 @@ impl Jobs {
             .filter(|j| !j.is_running())
             .map(|j| j.id.clone())
             .collect();
-        if ended.len() >= KEPT_ENDED {
-            // Capture ids sort by their start time.
+        if ended.len() > KEPT_ENDED {
+            // Capture ids sort by their start time (suffixes only break ties within a millisecond).
             ended.sort();
-            for id in &ended[..=ended.len() - KEPT_ENDED] {
+            for id in &ended[..ended.len() - KEPT_ENDED] {
                 jobs.remove(id);
             }
         }

@@ -81,10 +81,11 @@ impl DeviceHandle {
         };
         let frame = self
             .with_camera(command, timeout, move |camera| {
+                // The count first: a trip between the two reads is then seen afterwards.
+                let trips = latch.trips();
                 if latch.is_latched() {
                     return Ok(None);
                 }
-                let trips = latch.trips();
                 let frame = match exposure {
                     Exposure::Light => camera.capture()?,
                     Exposure::Dark => camera.capture_dark()?,
@@ -147,10 +148,10 @@ impl DeviceHandle {
         let latch = self.latch.clone();
         let started = self
             .with_axis(command, move |axis| {
+                let trips = latch.trips();
                 if latch.is_latched() {
                     return Ok(false);
                 }
-                let trips = latch.trips();
                 f(axis)?;
                 if latch.trips() != trips {
                     axis.stop()?;
@@ -211,10 +212,10 @@ impl DeviceHandle {
                 command,
                 timeout,
                 on_lamp(&self.info.id, command, move |lamp| {
+                    let trips = latch.trips();
                     if on && latch.is_latched() {
                         return Ok(None);
                     }
-                    let trips = latch.trips();
                     let status = lamp.set(on, intensity)?;
                     if on && latch.trips() != trips {
                         lamp.set(false, intensity)?;

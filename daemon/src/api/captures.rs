@@ -15,7 +15,7 @@ use tower_http::services::ServeFile;
 
 use super::{ApiError, AppJson, AppState, range};
 use crate::capture;
-use crate::jobs::Job;
+use crate::jobs::{EndGuard, Job};
 use lumitexel_protocol::ErrorCode;
 
 /// `?wait=true` on `POST /api/v1/captures`.
@@ -56,6 +56,7 @@ pub async fn create(
     let task = tokio::spawn({
         let job = job.clone();
         async move {
+            let _ended = EndGuard(job.clone());
             match started.finish(job.control().clone()).await {
                 Ok(record) => {
                     job.complete(record.clone());
@@ -571,7 +572,7 @@ mod tests {
         assert_eq!(status, StatusCode::PARTIAL_CONTENT);
         assert_eq!(range.unwrap(), format!("bytes 0-{}/{n}", n - 1));
         assert_eq!(body, bytes);
-        let (status, _, body) = ranged(&state, &png.url, "bytes=-10").await;
+        let (status, _, body) = ranged(&state, &png.url, "Bytes=-10").await;
         assert_eq!(
             (status, body.as_slice()),
             (StatusCode::PARTIAL_CONTENT, &bytes[n - 10..])

@@ -1,5 +1,6 @@
 //! `Range` headers as RFC 9110 section 14.2 wants them before the file server sees one: a
-//! single byte range is served (a suffix longer than the file means the whole file); an
+//! single byte range (the unit in any case, spaces allowed, leading zeros) is passed on in the
+//! one spelling the file server reads (a suffix longer than the file means all of it); an
 //! unknown unit, a malformed header or several ranges are ignored, so the whole file comes
 //! back with 200 rather than 416.
 
@@ -10,22 +11,24 @@ pub fn normalise(headers: &mut HeaderMap, len: u64) {
     let Some(value) = headers.get(header::RANGE) else {
         return;
     };
-    match value.to_str().ok().and_then(|v| single_range(v, len)) {
-        Some(Some(rewritten)) => {
-            if let Ok(value) = HeaderValue::from_str(&rewritten) {
-                headers.insert(header::RANGE, value);
-            }
+    let canonical = value
+        .to_str()
+        .ok()
+        .and_then(|v| single_range(v, len))
+        .and_then(|r| HeaderValue::from_str(&r).ok());
+    match canonical {
+        Some(value) => {
+            headers.insert(header::RANGE, value);
         }
-        Some(None) => {}
         None => {
             headers.remove(header::RANGE);
         }
     }
 }
 
-/// None: ignore the header. Some(None): pass it on as it is (a valid single range, which may
-/// still be unsatisfiable: 416). Some(Some(r)): pass `r` instead.
-fn single_range(value: &str, len: u64) -> Option<Option<String>> {
+/// The range as `bytes=a-b` (a start at or past the end stays, for a 416), or None to ignore
+/// the header.
+fn single_range(value: &str, len: u64) -> Option<String> {
     let (unit, set) = value.trim().split_once('=')?;
     if !unit.trim().eq_ignore_ascii_case("bytes") || set.contains(',') {
         return None;
@@ -42,16 +45,16 @@ fn single_range(value: &str, len: u64) -> Option<Option<String>> {
             None
         }
     };
+    let end = len.saturating_sub(1);
     match (number(first)?, number(last)?) {
-        (None, None) => None,
-        (None, Some(0)) => None,
+        (None, None) | (None, Some(0)) => None,
         // A suffix at least as long as the file selects all of it.
-        (None, Some(n)) if n >= len => Some(Some(format!("bytes=0-{}", len.saturating_sub(1)))),
-        (None, Some(_)) => Some(None),
+        (None, Some(n)) => Some(format!("bytes={}-{end}", len.saturating_sub(n))),
         (Some(a), Some(b)) if b < a => None,
-        // A last position beyond the end means the end.
-        (Some(a), Some(b)) if b >= len && a < len => Some(Some(format!("bytes={a}-{}", len - 1))),
-        (Some(_), _) => Some(None),
+        // A start past the end is unsatisfiable; the file server answers 416.
+        (Some(a), _) if a >= len => Some(format!("bytes={a}-")),
+        (Some(a), None) => Some(format!("bytes={a}-{end}")),
+        (Some(a), Some(b)) => Some(format!("bytes={a}-{}", b.min(end))),
     }
 }
 
@@ -62,20 +65,25 @@ mod tests {
     #[test]
     fn ranges_follow_rfc_9110() {
         let len = 100;
-        assert_eq!(single_range("bytes=8-23", len), Some(None));
-        assert_eq!(single_range("bytes=8-", len), Some(None));
-        assert_eq!(single_range("bytes=-10", len), Some(None));
-        assert_eq!(single_range("Bytes = 8-23", len), Some(None));
+        let same = |v: &str| single_range(v, len);
+        assert_eq!(same("bytes=8-23").as_deref(), Some("bytes=8-23"));
+        assert_eq!(same("bytes=8-").as_deref(), Some("bytes=8-99"));
+        assert_eq!(same("bytes=-10").as_deref(), Some("bytes=90-99"));
+        assert_eq!(same("Bytes = 08-23").as_deref(), Some("bytes=8-23"));
         assert_eq!(
-            single_range("bytes=-99999999999", len),
-            Some(Some("bytes=0-99".into())),
+            same("bytes=-99999999999").as_deref(),
+            Some("bytes=0-99"),
             "a long suffix is the whole file"
         );
         assert_eq!(
-            single_range("bytes=90-99999999999999999999999", len),
-            Some(Some("bytes=90-99".into()))
+            same("bytes=90-99999999999999999999999").as_deref(),
+            Some("bytes=90-99")
         );
-        assert_eq!(single_range("bytes=200-300", len), Some(None), "416 stays");
+        assert_eq!(
+            same("bytes=200-300").as_deref(),
+            Some("bytes=200-"),
+            "416 stays"
+        );
         for ignored in [
             "items=0-5",
             "bytes",
@@ -86,7 +94,7 @@ mod tests {
             "bytes=-0",
             "garbage",
         ] {
-            assert_eq!(single_range(ignored, len), None, "{ignored}");
+            assert_eq!(same(ignored), None, "{ignored}");
         }
     }
 }

@@ -116,21 +116,43 @@ fn find(
 }
 
 /// Masters a capture made: their files are in the library folder, but its index lists them
-/// only once `admit` runs, after the capture's record is written.
+/// only once `admit` runs, after the capture's record is written; dropped unadmitted (the
+/// capture failed), their files go again.
 pub struct Pending {
-    store: DarkStore,
+    folder: std::path::PathBuf,
+    policy: DarkPolicy,
     entries: Vec<lumitexel_protocol::DarkMaster>,
     now_unix_s: u64,
 }
 
+/// One admission at a time per daemon: each reads the index afresh, so none is lost.
+static ADMITTING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 impl Pending {
-    /// Put the masters in the library's index, for later captures to reuse.
+    /// Put the masters in the library's index (as it is on disk now), for later captures.
     pub fn admit(mut self) -> Result<(), CaptureError> {
-        if self.entries.is_empty() {
+        let entries = std::mem::take(&mut self.entries);
+        if entries.is_empty() {
             return Ok(());
         }
-        self.store.admit(self.entries, self.now_unix_s)?;
+        let _one_at_a_time = crate::actor::lock(&ADMITTING);
+        let mut store = DarkStore::open(&self.folder, self.policy)?;
+        store.admit(entries, self.now_unix_s)?;
         Ok(())
+    }
+}
+
+impl Drop for Pending {
+    fn drop(&mut self) {
+        for entry in &self.entries {
+            let path = self.folder.join(&entry.file);
+            if let Err(e) = std::fs::remove_file(&path) {
+                tracing::warn!(
+                    "cannot remove the unadmitted master {}: {e}",
+                    path.display()
+                );
+            }
+        }
     }
 }
 
@@ -198,7 +220,8 @@ pub fn finish(
         notes: store.take_notes(),
     };
     let pending = Pending {
-        store,
+        folder: store.folder().to_path_buf(),
+        policy: store.policy(),
         entries: staged,
         now_unix_s,
     };

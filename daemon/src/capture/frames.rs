@@ -39,7 +39,7 @@ pub(super) async fn take_frames(
     events: &broadcast::Sender<Event>,
     library: &Library,
     operator: Arc<dyn Operator>,
-    control: &Control,
+    (estops, control): (u64, &Control),
 ) -> Result<Shots, CaptureError> {
     let mut shots = Shots {
         records: Vec::with_capacity(plan.frame_count() as usize),
@@ -51,6 +51,7 @@ pub(super) async fn take_frames(
         next: 0,
         of: plan.frame_count(),
         sequence: None,
+        estops,
         control,
     };
     control.note(0, counter.of);
@@ -157,7 +158,25 @@ struct Counter<'c> {
     next: u32,
     of: u32,
     sequence: Option<u64>,
+    /// The e-stop count when the capture began.
+    estops: u64,
     control: &'c Control,
+}
+
+/// Whether the capture may take its next frame: no e-stop since it began (even one released
+/// since) and no cancel.
+fn go_on(plan: &Plan, capture: &str, estops: u64, control: &Control) -> Result<(), CaptureError> {
+    let reason = if plan.camera.latch().trips() != estops {
+        "an emergency stop"
+    } else if control.is_cancelled() {
+        "a cancel request"
+    } else {
+        return Ok(());
+    };
+    Err(CaptureError::Aborted {
+        capture: capture.to_string(),
+        reason: reason.into(),
+    })
 }
 
 /// Take, store and announce the next frame; its record goes to `records`.
@@ -170,12 +189,7 @@ async fn shoot(
     role: FrameRole,
     records: &mut Vec<FrameRecord>,
 ) -> Result<(u32, Frame), CaptureError> {
-    if counter.control.is_cancelled() {
-        return Err(CaptureError::Aborted {
-            capture: dir.id.clone(),
-            reason: "a cancel request".into(),
-        });
-    }
+    go_on(plan, &dir.id, counter.estops, counter.control)?;
     let index = counter.next;
     let (frame, retakes) = take(plan, &dir.id, exposure_s, role, counter.sequence).await?;
     counter.sequence = Some(frame.sequence);
@@ -201,6 +215,8 @@ async fn shoot(
 pub(super) async fn meter(
     plan: &Plan,
     capture: &str,
+    estops: u64,
+    control: &Control,
 ) -> Result<lumitexel_protocol::BracketRecord, CaptureError> {
     let caps = &plan.capabilities;
     let format = if caps.formats.is_empty() || caps.formats.contains(&PixelFormat::RawLinear) {
@@ -217,6 +233,7 @@ pub(super) async fn meter(
     let mut frames = Vec::new();
     let mut sequence = None;
     while let Some(exposure_s) = bracket::next_metering(&frames, caps) {
+        go_on(plan, capture, estops, control)?;
         let (frame, _) = take(&metering, capture, exposure_s, FrameRole::Light, sequence).await?;
         sequence = Some(frame.sequence);
         frames.push(bracket::Metered::of(&frame, sigma_dn));

@@ -24,7 +24,7 @@ use lumitexel_core::linear_image::LinearImage;
 use lumitexel_drivers::{DeviceError, Frame};
 use lumitexel_protocol::{
     CaptureRecord, CaptureRequest, DarkLibraryRecord, DeviceKind, DeviceState, Event, FrameRecord,
-    IncompleteState, MergeRecord, StoredFile,
+    IncompleteState, MergeRecord, PixelFormat, StoredFile,
 };
 
 use crate::actor::{self, DeviceHandle};
@@ -175,6 +175,8 @@ pub async fn begin(
         None => None,
     };
     let camera = plan.camera.clone();
+    // The count first: an e-stop after this read ends the capture at its next frame.
+    let estops = rig.latch().trips();
     if rig.latch().is_latched() {
         return Err(CaptureError::Estopped {
             camera: camera.id().to_string(),
@@ -182,7 +184,6 @@ pub async fn begin(
     }
     let claims = claim_rig(&rig, &camera)?;
     let started = SystemTime::now();
-    let estops = rig.latch().trips();
     let rig_state = rig.snapshot().await;
     let dir = blocking({
         let (storage, id) = (storage.clone(), camera.id().to_string());
@@ -315,7 +316,7 @@ impl Started {
         let events = rig.events();
         let camera = plan.camera.clone();
         let bracket = if plan.auto_bracket {
-            let chosen = frames::meter(&plan, &dir.id).await?;
+            let chosen = frames::meter(&plan, &dir.id, estops, control).await?;
             tracing::info!(capture = %dir.id, exposures = ?chosen.exposures_s, "bracket chosen");
             plan.exposures_s = chosen.exposures_s.clone();
             Some(chosen)
@@ -422,7 +423,15 @@ async fn take_all(
     control: &Control,
 ) -> Result<Taken, CaptureError> {
     let operator = rig.prompts().operator(None);
-    let shots = frames::take_frames(plan, dir, rig.events(), library, operator, control).await?;
+    let shots = frames::take_frames(
+        plan,
+        dir,
+        rig.events(),
+        library,
+        operator,
+        (estops, control),
+    )
+    .await?;
     if rig.latch().trips() != estops {
         return Err(CaptureError::Aborted {
             capture: dir.id.clone(),
@@ -460,9 +469,13 @@ async fn take_all(
     }
     let dir = dir.clone();
     let noise = plan.capabilities.noise;
+    let plan_format = plan.format;
     blocking(move || {
         let masters = match masters {
             Some(m) => Some(m),
+            // 8-bit values are not linear in the dark signal: the darks are kept, not
+            // subtracted, and the merge says so.
+            None if plan_format == PixelFormat::Rgb8 => (!darks.is_empty()).then(hdr::Masters::new),
             None => hdr::Masters::of_frames(&hdr::shots(&darks))
                 .map_err(|e| CaptureError::Hdr(e.into()))?,
         };
@@ -926,6 +939,28 @@ mod tests {
         assert_eq!(names, ["frame_000.png", "truth_000.exr"]);
         let folder = dir.path().join("captures").join(&record.id);
         assert!(!folder.join("frame_000.exr").exists());
+    }
+
+    #[tokio::test]
+    async fn an_eight_bit_hdr_capture_with_darks_is_merged_and_says_the_darks_stay_apart() {
+        let (state, _world, _dir) = fake::state(None);
+        let (status, body) = post(
+            &state,
+            "/api/v1/captures?wait=true",
+            r#"{"camera": "camera", "exposures_s": [0.01, 0.04, 0.16], "format": "rgb8", "darks": 1, "hdr": true}"#,
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        let record: CaptureRecord = serde_json::from_value(body).unwrap();
+        assert!(record.hdr.is_some());
+        assert_eq!(dark_frames(&record), 3);
+        let notes = &record.merge.as_ref().unwrap().notes;
+        assert!(
+            notes
+                .iter()
+                .any(|n| n.contains("dark frames not subtracted")),
+            "{notes:?}"
+        );
     }
 
     #[tokio::test]

@@ -314,7 +314,17 @@ async fn a_capture_that_does_not_finish_adds_no_master_to_the_dark_library() {
         (StatusCode::CONFLICT, "rig_changed"),
         "{answer}"
     );
-    let index = dir.path().join("darks/camera/index.json");
+    let library = dir.path().join("darks/camera");
+    let staged: Vec<_> = std::fs::read_dir(&library)
+        .map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name()).collect())
+        .unwrap_or_default();
+    assert!(
+        staged
+            .iter()
+            .all(|n| !n.to_string_lossy().ends_with(".exr")),
+        "the failed capture's masters are removed again: {staged:?}"
+    );
+    let index = library.join("index.json");
     if let Ok(text) = std::fs::read_to_string(&index) {
         let parsed: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(parsed["masters"], serde_json::json!([]), "{text}");
@@ -440,4 +450,29 @@ async fn a_cancelled_capture_stops_between_frames_and_is_kept_as_aborted() {
     )
     .await;
     assert_eq!(status, StatusCode::OK, "{body}");
+}
+
+#[tokio::test]
+async fn an_estop_released_at_once_still_ends_the_capture() {
+    let (state, _world, dir) = fake::state(None);
+    let mut events = state.events.subscribe();
+    let capturing = tokio::spawn({
+        let state = state.clone();
+        async move { post(&state, "/api/v1/captures?wait=true", TWENTY_EXPOSURES).await }
+    });
+    loop {
+        if let Event::FrameStored { index: 1, .. } = events.recv().await.unwrap() {
+            break;
+        }
+    }
+    state.rig.emergency_stop("test").await;
+    assert!(state.rig.reset_estop());
+    let (status, body) = capturing.await.unwrap();
+    assert_eq!(
+        (status, error_of(&body).0.as_str()),
+        (StatusCode::CONFLICT, "aborted"),
+        "{body}"
+    );
+    let taken = frames_on_disk(&only_folder(dir.path()));
+    assert!(taken <= 4, "{taken} frames after an e-stop at the second");
 }

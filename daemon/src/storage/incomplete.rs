@@ -29,12 +29,15 @@ pub(super) struct ActiveToken {
 }
 
 impl Active {
-    pub(super) fn enter(self: &Arc<Self>, id: &str) -> ActiveToken {
-        lock(&self.0).insert(id.to_string());
-        ActiveToken {
+    /// Make the folder `path` and register it as `id`, both under the register's lock.
+    pub(super) fn create(self: &Arc<Self>, path: &Path, id: &str) -> std::io::Result<ActiveToken> {
+        let mut active = lock(&self.0);
+        fs::create_dir(path)?;
+        active.insert(id.to_string());
+        Ok(ActiveToken {
             active: self.clone(),
             id: id.to_string(),
-        }
+        })
     }
 
     pub(super) fn contains(&self, id: &str) -> bool {
@@ -170,13 +173,15 @@ pub(super) fn remove(captures: &Path, active: &Active, id: &str) -> Result<(), S
         Ok(meta) if meta.is_dir() => {}
         _ => return Err(StorageError::NoCapture { id: id.to_string() }),
     }
-    if active.contains(id) {
+    let running = lock(&active.0);
+    if running.contains(id) {
         return Err(StorageError::Running { id: id.to_string() });
     }
     if why_incomplete(captures, id).is_none() {
         return Err(StorageError::Complete { id: id.to_string() });
     }
     fs::remove_dir_all(&dir).map_err(io(&dir))?;
+    drop(running);
     sync_dir(captures)?;
     tracing::info!(capture = %id, "incomplete capture folder removed");
     Ok(())

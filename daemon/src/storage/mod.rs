@@ -99,9 +99,10 @@ impl Storage {
                 format!("{base}-{n}")
             };
             let path = self.captures.join(&id);
-            match fs::create_dir(&path) {
-                Ok(()) => {
-                    let token = Arc::new(self.active.enter(&id));
+            // Registered as running before it exists, so that no removal can take it.
+            match self.active.create(&path, &id) {
+                Ok(token) => {
+                    let token = Arc::new(token);
                     let marker = IncompleteMarker {
                         state: IncompleteState::Running,
                         camera: camera.to_string(),
@@ -351,7 +352,11 @@ impl CaptureDir {
             message: e.to_string(),
         })?;
         self.write(RECORD_FILE, &json)?;
-        incomplete::remove_marker(&self.path)
+        // The record stands: the capture is complete whatever becomes of the marker.
+        if let Err(e) = incomplete::remove_marker(&self.path) {
+            tracing::warn!(capture = %self.id, "complete, but its incomplete marker stays: {e}");
+        }
+        Ok(())
     }
 
     fn stored(&self, name: &str, bytes: u64, sha256: String) -> StoredFile {
