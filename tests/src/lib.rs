@@ -11,7 +11,7 @@ use lumitexel_drivers::{AnyDevice, Camera, DeviceSpec, Registry};
 use lumitexel_protocol::DeviceKind;
 use lumitexel_simulator::camera::SimCameraConfig;
 use lumitexel_simulator::world::lock;
-use lumitexel_simulator::{Sensor, SensorConfig, SharedWorld};
+use lumitexel_simulator::{Sensor, SensorConfig, SharedWorld, World};
 use serde_json::Value;
 
 /// The built-in rig's configuration as a TOML table, for tests to adjust.
@@ -99,7 +99,12 @@ impl TestDaemon {
         let (address, world) = runtime.block_on(async {
             // The daemon's own composition of the rig, as `serve` makes it.
             let (rig, world) = Rig::open_with_world(&parsed, events.clone()).expect("rig opens");
-            let world = world.expect("the test rig uses the simulator");
+            // A rig of real devices only has no world; tests get an idle one to read.
+            let world = world.unwrap_or_else(|| {
+                World::new(parsed.simulation.clone())
+                    .expect("world")
+                    .shared()
+            });
             let rig = Arc::new(rig);
             let state = AppState::new(rig, storage, token.map(str::to_string));
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
