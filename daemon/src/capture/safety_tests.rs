@@ -125,26 +125,34 @@ async fn an_estop_ends_a_twenty_frame_capture_within_one_frame_and_marks_it_abor
     assert_eq!(status, StatusCode::CREATED, "{body}");
 }
 
-#[tokio::test]
-async fn an_estop_while_the_camera_exposes_discards_that_frame() {
-    // A camera patient enough to outlast the stall below.
+/// What `stalled_capture` hands back: the state, the world, the data folder, the capture.
+type Stalled = (
+    crate::api::AppState,
+    std::sync::Arc<fake::FakeWorld>,
+    tempfile::TempDir,
+    tokio::task::JoinHandle<(StatusCode, serde_json::Value)>,
+);
+
+/// A capture of `body` (with `?wait=true`) held inside its first exposure by a stalled camera,
+/// patient enough to outlast the stall; release it with `world.release("camera")`.
+async fn stalled_capture(body: &'static str) -> Stalled {
     let rig = fake::FAKE_RIG_TOML.replacen("timeout_s = 0.5", "timeout_s = 60", 1);
     let (state, world, dir) = fake::state_of(&rig, None);
     world.stall("camera");
     let capturing = tokio::spawn({
         let state = state.clone();
-        async move {
-            post(
-                &state,
-                "/api/v1/captures?wait=true",
-                r#"{"camera": "camera", "exposures_s": [0.01, 0.02]}"#,
-            )
-            .await
-        }
+        async move { post(&state, "/api/v1/captures?wait=true", body).await }
     });
     while world.blocked("camera") == 0 {
         tokio::task::yield_now().await;
     }
+    (state, world, dir, capturing)
+}
+
+#[tokio::test]
+async fn an_estop_while_the_camera_exposes_discards_that_frame() {
+    let (state, world, dir, capturing) =
+        stalled_capture(r#"{"camera": "camera", "exposures_s": [0.01, 0.02]}"#).await;
     state.rig.emergency_stop("test").await;
     world.release("camera");
     let (status, body) = capturing.await.unwrap();
@@ -158,23 +166,8 @@ async fn an_estop_while_the_camera_exposes_discards_that_frame() {
 
 #[tokio::test]
 async fn moves_and_lamp_switches_during_a_capture_are_refused_and_do_not_spoil_it() {
-    let rig = fake::FAKE_RIG_TOML.replacen("timeout_s = 0.5", "timeout_s = 60", 1);
-    let (state, world, _dir) = fake::state_of(&rig, None);
-    world.stall("camera");
-    let capturing = tokio::spawn({
-        let state = state.clone();
-        async move {
-            post(
-                &state,
-                "/api/v1/captures?wait=true",
-                r#"{"camera": "camera", "exposures_s": [0.01]}"#,
-            )
-            .await
-        }
-    });
-    while world.blocked("camera") == 0 {
-        tokio::task::yield_now().await;
-    }
+    let (state, world, _dir, capturing) =
+        stalled_capture(r#"{"camera": "camera", "exposures_s": [0.01]}"#).await;
     for (uri, body) in [
         ("/api/v1/devices/turntable/move", r#"{"position": 1.0}"#),
         ("/api/v1/devices/arm/home", "{}"),
