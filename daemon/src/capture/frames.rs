@@ -93,8 +93,17 @@ pub(super) async fn take_frames(
     let dark_exposures = looked_up
         .as_ref()
         .map_or_else(|| plan.exposures_s.clone(), |p| p.missing.clone());
+    let planned = counter.of;
     counter.of = counter.next + dark_exposures.len() as u32 * plan.darks;
     counter.control.note(counter.next, counter.of);
+    if counter.of < planned {
+        tracing::info!(
+            capture = %dir.id,
+            frames = counter.of,
+            exposures_from_library = (planned - counter.of) / plan.darks.max(1),
+            "the dark library covers some exposures: fewer dark frames to take"
+        );
+    }
     let dark_count = dark_exposures.len() * plan.darks as usize;
     let by_hand = plan.darks_by_hand && dark_count > 0;
     let camera_id = plan.camera.id().to_string();

@@ -328,7 +328,7 @@ impl Started {
             camera: camera.id().to_string(),
             frames: plan.frame_count(),
         });
-        tracing::info!(capture = %dir.id, camera = camera.id(), frames = plan.frame_count(), "capture started");
+        tracing::info!(capture = %dir.id, camera = camera.id(), frames_at_most = plan.frame_count(), "capture started");
         camera.observe(DeviceState::Busy, None);
         let result = take_all(rig, &plan, dir, &rig_state, estops, library, control).await;
         if camera.state() == DeviceState::Busy {
