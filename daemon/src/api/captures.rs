@@ -198,11 +198,7 @@ pub async fn file(
 ) -> Result<Response, ApiError> {
     let storage = state.storage.clone();
     let (path, sha256, len) = tokio::task::spawn_blocking(move || {
-        let path = storage.file_path(&id, &name)?;
-        let record = storage.record(&id)?;
-        let sha256 = crate::storage::stored_files(&record)
-            .find(|f| f.name == name)
-            .map(|f| f.sha256.clone());
+        let (path, sha256) = storage.file(&id, &name)?;
         let len = std::fs::metadata(&path)
             .map_err(crate::storage::io(&path))?
             .len();

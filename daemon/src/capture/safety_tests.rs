@@ -30,21 +30,30 @@ fn only_folder(root: &std::path::Path) -> std::path::PathBuf {
     folders[0].clone()
 }
 
-#[tokio::test]
-async fn an_estop_ends_a_twenty_frame_capture_within_one_frame_and_marks_it_aborted() {
-    let (state, _world, dir) = fake::state(None);
+/// A twenty-frame capture (`?wait=true`) in a task of its own, once frame `index` is stored.
+async fn twenty_frames_until(
+    state: &crate::api::AppState,
+    index: u32,
+) -> tokio::task::JoinHandle<(StatusCode, serde_json::Value)> {
     let mut events = state.events.subscribe();
     let capturing = tokio::spawn({
         let state = state.clone();
         async move { post(&state, "/api/v1/captures?wait=true", TWENTY_EXPOSURES).await }
     });
-    // E-stop through the API once the fifth frame is stored.
     loop {
-        match events.recv().await.unwrap() {
-            Event::FrameStored { index: 4, .. } => break,
-            _ => continue,
+        if let Event::FrameStored { index: stored, .. } = events.recv().await.unwrap()
+            && stored == index
+        {
+            return capturing;
         }
     }
+}
+
+#[tokio::test]
+async fn an_estop_ends_a_twenty_frame_capture_within_one_frame_and_marks_it_aborted() {
+    let (state, _world, dir) = fake::state(None);
+    // E-stop through the API once the fifth frame is stored.
+    let capturing = twenty_frames_until(&state, 4).await;
     let (status, _) = post(&state, "/api/v1/estop", "").await;
     assert_eq!(status, StatusCode::OK);
     let folder = only_folder(dir.path());
@@ -448,16 +457,7 @@ async fn a_cancelled_capture_stops_between_frames_and_is_kept_as_aborted() {
 #[tokio::test]
 async fn an_estop_released_at_once_still_ends_the_capture() {
     let (state, _world, dir) = fake::state(None);
-    let mut events = state.events.subscribe();
-    let capturing = tokio::spawn({
-        let state = state.clone();
-        async move { post(&state, "/api/v1/captures?wait=true", TWENTY_EXPOSURES).await }
-    });
-    loop {
-        if let Event::FrameStored { index: 1, .. } = events.recv().await.unwrap() {
-            break;
-        }
-    }
+    let capturing = twenty_frames_until(&state, 1).await;
     state.rig.emergency_stop("test").await;
     assert!(state.rig.reset_estop());
     let (status, body) = capturing.await.unwrap();

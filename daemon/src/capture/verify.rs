@@ -273,33 +273,35 @@ pub fn same_radiance(a: &Frame, b: &Frame) -> bool {
     }
 }
 
+/// A one-row RAW frame of `values` at `bit_depth` and `black`, for tests.
+#[cfg(test)]
+pub(crate) fn raw(bit_depth: u32, black: f64, values: Vec<u16>) -> Frame {
+    let width = (values.len() / 3) as u32;
+    Frame {
+        width,
+        height: 1,
+        data: FrameData::U16(values),
+        settings: FrameSettings {
+            exposure_s: 0.01,
+            iso: 100,
+            format: PixelFormat::RawLinear,
+            bit_depth,
+            black_level: black,
+            white_level: f64::from((1u32 << bit_depth) - 1),
+            temperature_c: None,
+            lens_capped: false,
+        },
+        sequence: 1,
+        reference_radiance: None,
+        original: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use lumitexel_simulator::faults::corrupt_frame;
 
     use super::*;
-
-    fn raw(bit_depth: u32, black: f64, values: Vec<u16>) -> Frame {
-        let width = (values.len() / 3) as u32;
-        Frame {
-            width,
-            height: 1,
-            data: FrameData::U16(values),
-            settings: FrameSettings {
-                exposure_s: 0.01,
-                iso: 100,
-                format: PixelFormat::RawLinear,
-                bit_depth,
-                black_level: black,
-                white_level: f64::from((1u32 << bit_depth) - 1),
-                temperature_c: None,
-                lens_capped: false,
-            },
-            sequence: 1,
-            reference_radiance: None,
-            original: None,
-        }
-    }
 
     fn check(frame: &Frame) -> Result<(), String> {
         match &frame.data {

@@ -109,27 +109,10 @@ fn compare(light: &Frame, dark: &Frame, capped: bool) -> Result<String, String> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lumitexel_protocol::PixelFormat;
+    use crate::capture::verify::raw;
 
     fn frame(values: Vec<u16>) -> Frame {
-        Frame {
-            width: values.len() as u32 / 3,
-            height: 1,
-            data: FrameData::U16(values),
-            settings: FrameSettings {
-                exposure_s: 0.01,
-                iso: 100,
-                format: PixelFormat::RawLinear,
-                bit_depth: 12,
-                black_level: 256.0,
-                white_level: 4095.0,
-                temperature_c: None,
-                lens_capped: false,
-            },
-            sequence: 1,
-            reference_radiance: None,
-            original: None,
-        }
+        raw(12, 256.0, values)
     }
 
     #[test]

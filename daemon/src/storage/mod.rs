@@ -137,13 +137,6 @@ impl Storage {
             .map_err(io(&self.captures))?
             .filter_map(|entry| entry.ok()?.file_name().into_string().ok())
             .filter(|id| valid_name(id) && self.captures.join(id).join(RECORD_FILE).is_file())
-            .filter(|id| match incomplete::why_incomplete(&self.captures, id) {
-                None => true,
-                Some(why) => {
-                    tracing::warn!("capture folder `{id}` is not listed: {why}");
-                    false
-                }
-            })
             .collect();
         ids.sort();
         let mut records = Vec::with_capacity(ids.len());
@@ -250,13 +243,21 @@ impl Storage {
 
     /// Path of a file the record of capture `id` lists (or the record itself); nothing else is served.
     pub fn file_path(&self, id: &str, name: &str) -> Result<PathBuf, StorageError> {
+        self.file(id, name).map(|(path, _)| path)
+    }
+
+    /// As `file_path`, with the SHA-256 the record gives the file (none for the record itself).
+    pub fn file(&self, id: &str, name: &str) -> Result<(PathBuf, Option<String>), StorageError> {
         if !valid_name(name) {
             return Err(StorageError::BadName {
                 name: name.to_string(),
             });
         }
         let record = self.record(id)?;
-        let listed = name == RECORD_FILE || stored_files(&record).any(|f| f.name == name);
+        let sha256 = stored_files(&record)
+            .find(|f| f.name == name)
+            .map(|f| f.sha256.clone());
+        let listed = name == RECORD_FILE || sha256.is_some();
         let path = self.captures.join(id).join(name);
         // Only plain files inside a plain folder: a planted symlink is never followed.
         let plain = |p: &Path| fs::symlink_metadata(p).ok().map(|m| m.file_type());
@@ -268,7 +269,7 @@ impl Storage {
                 name: name.to_string(),
             });
         }
-        Ok(path)
+        Ok((path, sha256))
     }
 }
 
