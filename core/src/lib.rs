@@ -18,6 +18,7 @@ pub mod linear_image;
 pub mod lumitexel;
 pub mod material;
 pub mod objects;
+pub mod planner;
 pub mod projection;
 pub mod reconstruct;
 pub mod registration;
