@@ -5,8 +5,8 @@
 //! the principal axis of the lumitexels' scatter in parameter space (eq. 6.6), the two halves
 //! reclustered and refitted until their sizes settle (6.6.3), then every lumitexel of the subset
 //! goes to its best cluster (eq. 6.7) until less than 0.5 % move. Without a material count,
-//! splitting stops when a split lowers the total χ² by less than `min_gain` (that split is
-//! undone). A χ² per sample near 1 is no reason to stop: the misfit of a merged pair of
+//! splitting stops when no split of the three worst clusters lowers the total χ² by at least
+//! `min_gain` (those splits are undone). A χ² per sample near 1 is no reason to stop: the misfit of a merged pair of
 //! materials sits in the few highlight samples, which the many diffuse ones average away.
 
 pub mod spatial;
@@ -52,6 +52,11 @@ impl Default for ClusterOptions {
         }
     }
 }
+
+/// Clusters tried, in order of excess χ², before splitting stops: the worst-fitted cluster is
+/// not always the one that holds two materials (a mixed cluster of few lumitexels can have less
+/// excess than a large one with a detailed surface).
+const SPLIT_TRIES: usize = 3;
 
 /// The materials found: a fit per cluster and each lumitexel's cluster.
 #[derive(Debug, Clone, PartialEq)]
@@ -259,13 +264,17 @@ pub fn cluster(
     let mut history = vec![chi2_per_sample(&state, &set)];
     while state.fits.len() < target {
         let before = state.chi2(&set);
-        let Some(next) = split::split_worst(&state, &set) else {
+        let accepted = split::split_order(&state, &set)
+            .into_iter()
+            .take(SPLIT_TRIES)
+            .filter_map(|j| split::split_cluster(&state, &set, j))
+            .map(|next| (next.chi2(&set), next))
+            .find(|(after, _)| {
+                options.materials.is_some() || before - after >= options.min_gain * before
+            });
+        let Some((after, next)) = accepted else {
             break;
         };
-        let after = next.chi2(&set);
-        if options.materials.is_none() && before - after < options.min_gain * before {
-            break;
-        }
         state = next;
         history.push(after / (3 * set.samples.len()).max(1) as f64);
         progress.advance(1);

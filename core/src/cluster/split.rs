@@ -102,70 +102,70 @@ fn split_pair(fit: &BrdfFit, set: &SampleSet, members: &[usize]) -> Option<(Brdf
     Some((with_offset(fit, &direction), with_offset(fit, &-direction)))
 }
 
-/// Split the cluster with the largest excess χ², recluster the halves, then all clusters.
-pub(crate) fn split_worst(state: &State, set: &SampleSet) -> Option<State> {
+/// The clusters worth splitting, largest excess χ² (χ² − 3 per sample) first; clusters of
+/// fewer than 20 lumitexels are left out.
+pub(crate) fn split_order(state: &State, set: &SampleSet) -> Vec<usize> {
     let mut excess = vec![0.0; state.fits.len()];
     for k in 0..set.len() {
         let s = set.of_lumitexel(k);
         let j = state.assignment[k] as usize;
         excess[j] += lumitexel_error(&state.fits[j], s) * s.len() as f64 - 3.0 * s.len() as f64;
     }
-    let mut order: Vec<usize> = (0..state.fits.len()).collect();
+    let mut order: Vec<usize> = (0..state.fits.len())
+        .filter(|&j| state.members(j).len() >= 20)
+        .collect();
     order.sort_by(|&a, &b| excess[b].total_cmp(&excess[a]));
-    for j in order {
-        let members = state.members(j);
-        if members.len() < 20 {
-            continue;
-        }
-        let Some((mut a, mut b)) = split_pair(&state.fits[j], set, &members) else {
-            continue;
+    order
+}
+
+/// Split cluster `j`, recluster the halves, then all clusters; `None` when it does not split.
+pub(crate) fn split_cluster(state: &State, set: &SampleSet, j: usize) -> Option<State> {
+    let members = state.members(j);
+    let (mut a, mut b) = split_pair(&state.fits[j], set, &members)?;
+    let mut side: Vec<bool> = Vec::new();
+    for _ in 0..RECLUSTER_ROUNDS {
+        let next: Vec<bool> = members
+            .par_iter()
+            .map(|&k| {
+                let s = set.of_lumitexel(k);
+                lumitexel_error(&a, s) <= lumitexel_error(&b, s)
+            })
+            .collect();
+        let pick = |to_a: bool| -> Vec<usize> {
+            members
+                .iter()
+                .zip(&next)
+                .filter(|(_, side)| **side == to_a)
+                .map(|(k, _)| *k)
+                .collect()
         };
-        let mut side: Vec<bool> = Vec::new();
-        for _ in 0..RECLUSTER_ROUNDS {
-            let next: Vec<bool> = members
-                .par_iter()
-                .map(|&k| {
-                    let s = set.of_lumitexel(k);
-                    lumitexel_error(&a, s) <= lumitexel_error(&b, s)
-                })
-                .collect();
-            let pick = |to_a: bool| -> Vec<usize> {
-                members
-                    .iter()
-                    .zip(&next)
-                    .filter(|(_, side)| **side == to_a)
-                    .map(|(k, _)| *k)
-                    .collect()
-            };
-            let (in_a, in_b) = (pick(true), pick(false));
-            if in_a.is_empty() || in_b.is_empty() {
-                break;
-            }
-            let stable = next == side;
-            side = next;
-            a = fit_brdf(&set.gather(&in_a), Some(&a));
-            b = fit_brdf(&set.gather(&in_b), Some(&b));
-            if stable {
-                break;
-            }
+        let (in_a, in_b) = (pick(true), pick(false));
+        if in_a.is_empty() || in_b.is_empty() {
+            break;
         }
-        if side.iter().all(|&s| s) || side.iter().all(|&s| !s) || side.is_empty() {
-            continue;
+        let stable = next == side;
+        side = next;
+        a = fit_brdf(&set.gather(&in_a), Some(&a));
+        b = fit_brdf(&set.gather(&in_b), Some(&b));
+        if stable {
+            break;
         }
-        let mut next = State {
-            fits: state.fits.clone(),
-            assignment: state.assignment.clone(),
-        };
-        let new_index = next.fits.len() as u32;
-        next.fits[j] = a;
-        next.fits.push(b);
-        for (&k, &to_a) in members.iter().zip(&side) {
-            if !to_a {
-                next.assignment[k] = new_index;
-            }
-        }
-        next.global_recluster(set);
-        return Some(next);
     }
-    None
+    if side.iter().all(|&s| s) || side.iter().all(|&s| !s) || side.is_empty() {
+        return None;
+    }
+    let mut next = State {
+        fits: state.fits.clone(),
+        assignment: state.assignment.clone(),
+    };
+    let new_index = next.fits.len() as u32;
+    next.fits[j] = a;
+    next.fits.push(b);
+    for (&k, &to_a) in members.iter().zip(&side) {
+        if !to_a {
+            next.assignment[k] = new_index;
+        }
+    }
+    next.global_recluster(set);
+    Some(next)
 }

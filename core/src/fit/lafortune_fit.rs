@@ -185,54 +185,63 @@ fn start(samples: &[FitSample]) -> [Vector4<f64>; 3] {
         let mut total = 0.0;
         let mut params = [Vector4::zeros(); 3];
         for (c, param) in params.iter_mut().enumerate() {
-            // Normal equations of the 2×2 problem in (ρ, k), rows lz and lz·m^N.
-            let (mut s11, mut s12, mut s22, mut t1, mut t2, mut rr) =
-                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-            for s in samples {
-                let w = f64::from(s.w[c]);
-                let (lz, r) = (f64::from(s.lz), f64::from(s.r[c]));
-                let m = f64::from(s.b) - f64::from(s.a);
-                let g = if m > 0.0 { lz * m.powf(n) } else { 0.0 };
-                s11 += w * lz * lz;
-                s12 += w * lz * g;
-                s22 += w * g * g;
-                t1 += w * lz * r;
-                t2 += w * g * r;
-                rr += w * r * r;
-            }
-            let det = s11 * s22 - s12 * s12;
-            let (mut rho, mut k) = if det > 1e-12 * s11 * s22 && det > 0.0 {
-                ((s22 * t1 - s12 * t2) / det, (s11 * t2 - s12 * t1) / det)
-            } else {
-                (t1 / s11.max(1e-300), 0.0)
-            };
-            if k < 0.0 || rho < 0.0 {
-                // Either at its bound: the better of the two one-parameter fits.
-                let rho_only = (t1 / s11.max(1e-300)).max(0.0);
-                let k_only = (t2 / s22.max(1e-300)).max(0.0);
-                let chi_rho = rr - 2.0 * rho_only * t1 + rho_only * rho_only * s11;
-                let chi_k = rr - 2.0 * k_only * t2 + k_only * k_only * s22;
-                (rho, k) = if chi_rho <= chi_k {
-                    (rho_only, 0.0)
-                } else {
-                    (0.0, k_only)
-                };
-            }
-            let chi = rr - 2.0 * (rho * t1 + k * t2)
-                + rho * rho * s11
-                + 2.0 * rho * k * s12
-                + k * k * s22;
+            let (p, chi) = scaled_lobe(samples, c, -1.0, 1.0, n);
             total += chi;
-            // A lobe with (almost) no amplitude keeps a small one, so its derivatives are not all 0.
-            let peak = k.max(1e-4 * rho.max(1e-6));
-            let cz = peak.powf(1.0 / n);
-            *param = Vector4::new(rho, -cz, cz, n);
+            *param = p;
         }
         if total < best.0 {
             best = (total, params);
         }
     }
     best.1
+}
+
+/// Channel `c`'s best ρ_d and lobe amplitude for the lobe shape `(u·a + v·b)^N` (max(|u|, |v|)
+/// = 1), by weighted linear least squares with both non-negative; the parameters and their χ².
+fn scaled_lobe(samples: &[FitSample], c: usize, u: f64, v: f64, n: f64) -> (Vector4<f64>, f64) {
+    // Normal equations of the 2×2 problem in (ρ, k), rows lz and lz·(u·a + v·b)^N.
+    let (mut s11, mut s12, mut s22, mut t1, mut t2, mut rr) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for s in samples {
+        let w = f64::from(s.w[c]);
+        let (lz, r) = (f64::from(s.lz), f64::from(s.r[c]));
+        let m = u * f64::from(s.a) + v * f64::from(s.b);
+        let g = if m > 0.0 { lz * m.powf(n) } else { 0.0 };
+        s11 += w * lz * lz;
+        s12 += w * lz * g;
+        s22 += w * g * g;
+        t1 += w * lz * r;
+        t2 += w * g * r;
+        rr += w * r * r;
+    }
+    let det = s11 * s22 - s12 * s12;
+    let (mut rho, mut k) = if det > 1e-12 * s11 * s22 && det > 0.0 {
+        ((s22 * t1 - s12 * t2) / det, (s11 * t2 - s12 * t1) / det)
+    } else {
+        (t1 / s11.max(1e-300), 0.0)
+    };
+    if k < 0.0 || rho < 0.0 {
+        // Either at its bound: the better of the two one-parameter fits.
+        let rho_only = (t1 / s11.max(1e-300)).max(0.0);
+        let k_only = (t2 / s22.max(1e-300)).max(0.0);
+        let chi_rho = rr - 2.0 * rho_only * t1 + rho_only * rho_only * s11;
+        let chi_k = rr - 2.0 * k_only * t2 + k_only * k_only * s22;
+        (rho, k) = if chi_rho <= chi_k {
+            (rho_only, 0.0)
+        } else {
+            (0.0, k_only)
+        };
+    }
+    let chi = rr - 2.0 * (rho * t1 + k * t2) + rho * rho * s11 + 2.0 * rho * k * s12 + k * k * s22;
+    // A lobe with (almost) no amplitude keeps a small one, so its derivatives are not all 0.
+    let peak = k.max(1e-4 * rho.max(1e-6));
+    let scale = peak.powf(1.0 / n);
+    (Vector4::new(rho, u * scale, v * scale, n), chi)
+}
+
+/// Channel `c` started from another channel's lobe shape and exponent, amplitudes refitted.
+fn start_from_other(samples: &[FitSample], c: usize, other: &Vector4<f64>) -> Vector4<f64> {
+    let size = other[1].abs().max(other[2].abs()).max(1e-300);
+    scaled_lobe(samples, c, other[1] / size, other[2] / size, other[3]).0
 }
 
 /// Keep the parameters physical: ρ_d ≥ 0, N within its bounds, and the lobe's peak
@@ -321,11 +330,33 @@ pub fn pseudo_inverse(m: &Matrix4<f64>) -> Matrix4<f64> {
 }
 
 /// Fit one lobe per channel to `samples`; from the linear start unless `init` is given.
+///
+/// A channel whose lobe ends far from another channel's (exponents more than 10 % apart) is
+/// refitted from that channel's lobe shape too, and the lower χ² is kept: one channel's LM can
+/// settle with a dead lobe (never positive, N at its lower bound, ρ_d taking the mean) that its
+/// neighbours' lobes show to be a local minimum.
 pub fn fit_brdf(samples: &[FitSample], init: Option<&BrdfFit>) -> BrdfFit {
     let starts = init.map_or_else(|| start(samples), |fit| fit.channels.map(|c| c.params));
-    let channels: Vec<ChannelFit> = (0..3)
+    let first: Vec<ChannelFit> = (0..3)
         .into_par_iter()
         .map(|c| refine(samples, c, starts[c]))
+        .collect();
+    let channels: Vec<ChannelFit> = (0..3)
+        .into_par_iter()
+        .map(|c| {
+            let mut best = first[c];
+            for other in first.iter().take(3) {
+                let (n, n_other) = (first[c].params[3], other.params[3]);
+                if (n - n_other).abs() <= 0.1 * n.max(n_other) {
+                    continue;
+                }
+                let retry = refine(samples, c, start_from_other(samples, c, &other.params));
+                if retry.chi2 < best.chi2 {
+                    best = retry;
+                }
+            }
+            best
+        })
         .collect();
     let channels = [channels[0], channels[1], channels[2]];
     BrdfFit {
@@ -426,6 +457,27 @@ pub(crate) mod tests {
                 assert!((p[3] - t[3]).abs() / t[3] < 0.02, "N {p:?} vs {t:?}");
             }
         }
+    }
+
+    /// A channel started where LM ends with a dead lobe (C_z < 0, N at its bound, ρ_d taking
+    /// the mean) is brought to the truth by its neighbours' lobes.
+    #[test]
+    fn a_channel_with_a_dead_lobe_takes_its_neighbours_lobe() {
+        let truth = phong([0.2, 0.2, 0.2], 40.0);
+        let samples = synthetic(&truth, 1500, 0.01, 11);
+        let good = fit_brdf(&samples, None);
+        let mut stuck = good.clone();
+        stuck.channels[0].params = Vector4::new(0.1, -1.0, 0.2, MIN_EXPONENT);
+        let first = refine(&samples, 0, stuck.channels[0].params);
+        assert!(
+            first.params[3] < 1.0 && first.params[2] < 0.0,
+            "LM alone leaves the minimum: {:?}",
+            first.params
+        );
+        let fit = fit_brdf(&samples, Some(&stuck));
+        let p = fit.channels[0].params;
+        assert!((p[3] - 40.0).abs() < 1.0, "N {p:?}");
+        assert!((p[0] - 0.2).abs() < 0.004, "ρ {p:?}");
     }
 
     /// Errors divided by the reported σ behave like a unit normal over many noisy fits.

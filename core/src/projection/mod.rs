@@ -121,6 +121,34 @@ pub fn bases(
         .collect()
 }
 
+/// Strength of the prior that pulls a texel's weights towards its cluster's own BRDF (weight 1
+/// on `basis[0]`, 0 on the rest): along each basis BRDF, this fraction of the information its
+/// own samples give. Where the samples decide the weights it changes them by about this
+/// fraction of their σ; where they cannot tell the basis BRDFs apart (a highlight no sample of
+/// the texel saw), the texel keeps its cluster's lobe instead of an arbitrary mix that differs
+/// from texel to texel under any other light.
+pub const WEIGHT_PRIOR: f64 = 0.05;
+
+/// Normal equations of lumitexel `i`'s samples about `normal` over `basis`, with the prior
+/// `WEIGHT_PRIOR` added (its term is in the residual yᵀy − 2tᵀAᵀy + tᵀAᵀAt).
+pub(crate) fn regularised_normal_equations(
+    lumitexels: &Lumitexels,
+    i: usize,
+    normal: &Vector3<f64>,
+    basis: &[Lafortune],
+) -> (DMatrix<f64>, DVector<f64>, f64) {
+    let (mut ata, mut aty, mut yty) = normal_equations(lumitexels, i, normal, basis);
+    for k in 0..basis.len() {
+        let lambda = WEIGHT_PRIOR * ata[(k, k)];
+        ata[(k, k)] += lambda;
+        if k == 0 {
+            aty[0] += lambda;
+            yty += lambda;
+        }
+    }
+    (ata, aty, yty)
+}
+
 /// Normal equations of lumitexel `i`'s samples about `normal` over `basis`.
 pub(crate) fn normal_equations(
     lumitexels: &Lumitexels,
@@ -188,9 +216,10 @@ pub fn project_one(
     normal: &Vector3<f64>,
     basis: &[Lafortune],
 ) -> TexelProjection {
-    let (ata, aty, yty) = normal_equations(lumitexels, i, normal, basis);
-    let solution = nnls(&ata, &aty, yty);
+    let (ata, _, _) = normal_equations(lumitexels, i, normal, basis);
     let (rank, log_covariance_norm) = covariance_summary(&ata);
+    let (ata, aty, yty) = regularised_normal_equations(lumitexels, i, normal, basis);
+    let solution = nnls(&ata, &aty, yty);
     TexelProjection {
         weights: solution.weights.iter().copied().collect(),
         chi2: solution.residual,
@@ -210,4 +239,83 @@ pub fn project_all(
         .into_par_iter()
         .map(|i| project_one(lumitexels, i, &normals[i], &bases[assignment[i] as usize]))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lumitexel::RawSample;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    use rand_pcg::Pcg64;
+
+    /// A lumitexel of `brdf` about +z: `count` noisy samples, none within 30° of the mirror
+    /// direction, so they cannot tell the basis's lobes apart.
+    fn without_highlight(brdf: &Lafortune, count: usize, noise: f64, seed: u64) -> Lumitexels {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut samples = Vec::new();
+        while samples.len() < count {
+            let direction = |rng: &mut Pcg64| {
+                let (phi, z) = (
+                    rng.random_range(0.0f64..std::f64::consts::TAU),
+                    rng.random_range(0.3f64..1.0),
+                );
+                let r = (1.0 - z * z).sqrt();
+                Vector3::new(r * phi.cos(), r * phi.sin(), z)
+            };
+            let (l, v) = (direction(&mut rng), direction(&mut rng));
+            let mirror = Vector3::new(-l.x, -l.y, l.z);
+            if mirror.dot(&v) > 30f64.to_radians().cos() {
+                continue;
+            }
+            let f = brdf.eval(&l, &v);
+            let mut reflectance = [0.0f32; 3];
+            let mut variance = [0.0f32; 3];
+            for c in 0..3 {
+                let truth = f[c] * l.z;
+                let sigma = noise * truth;
+                reflectance[c] = (truth + Normal::new(0.0, sigma).unwrap().sample(&mut rng)) as f32;
+                variance[c] = (sigma * sigma) as f32;
+            }
+            samples.push(RawSample {
+                view: samples.len() as u16,
+                to_light: l.cast::<f32>().into(),
+                to_viewer: v.cast::<f32>().into(),
+                reflectance,
+                variance,
+            });
+        }
+        let mut lumitexels = Lumitexels::default();
+        lumitexels.push(0, Vector3::z(), &samples);
+        lumitexels
+    }
+
+    /// Unseen highlights keep the cluster's lobe: over many noisy texels that never saw their
+    /// highlight, the projected BRDF in the mirror direction stays within 3 % of the truth.
+    #[test]
+    fn a_texel_that_missed_its_highlight_keeps_its_clusters_lobe() {
+        let truth = Lafortune::grey_lobes([0.15, 0.3, 0.1], vec![Lafortune::phong_lobe(40.0)]);
+        let basis = vec![
+            truth.clone(),
+            perturbed(&truth, 1.1),
+            perturbed(&truth, 0.9),
+        ];
+        let (l, v) = (
+            Vector3::new(0.5, 0.0, 0.866),
+            Vector3::new(-0.5, 0.0, 0.866),
+        );
+        let peak = truth.eval(&l, &v)[1];
+        let mut worst = 0.0f64;
+        for seed in 0..40 {
+            let lumitexels = without_highlight(&truth, 6, 0.02, seed);
+            let projection = project_one(&lumitexels, 0, &Vector3::z(), &basis);
+            let value: f64 = basis
+                .iter()
+                .zip(&projection.weights)
+                .map(|(b, w)| w * b.eval(&l, &v)[1])
+                .sum();
+            worst = worst.max((value / peak - 1.0).abs());
+        }
+        assert!(worst < 0.03, "worst relative error at the peak {worst}");
+    }
 }

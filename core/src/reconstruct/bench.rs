@@ -7,8 +7,9 @@ use nalgebra::Vector3;
 
 use crate::atlas::{Atlas, AtlasOptions, build};
 use crate::fit::BrdfFit;
+use crate::linear_image::LinearImage;
 use crate::lumitexel::Lumitexels;
-use crate::material::MaterialModel;
+use crate::material::{ClusterBasis, MaterialModel};
 use crate::objects::BuiltinObject;
 use crate::reconstruct::report::{ClusterReport, Heldout, Report, Truth};
 use crate::reconstruct::simulated::SimulatedViews;
@@ -25,6 +26,20 @@ pub enum BenchError {
     Atlas(#[from] crate::atlas::AtlasError),
 }
 
+/// A held-out view: its noise-free rendering and the model relit through its camera.
+pub struct HeldoutImage {
+    pub name: String,
+    pub truth: LinearImage,
+    pub relit: LinearImage,
+}
+
+/// What a benchmark run gives: the reconstruction, its report and the held-out comparisons.
+pub struct BenchRun {
+    pub reconstruction: Reconstruction,
+    pub report: Report,
+    pub heldout: Vec<HeldoutImage>,
+}
+
 /// Render `setup.views + heldout` views, reconstruct from the first `setup.views`, score.
 pub fn run(
     object: &BuiltinObject,
@@ -32,7 +47,7 @@ pub fn run(
     heldout: usize,
     options: &ReconstructOptions,
     progress: &dyn Progress,
-) -> Result<(Reconstruction, Report), BenchError> {
+) -> Result<BenchRun, BenchError> {
     let started = Instant::now();
     let total = SimulatedViews {
         views: setup.views + heldout,
@@ -54,7 +69,15 @@ pub fn run(
         .collect();
     let atlas = build(&object.mesh, options.atlas_size, &AtlasOptions::default())?;
     let (reconstruction, lumitexels, figures) = reconstruct(atlas, &views, options, progress)?;
-    let heldout = (!heldout_views.is_empty()).then(|| heldout_rms(&reconstruction, &heldout_views));
+    let (mut heldout, images) = heldout_rms(&reconstruction, &heldout_views);
+    if !heldout_views.is_empty() {
+        let floor = Reconstruction {
+            model: truth_at_texels(&reconstruction.atlas, object),
+            atlas: reconstruction.atlas.clone(),
+        };
+        heldout.atlas_floor_relative_rms = Some(heldout_rms(&floor, &heldout_views).0.relative_rms);
+    }
+    let heldout = (!heldout_views.is_empty()).then_some(heldout);
     let truth = truth(&reconstruction, &lumitexels, &figures.ambiguous, object);
     let mut report = report(
         object.name,
@@ -73,7 +96,11 @@ pub fn run(
     report
         .timings_s
         .insert("total".into(), started.elapsed().as_secs_f64());
-    Ok((reconstruction, report))
+    Ok(BenchRun {
+        reconstruction,
+        report,
+        heldout: images,
+    })
 }
 
 /// The report of a reconstruction, without truth or held-out figures.
@@ -133,11 +160,15 @@ fn cluster_report(fit: &BrdfFit, lumitexels: usize) -> ClusterReport {
 /// against the view's noise-free rendering, over the pixels whose centre ray hits the mesh:
 /// √(Σ(relit − truth)² / Σ truth²). Both images sample each pixel at its centre, so the figure
 /// measures the model, not how an image samples a sharp highlight.
-pub fn heldout_rms(reconstruction: &Reconstruction, views: &[View]) -> Heldout {
+pub fn heldout_rms(
+    reconstruction: &Reconstruction,
+    views: &[View],
+) -> (Heldout, Vec<HeldoutImage>) {
     use rayon::prelude::*;
     let atlas = &reconstruction.atlas;
     let caster = crate::geometry::RayCaster::new(&atlas.mesh);
     let (mut err, mut sum, mut pixels) = (0.0, 0.0, 0);
+    let mut images = Vec::with_capacity(views.len());
     for view in views {
         let relit = crate::material::relight(
             atlas,
@@ -168,11 +199,51 @@ pub fn heldout_rms(reconstruction: &Reconstruction, views: &[View]) -> Heldout {
         err += e;
         sum += s;
         pixels += n;
+        images.push(HeldoutImage {
+            name: view.name.clone(),
+            truth: view.radiance.clone(),
+            relit,
+        });
     }
-    Heldout {
+    let heldout = Heldout {
         views: views.len(),
         relative_rms: (err / sum.max(1e-300)).sqrt(),
         pixels,
+        atlas_floor_relative_rms: None,
+    };
+    (heldout, images)
+}
+
+/// The object's truth as a model on `atlas`: each texel its own one-BRDF cluster, the true BRDF
+/// and true (detailed) normal at its centre.
+pub fn truth_at_texels(atlas: &Atlas, object: &BuiltinObject) -> MaterialModel {
+    let points: Vec<_> = atlas
+        .texels
+        .iter()
+        .map(|t| atlas.mesh.surface_point(t.triangle, t.barycentric))
+        .collect();
+    let count = points.len();
+    MaterialModel {
+        atlas_size: atlas.size,
+        clusters: points
+            .iter()
+            .enumerate()
+            .map(|(k, p)| ClusterBasis {
+                name: format!("texel-{k}"),
+                basis: vec![object.brdf.brdf_at(p)],
+            })
+            .collect(),
+        max_basis: 1,
+        cells: atlas.texels.iter().map(|t| [t.x, t.y]).collect(),
+        cluster: (0..count as u32).collect(),
+        weights: vec![1.0; count],
+        normals: points
+            .iter()
+            .map(|p| object.brdf.normal_at(p).cast::<f32>())
+            .collect(),
+        samples: vec![1; count],
+        covariance_rank: vec![1; count],
+        log_covariance_norm: vec![0.0; count],
     }
 }
 
@@ -402,7 +473,7 @@ mod tests {
         };
         run(&builtin(object).unwrap(), &setup, 2, &options, &NoProgress)
             .unwrap()
-            .1
+            .report
     }
 
     /// The seed's five-material sphere: five pure clusters, parameters close to the truth, and

@@ -39,6 +39,11 @@ pub struct Heldout {
     pub relative_rms: f64,
     /// Object pixels compared, over all held-out views.
     pub pixels: usize,
+    /// Simulated objects only: the same figure for the truth itself sampled at the atlas's
+    /// texels (true BRDF and true normal per texel) and relit the same way: the floor any model
+    /// at this atlas resolution reaches, set by surface detail finer than a texel.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub atlas_floor_relative_rms: Option<f64>,
 }
 
 /// Errors against the simulated object's ground truth.

@@ -38,8 +38,8 @@ pub struct Args {
     pub width: u32,
     #[arg(long, default_value_t = 600)]
     pub height: u32,
-    /// Atlas side, texels
-    #[arg(long, default_value_t = 256)]
+    /// Atlas side, texels (512: about one texel per pixel of the default 800×600 views)
+    #[arg(long, default_value_t = 512)]
     pub atlas: u32,
     /// Materials to split into (default: chosen by the split criterion)
     #[arg(long)]
@@ -78,9 +78,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let options = options(args.atlas, args.materials, args.no_normals, args.seed);
     let bar = Bar::new();
-    let (reconstruction, report) = bench::run(&object, &setup, args.heldout, &options, &bar)?;
+    let run = bench::run(&object, &setup, args.heldout, &options, &bar)?;
     bar.0.finish_and_clear();
-    write_outputs(&args.out, &reconstruction, &report)?;
-    println!("{}", serde_json::to_string_pretty(&report)?);
+    write_outputs(&args.out, &run.reconstruction, &run.report, &run.heldout)?;
+    println!("{}", serde_json::to_string_pretty(&run.report)?);
     Ok(())
 }
