@@ -8,7 +8,7 @@ mod pose_search;
 mod raster;
 mod silhouette;
 mod similarity;
-mod simplex;
+pub mod simplex;
 pub mod simulated;
 
 pub use error::RegistrationError;

@@ -1,0 +1,472 @@
+//! Choosing the next view (seed section 7.5.1): camera and lamp directions sampled on a sphere
+//! under a fresh random rotation each view, the best pair refined by the downhill simplex, all
+//! within the workspace; the baselines a person would otherwise use; and the stopping rule.
+
+use std::f64::consts::PI;
+
+use nalgebra::{DVector, Point3, Rotation3, Unit, Vector3};
+use rand::{Rng, RngExt};
+
+use crate::planner::state::{PlanningState, ViewPose};
+use crate::registration::simplex::{SimplexOptions, minimise};
+
+/// Where camera and lamp may go, object-centred: elevations in degrees above the turntable
+/// plane, distances in metres from the object's centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Workspace {
+    pub camera_elevation_deg: (f64, f64),
+    pub light_elevation_deg: (f64, f64),
+    pub camera_distance: f64,
+    pub light_distance: f64,
+    /// Smallest angle between camera and lamp seen from the object (section 7.6.2).
+    pub min_separation_deg: f64,
+}
+
+/// A view as the four angles the search moves: camera azimuth and elevation, lamp azimuth and
+/// elevation, radians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewAngles {
+    pub camera: (f64, f64),
+    pub light: (f64, f64),
+}
+
+fn direction(azimuth: f64, elevation: f64) -> Vector3<f64> {
+    Vector3::new(
+        elevation.cos() * azimuth.cos(),
+        elevation.cos() * azimuth.sin(),
+        elevation.sin(),
+    )
+}
+
+fn angles_of(d: &Vector3<f64>) -> (f64, f64) {
+    (d.y.atan2(d.x), d.z.clamp(-1.0, 1.0).asin())
+}
+
+impl Workspace {
+    fn within(range: (f64, f64), elevation: f64) -> bool {
+        let e = elevation.to_degrees();
+        e >= range.0 - 1e-9 && e <= range.1 + 1e-9
+    }
+
+    /// Whether `angles` lie in the workspace.
+    pub fn reachable(&self, angles: &ViewAngles) -> bool {
+        Self::within(self.camera_elevation_deg, angles.camera.1)
+            && Self::within(self.light_elevation_deg, angles.light.1)
+    }
+
+    /// Camera and lamp positions of `angles` about `centre`.
+    pub fn pose(&self, centre: &Point3<f64>, angles: &ViewAngles) -> ViewPose {
+        ViewPose {
+            camera: centre + direction(angles.camera.0, angles.camera.1) * self.camera_distance,
+            light: centre + direction(angles.light.0, angles.light.1) * self.light_distance,
+        }
+    }
+}
+
+/// Which planner proposes the views.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Planner {
+    /// The uncertainty planner of chapter 7.
+    Uncertainty,
+    /// Cameras on a golden-angle spiral over the workspace, each lamp 45° beside its camera.
+    Uniform,
+    /// Camera and lamp anywhere in the workspace, at random.
+    Random,
+    /// A person's habit: the front half only, the lamp 20–30° beside the camera.
+    Expert,
+}
+
+impl std::str::FromStr for Planner {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "uncertainty" => Ok(Self::Uncertainty),
+            "uniform" => Ok(Self::Uniform),
+            "random" => Ok(Self::Random),
+            "expert" => Ok(Self::Expert),
+            other => Err(format!(
+                "{other}: not a planner (uncertainty, uniform, random, expert)"
+            )),
+        }
+    }
+}
+
+/// How hard the uncertainty planner searches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchOptions {
+    /// Directions on the sphere for the discrete search (camera and lamp each).
+    pub directions: usize,
+    /// Objective evaluations of the simplex refinement.
+    pub refine_evaluations: usize,
+}
+
+impl Default for SearchOptions {
+    fn default() -> Self {
+        Self {
+            directions: 24,
+            refine_evaluations: 60,
+        }
+    }
+}
+
+/// `count` directions spread evenly over the sphere (Fibonacci lattice), turned by `rotation`.
+fn sphere_directions(count: usize, rotation: &Rotation3<f64>) -> Vec<Vector3<f64>> {
+    let golden = PI * (3.0 - 5f64.sqrt());
+    (0..count)
+        .map(|k| {
+            let z = 1.0 - 2.0 * (k as f64 + 0.5) / count as f64;
+            let r = (1.0 - z * z).sqrt();
+            let phi = k as f64 * golden;
+            rotation * Vector3::new(r * phi.cos(), r * phi.sin(), z)
+        })
+        .collect()
+}
+
+fn random_rotation(rng: &mut dyn Rng) -> Rotation3<f64> {
+    let axis = Vector3::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    );
+    let axis = Unit::try_new(axis, 1e-6).unwrap_or(Vector3::z_axis());
+    Rotation3::from_axis_angle(&axis, rng.random_range(0.0..2.0 * PI))
+}
+
+fn random_in(range: (f64, f64), rng: &mut dyn Rng) -> f64 {
+    // Uniform in area: sin(elevation) uniform.
+    let (a, b) = (range.0.to_radians().sin(), range.1.to_radians().sin());
+    rng.random_range(a.min(b)..=a.max(b)).asin()
+}
+
+/// The view `planner` proposes as view number `index` (0-based) of a session of `budget`.
+pub fn propose(
+    planner: Planner,
+    state: &PlanningState,
+    workspace: &Workspace,
+    options: &SearchOptions,
+    index: usize,
+    budget: usize,
+    rng: &mut dyn Rng,
+) -> ViewAngles {
+    match planner {
+        Planner::Uncertainty => best_view(state, workspace, options, rng),
+        Planner::Uniform => {
+            let golden = PI * (3.0 - 5f64.sqrt());
+            let (lo, hi) = workspace.camera_elevation_deg;
+            let t = (index as f64 + 0.5) / budget.max(1) as f64;
+            let elevation = (lo + (hi - lo) * t).to_radians();
+            let azimuth = index as f64 * golden;
+            let light_elevation = elevation.clamp(
+                workspace.light_elevation_deg.0.to_radians(),
+                workspace.light_elevation_deg.1.to_radians(),
+            );
+            ViewAngles {
+                camera: (azimuth, elevation),
+                light: (azimuth + PI / 4.0, light_elevation),
+            }
+        }
+        Planner::Random => loop {
+            let angles = ViewAngles {
+                camera: (
+                    rng.random_range(-PI..PI),
+                    random_in(workspace.camera_elevation_deg, rng),
+                ),
+                light: (
+                    rng.random_range(-PI..PI),
+                    random_in(workspace.light_elevation_deg, rng),
+                ),
+            };
+            let pose = workspace.pose(&Point3::origin(), &angles);
+            if pose.camera.coords.angle(&pose.light.coords)
+                >= workspace.min_separation_deg.to_radians()
+            {
+                return angles;
+            }
+        },
+        Planner::Expert => {
+            let azimuth = rng.random_range(-PI / 2.0..PI / 2.0);
+            let (lo, hi) = workspace.camera_elevation_deg;
+            let elevation = rng.random_range(lo.max(0.0)..=hi.clamp(lo.max(0.0), 45.0));
+            let offset = rng.random_range(20f64..30.0).max(workspace.min_separation_deg);
+            ViewAngles {
+                camera: (azimuth, elevation.to_radians()),
+                light: (
+                    azimuth + offset.to_radians(),
+                    elevation.to_radians().clamp(
+                        workspace.light_elevation_deg.0.to_radians(),
+                        workspace.light_elevation_deg.1.to_radians(),
+                    ),
+                ),
+            }
+        }
+    }
+}
+
+/// Gain of `angles`, or 0 outside the workspace.
+fn gain_of(
+    state: &PlanningState,
+    workspace: &Workspace,
+    centre: &Point3<f64>,
+    angles: &ViewAngles,
+) -> f64 {
+    if !workspace.reachable(angles) {
+        return 0.0;
+    }
+    state.gain(&workspace.pose(centre, angles), workspace.min_separation_deg)
+}
+
+/// The uncertainty planner's view: the best pair of sphere directions within the workspace,
+/// refined by the downhill simplex over the four angles.
+pub fn best_view(
+    state: &PlanningState,
+    workspace: &Workspace,
+    options: &SearchOptions,
+    rng: &mut dyn Rng,
+) -> ViewAngles {
+    let centre = state.atlas.mesh.bounds().centre();
+    let rotation = random_rotation(rng);
+    let candidates: Vec<(f64, f64)> = sphere_directions(options.directions, &rotation)
+        .iter()
+        .map(angles_of)
+        .collect();
+    let mut best = (f64::NEG_INFINITY, None);
+    for &camera in &candidates {
+        for &light in &candidates {
+            let angles = ViewAngles { camera, light };
+            if !workspace.reachable(&angles) {
+                continue;
+            }
+            let gain = gain_of(state, workspace, &centre, &angles);
+            if gain > best.0 {
+                best = (gain, Some(angles));
+            }
+        }
+    }
+    let start = best.1.unwrap_or(ViewAngles {
+        camera: (0.0, workspace.camera_elevation_deg.0.to_radians()),
+        light: (PI / 2.0, workspace.light_elevation_deg.0.to_radians()),
+    });
+    let x0 = DVector::from_vec(vec![start.camera.0, start.camera.1, start.light.0, start.light.1]);
+    let step = 0.5 * (4.0 * PI / options.directions as f64).sqrt();
+    let to_angles = |x: &DVector<f64>| ViewAngles {
+        camera: (x[0], x[1]),
+        light: (x[2], x[3]),
+    };
+    let mut objective = |x: &DVector<f64>| -gain_of(state, workspace, &centre, &to_angles(x));
+    let refined = minimise(
+        &mut objective,
+        &x0,
+        &DVector::from_element(4, step),
+        &SimplexOptions {
+            max_evaluations: options.refine_evaluations,
+            ..SimplexOptions::default()
+        },
+        rng,
+    );
+    if -refined.value > best.0 {
+        to_angles(&refined.x)
+    } else {
+        start
+    }
+}
+
+/// Why a session stops.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The last view raised no texel's rank and shrank the covariance of the texels already
+    /// measured in full by less than the threshold's share.
+    GainBelowThreshold,
+    /// The view budget is spent.
+    BudgetSpent,
+}
+
+/// The stopping rule, from the per-texel log10 ‖CoV‖ (+inf below full rank) and rank sums
+/// before and after the last view. Texels no view reaches (the underside on a turntable) would
+/// dominate any sum of rank-aware scores for ever, so the rule reads ranks gained and the
+/// relative shrinking of ‖CoV‖ over the texels that were already fully measured instead.
+pub fn should_stop(
+    before: (&[f64], u64),
+    after: (&[f64], u64),
+    views: usize,
+    budget: usize,
+    threshold: f64,
+) -> Option<StopReason> {
+    if views >= budget {
+        return Some(StopReason::BudgetSpent);
+    }
+    if after.1 > before.1 {
+        return None;
+    }
+    let (mut old, mut new) = (0.0, 0.0);
+    for (b, a) in before.0.iter().zip(after.0) {
+        if b.is_finite() {
+            old += 10f64.powf(*b);
+            new += 10f64.powf(*a);
+        }
+    }
+    (old > 0.0 && (old - new) < threshold * old).then_some(StopReason::GainBelowThreshold)
+}
+
+/// A planned acquisition run against a known truth: the views, the objective and fully
+/// measured texels after each, and why it stopped.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PlanRun {
+    pub views: Vec<[f64; 4]>,
+    pub objective: Vec<f64>,
+    pub full_rank_texels: Vec<usize>,
+    pub stop: StopReason,
+}
+
+/// Plan and "capture" views one after another, each adding its samples to `state` (whose
+/// estimate is the truth, or the current fit in a session), until the stopping rule says stop.
+pub fn plan_run(
+    state: &mut PlanningState,
+    planner: Planner,
+    workspace: &Workspace,
+    options: &SearchOptions,
+    budget: usize,
+    threshold: f64,
+    rng: &mut dyn Rng,
+) -> PlanRun {
+    let centre = state.atlas.mesh.bounds().centre();
+    let mut run = PlanRun {
+        views: Vec::new(),
+        objective: Vec::new(),
+        full_rank_texels: Vec::new(),
+        stop: StopReason::BudgetSpent,
+    };
+    let mut before = (state.log_covariance_norms(), state.rank_sum());
+    for index in 0..budget {
+        let angles = propose(planner, state, workspace, options, index, budget, rng);
+        state.add_view(&workspace.pose(&centre, &angles));
+        run.views.push([
+            angles.camera.0.to_degrees(),
+            angles.camera.1.to_degrees(),
+            angles.light.0.to_degrees(),
+            angles.light.1.to_degrees(),
+        ]);
+        run.objective.push(state.objective());
+        run.full_rank_texels.push(state.full_rank_texels());
+        let after = (state.log_covariance_norms(), state.rank_sum());
+        if let Some(reason) = should_stop(
+            (&before.0, before.1),
+            (&after.0, after.1),
+            index + 1,
+            budget,
+            threshold,
+        ) {
+            run.stop = reason;
+            break;
+        }
+        before = after;
+    }
+    run
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::atlas::{AtlasOptions, build};
+    use crate::objects::builtin;
+    use crate::planner::truth_params;
+    use rand::SeedableRng;
+    use rand_pcg::Pcg64;
+
+    const WORKSPACE: Workspace = Workspace {
+        camera_elevation_deg: (-10.0, 70.0),
+        light_elevation_deg: (0.0, 80.0),
+        camera_distance: 0.6,
+        light_distance: 0.5,
+        min_separation_deg: 10.0,
+    };
+    const FAST: SearchOptions = SearchOptions {
+        directions: 16,
+        refine_evaluations: 30,
+    };
+
+    fn sphere5_state() -> PlanningState {
+        let object = builtin("sphere5").unwrap();
+        let atlas = build(&object.mesh, 24, &AtlasOptions::default()).unwrap();
+        let params = truth_params(&atlas, &object);
+        PlanningState::new(atlas, params)
+    }
+
+    fn run(planner: Planner, views: usize, seed: u64) -> PlanRun {
+        let mut state = sphere5_state();
+        let mut rng = Pcg64::seed_from_u64(seed);
+        plan_run(&mut state, planner, &WORKSPACE, &FAST, views, 0.0, &mut rng)
+    }
+
+    /// After the same number of views, the uncertainty planner leaves a lower objective (eq. 7.7,
+    /// rank-aware) than a person's habit, random views and the uniform spiral, on two seeds.
+    #[test]
+    fn the_uncertainty_planner_leaves_less_uncertainty_than_the_baselines() {
+        for seed in [1, 2] {
+            let views = 6;
+            let left = |p| *run(p, views, seed).objective.last().unwrap();
+            let planned = left(Planner::Uncertainty);
+            let others = [Planner::Expert, Planner::Random, Planner::Uniform].map(left);
+            assert!(
+                others.iter().all(|&o| planned < o),
+                "seed {seed}: uncertainty {planned:e}, expert/random/uniform {others:?}"
+            );
+        }
+    }
+
+    /// No planner proposes a view outside a narrow workspace, however much it would gain there.
+    #[test]
+    fn proposals_stay_in_the_workspace() {
+        let narrow = Workspace {
+            camera_elevation_deg: (30.0, 40.0),
+            light_elevation_deg: (50.0, 60.0),
+            ..WORKSPACE
+        };
+        let state = sphere5_state();
+        let mut rng = Pcg64::seed_from_u64(5);
+        for planner in [
+            Planner::Uncertainty,
+            Planner::Uniform,
+            Planner::Random,
+            Planner::Expert,
+        ] {
+            for index in 0..3 {
+                let angles = propose(planner, &state, &narrow, &FAST, index, 3, &mut rng);
+                assert!(narrow.reachable(&angles), "{planner:?}: {angles:?}");
+                let pose = narrow.pose(&Point3::origin(), &angles);
+                assert!(
+                    pose.camera.coords.angle(&pose.light.coords) >= 10f64.to_radians() - 1e-9,
+                    "{planner:?}: camera and lamp too close: {angles:?}"
+                );
+            }
+        }
+    }
+
+    /// The objective never rises over a run, and the run ends at its budget.
+    #[test]
+    fn the_objective_never_rises() {
+        let run = run(Planner::Uncertainty, 5, 3);
+        assert!(run.objective.windows(2).all(|w| w[1] <= w[0]), "{run:?}");
+        assert_eq!((run.views.len(), run.stop), (5, StopReason::BudgetSpent));
+    }
+
+    /// The rule stops on a small shrinking of the fully measured texels' ‖CoV‖, not while ranks
+    /// are gained, and ignores texels that stay unmeasured.
+    #[test]
+    fn the_stopping_rule_reads_ranks_and_the_measured_texels() {
+        let inf = f64::INFINITY;
+        let before = [0.0, 0.0, inf, inf];
+        let shrunk = [-0.01, -0.01, inf, inf];
+        assert_eq!(
+            should_stop((&before, 8), (&shrunk, 8), 3, 10, 0.05),
+            Some(StopReason::GainBelowThreshold)
+        );
+        assert_eq!(should_stop((&before, 8), (&shrunk, 9), 3, 10, 0.05), None);
+        let halved = [-0.3, -0.3, inf, inf];
+        assert_eq!(should_stop((&before, 8), (&halved, 8), 3, 10, 0.05), None);
+        assert_eq!(
+            should_stop((&before, 8), (&halved, 9), 10, 10, 0.05),
+            Some(StopReason::BudgetSpent)
+        );
+    }
+}
