@@ -518,3 +518,44 @@ fn bench_reconstruct_then_render_relights_sphere5_as_the_renderer_shows_it() {
         "relit vs truth: relative RMS {relative}"
     );
 }
+
+#[test]
+fn bench_plan_compares_the_planners_and_draws_their_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("plan");
+    let output = lumitexel()
+        .args(["bench", "plan", "--object", "sphere5", "--views", "4"])
+        .args(["--atlas", "24", "--directions", "10", "--out"])
+        .arg(&run)
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("plan.json")).unwrap()).unwrap();
+    let planners = plan["planners"].as_array().unwrap();
+    let names: Vec<&str> = planners
+        .iter()
+        .map(|p| p["planner"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["uncertainty", "uniform", "random", "expert"]);
+    let last = |p: &serde_json::Value| p["objective"].as_array().unwrap()[3].as_f64().unwrap();
+    for p in planners {
+        let objective: Vec<f64> = p["objective"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(objective.len(), 4, "{p}");
+        assert!(objective.windows(2).all(|w| w[1] <= w[0]), "{p}");
+        assert!(last(&planners[0]) <= last(p), "uncertainty leaves the least: {plan}");
+    }
+    let size = |name: &str| {
+        let picture = image::open(run.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        (picture.width(), picture.height())
+    };
+    assert_eq!(size("objective.png"), (640, 400));
+    assert_eq!(size("uncertainty-uncertainty.png"), (504, 504));
+    assert_eq!(size("painted-expert.png"), (1200, 240));
+}

@@ -125,9 +125,12 @@ pub const INFINITE: f64 = 1e9;
 pub struct Uncertainty {
     pub rank: u8,
     pub covariance_norm: f64,
-    /// `covariance_norm` at full rank; below it 10^(4−k)·`INFINITE` plus the norm so far, so
-    /// each rank gained is worth more than any shrinking at the same rank, the lower ranks most
-    /// (the seed's F(k ≤ L) = 10^(L−k)·(Inf − σ_k), as a value whose decrease is the gain).
+    /// `covariance_norm` at full rank; below it (4 − k)·`INFINITE` plus the norm so far (capped
+    /// at half of `INFINITE`), so each rank gained outweighs any shrinking at one rank, and every
+    /// rank gained counts the same. This is the seed's F(k ≤ L) = Inf − σ_k, written as a value
+    /// whose decrease is the gain. The seed's other choice, 10^(L−k)·(Inf − σ_k), favours low ranks
+    /// so strongly that on sphere5 (64² atlas, 12 views) no texel reached full rank, while
+    /// random views gave 109 texels full rank.
     pub score: f64,
 }
 
@@ -155,11 +158,11 @@ pub fn uncertainty(hessian: &TexelHessian) -> Uncertainty {
         covariance_norm
     } else {
         let finite = if covariance_norm.is_finite() {
-            covariance_norm.min(INFINITE)
+            covariance_norm.min(0.5 * INFINITE)
         } else {
             0.0
         };
-        10f64.powi(4 - i32::from(rank)) * INFINITE + finite
+        f64::from(4 - rank) * INFINITE + finite
     };
     Uncertainty {
         rank,

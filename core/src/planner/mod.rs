@@ -1,14 +1,15 @@
 //! The uncertainty planner (seed chapter 7): per-texel accumulated Hessians of the one-lobe
 //! monochrome Lafortune model and the rank-aware uncertainty they give (`hessian.rs`), the
 //! planning state that updates them from views and evaluates proposed ones (`state.rs`), and
-//! the search, baselines and stopping rule (`search.rs`).
+//! the search, baselines and stopping rule (`search.rs`), and its pictures (`pictures.rs`).
 
 pub mod hessian;
+pub mod pictures;
 pub mod search;
 pub mod state;
 
 pub use hessian::{LobeParams, TexelHessian, Uncertainty, uncertainty};
-pub use search::{PlanRun, Planner, SearchOptions, StopReason, Workspace, plan_run};
+pub use search::{PlanRun, Planner, RunLimits, SearchOptions, StopReason, Workspace, plan_run};
 pub use state::{PlanningState, ViewPose};
 
 use crate::atlas::Atlas;

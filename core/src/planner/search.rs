@@ -8,6 +8,7 @@ use nalgebra::{DVector, Point3, Rotation3, Unit, Vector3};
 use rand::{Rng, RngExt};
 
 use crate::planner::state::{PlanningState, ViewPose};
+use crate::reconstruct::Progress;
 use crate::registration::simplex::{SimplexOptions, minimise};
 
 /// Where camera and lamp may go, object-centred: elevations in degrees above the turntable
@@ -74,6 +75,24 @@ pub enum Planner {
     Random,
     /// A person's habit: the front half only, the lamp 20–30° beside the camera.
     Expert,
+}
+
+impl Planner {
+    pub const ALL: [Planner; 4] = [
+        Planner::Uncertainty,
+        Planner::Uniform,
+        Planner::Random,
+        Planner::Expert,
+    ];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Uncertainty => "uncertainty",
+            Self::Uniform => "uniform",
+            Self::Random => "random",
+            Self::Expert => "expert",
+        }
+    }
 }
 
 impl std::str::FromStr for Planner {
@@ -187,7 +206,9 @@ pub fn propose(
             let azimuth = rng.random_range(-PI / 2.0..PI / 2.0);
             let (lo, hi) = workspace.camera_elevation_deg;
             let elevation = rng.random_range(lo.max(0.0)..=hi.clamp(lo.max(0.0), 45.0));
-            let offset = rng.random_range(20f64..30.0).max(workspace.min_separation_deg);
+            let offset = rng
+                .random_range(20f64..30.0)
+                .max(workspace.min_separation_deg);
             ViewAngles {
                 camera: (azimuth, elevation.to_radians()),
                 light: (
@@ -212,7 +233,10 @@ fn gain_of(
     if !workspace.reachable(angles) {
         return 0.0;
     }
-    state.gain(&workspace.pose(centre, angles), workspace.min_separation_deg)
+    state.gain(
+        &workspace.pose(centre, angles),
+        workspace.min_separation_deg,
+    )
 }
 
 /// The uncertainty planner's view: the best pair of sphere directions within the workspace,
@@ -246,7 +270,12 @@ pub fn best_view(
         camera: (0.0, workspace.camera_elevation_deg.0.to_radians()),
         light: (PI / 2.0, workspace.light_elevation_deg.0.to_radians()),
     });
-    let x0 = DVector::from_vec(vec![start.camera.0, start.camera.1, start.light.0, start.light.1]);
+    let x0 = DVector::from_vec(vec![
+        start.camera.0,
+        start.camera.1,
+        start.light.0,
+        start.light.1,
+    ]);
     let step = 0.5 * (4.0 * PI / options.directions as f64).sqrt();
     let to_angles = |x: &DVector<f64>| ViewAngles {
         camera: (x[0], x[1]),
@@ -318,17 +347,34 @@ pub struct PlanRun {
     pub stop: StopReason,
 }
 
+/// What a planned run may do and when it stops.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunLimits {
+    pub workspace: Workspace,
+    pub search: SearchOptions,
+    /// Most views.
+    pub budget: usize,
+    /// The stopping rule's threshold (0: use the whole budget).
+    pub threshold: f64,
+}
+
 /// Plan and "capture" views one after another, each adding its samples to `state` (whose
 /// estimate is the truth, or the current fit in a session), until the stopping rule says stop.
 pub fn plan_run(
     state: &mut PlanningState,
     planner: Planner,
-    workspace: &Workspace,
-    options: &SearchOptions,
-    budget: usize,
-    threshold: f64,
+    limits: &RunLimits,
     rng: &mut dyn Rng,
+    progress: &dyn Progress,
 ) -> PlanRun {
+    let RunLimits {
+        workspace,
+        search: options,
+        budget,
+        threshold,
+    } = *limits;
+    let (workspace, options) = (&workspace, &options);
+    progress.stage(planner.name(), budget as u64);
     let centre = state.atlas.mesh.bounds().centre();
     let mut run = PlanRun {
         views: Vec::new(),
@@ -348,6 +394,7 @@ pub fn plan_run(
         ]);
         run.objective.push(state.objective());
         run.full_rank_texels.push(state.full_rank_texels());
+        progress.advance(1);
         let after = (state.log_covariance_norms(), state.rank_sum());
         if let Some(reason) = should_stop(
             (&before.0, before.1),
@@ -370,6 +417,7 @@ mod tests {
     use crate::atlas::{AtlasOptions, build};
     use crate::objects::builtin;
     use crate::planner::truth_params;
+    use crate::reconstruct::NoProgress;
     use rand::SeedableRng;
     use rand_pcg::Pcg64;
 
@@ -395,7 +443,13 @@ mod tests {
     fn run(planner: Planner, views: usize, seed: u64) -> PlanRun {
         let mut state = sphere5_state();
         let mut rng = Pcg64::seed_from_u64(seed);
-        plan_run(&mut state, planner, &WORKSPACE, &FAST, views, 0.0, &mut rng)
+        let limits = RunLimits {
+            workspace: WORKSPACE,
+            search: FAST,
+            budget: views,
+            threshold: 0.0,
+        };
+        plan_run(&mut state, planner, &limits, &mut rng, &NoProgress)
     }
 
     /// After the same number of views, the uncertainty planner leaves a lower objective (eq. 7.7,

@@ -37,6 +37,8 @@ pub enum Bench {
     Reconstruct(crate::cli::bench_reconstruct::Args),
     /// Cluster, project and fit normals to a million synthetic lumitexels, timed
     Lumitexels(crate::cli::bench_lumitexels::Args),
+    /// Compare the view planners on a built-in object with known materials
+    Plan(crate::cli::bench_plan::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -132,6 +134,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         Bench::Reconstruct(args) => crate::cli::bench_reconstruct::run(args),
         Bench::Lumitexels(args) => crate::cli::bench_lumitexels::run(args),
+        Bench::Plan(args) => crate::cli::bench_plan::run(args),
     }
 }
 

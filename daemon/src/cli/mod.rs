@@ -3,6 +3,7 @@
 
 pub mod bench;
 mod bench_lumitexels;
+mod bench_plan;
 mod bench_reconstruct;
 pub mod calibrate_lens;
 pub mod calibrate_light;
