@@ -12,6 +12,7 @@ pub mod export;
 pub mod fit;
 pub mod geometry;
 pub mod hdr;
+pub mod kinematics;
 pub mod lens;
 pub mod light;
 pub mod linear_image;

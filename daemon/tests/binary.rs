@@ -549,7 +549,10 @@ fn bench_plan_compares_the_planners_and_draws_their_pictures() {
             .collect();
         assert_eq!(objective.len(), 4, "{p}");
         assert!(objective.windows(2).all(|w| w[1] <= w[0]), "{p}");
-        assert!(last(&planners[0]) <= last(p), "uncertainty leaves the least: {plan}");
+        assert!(
+            last(&planners[0]) <= last(p),
+            "uncertainty leaves the least: {plan}"
+        );
     }
     let size = |name: &str| {
         let picture = image::open(run.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));

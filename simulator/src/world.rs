@@ -18,6 +18,7 @@ use std::time::Duration;
 
 use lumitexel_core::camera::{Camera, Intrinsics};
 use lumitexel_core::geometry::{Mesh, RayCaster};
+use lumitexel_core::kinematics::{Angle, Kinematics, Mount, Turntable};
 use lumitexel_core::objects::{self, BuiltinObject};
 use lumitexel_core::render::props::Prop;
 use lumitexel_core::render::scene::{Background, PointLight, Scene, SceneObject};
@@ -229,6 +230,43 @@ impl ArmGeometry {
             &self.centre,
             &up,
         )
+    }
+
+    /// These arms as a rig's kinematics: the turntable, the camera on a fixed arc at azimuth 0
+    /// raised by its elevation axis, the lamp at `lamp_distance_m` on its azimuth and elevation
+    /// axes; `axis_of` names the axis moving each joint (a joint without one stays at 0).
+    pub fn kinematics(
+        &self,
+        lamp_distance_m: f64,
+        axis_of: impl Fn(Joint) -> Option<String>,
+    ) -> Kinematics {
+        let angle = |joint: Joint| match axis_of(joint) {
+            Some(id) => Angle::Axis {
+                id,
+                zero_deg: 0.0,
+                sign: 1.0,
+                range_deg: (-360.0, 360.0),
+            },
+            None => Angle::Fixed(0.0),
+        };
+        Kinematics {
+            centre: self.centre,
+            turntable: axis_of(Joint::Turntable).map(|id| Turntable {
+                id,
+                sign: 1.0,
+                range_deg: None,
+            }),
+            camera: Mount {
+                azimuth: Angle::Fixed(0.0),
+                elevation: angle(Joint::CameraElevation),
+                distance_m: self.camera_distance_m,
+            },
+            lamp: Mount {
+                azimuth: angle(Joint::LampAzimuth),
+                elevation: angle(Joint::LampElevation),
+                distance_m: lamp_distance_m,
+            },
+        }
     }
 
     /// The camera at `elevation` in the coordinates of the object on the turntable at
@@ -671,6 +709,42 @@ mod tests {
         w.place(Joint::Turntable, std::f64::consts::FRAC_PI_2);
         let p = w.object_to_world() * Point3::new(0.1, 0.0, 0.05);
         assert!((p - Point3::new(0.0, 0.1, 0.05)).norm() < 1e-12);
+    }
+
+    /// The arms described as kinematics place camera and lamp exactly where the world does.
+    #[test]
+    fn the_arms_kinematics_place_camera_and_lamp_as_the_world_does() {
+        let mut w = empty_world();
+        let kinematics = w
+            .arms()
+            .kinematics(w.config.lamp_distance_m, |j| Some(format!("{j:?}")));
+        let intrinsics = Intrinsics::from_fov(320, 240, 0.6);
+        for (t, e, a, l) in [
+            (0.0, 0.0, 0.5, 0.2),
+            (1.3, 0.4, -2.0, 1.0),
+            (-2.9, 1.2, 3.0, 0.7),
+        ] {
+            w.place(Joint::Turntable, t);
+            w.place(Joint::CameraElevation, e);
+            w.place(Joint::LampAzimuth, a);
+            w.place(Joint::LampElevation, l);
+            let positions = [
+                (Joint::Turntable, t),
+                (Joint::CameraElevation, e),
+                (Joint::LampAzimuth, a),
+                (Joint::LampElevation, l),
+            ]
+            .map(|(j, p)| (format!("{j:?}"), p))
+            .into();
+            let camera = kinematics.camera(&positions, &intrinsics).unwrap();
+            let truth = w.object_camera(&intrinsics);
+            let difference =
+                camera.world_to_camera.to_homogeneous() - truth.world_to_camera.to_homogeneous();
+            assert!(difference.norm() < 1e-9, "{t} {e}: {difference}");
+            let placed = kinematics.forward(&positions).unwrap();
+            let lamp_in_object = w.object_to_world().inverse() * w.lamp_position();
+            assert!((placed.lamp - lamp_in_object).norm() < 1e-9, "{placed:?}");
+        }
     }
 
     #[test]

@@ -4,27 +4,26 @@
 
 use std::f64::consts::PI;
 
-use nalgebra::{DVector, Point3, Rotation3, Unit, Vector3};
+use nalgebra::{DVector, Rotation3, Unit, Vector3};
 use rand::{Rng, RngExt};
 
+use crate::kinematics::{Angle, Directions, Kinematics};
 use crate::planner::state::{PlanningState, ViewPose};
 use crate::reconstruct::Progress;
 use crate::registration::simplex::{SimplexOptions, minimise};
 
-/// Where camera and lamp may go, object-centred: elevations in degrees above the turntable
-/// plane, distances in metres from the object's centre.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Where camera and lamp may go: the rig's kinematics (axis ranges, fixed angles, mount
+/// distances; manual axes are ranges a person may be asked to reach) and the smallest
+/// camera–lamp angle seen from the object (section 7.6.2). Its centre is in the planning
+/// atlas's (the object's) coordinates.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Workspace {
-    pub camera_elevation_deg: (f64, f64),
-    pub light_elevation_deg: (f64, f64),
-    pub camera_distance: f64,
-    pub light_distance: f64,
-    /// Smallest angle between camera and lamp seen from the object (section 7.6.2).
+    pub kinematics: Kinematics,
     pub min_separation_deg: f64,
 }
 
 /// A view as the four angles the search moves: camera azimuth and elevation, lamp azimuth and
-/// elevation, radians.
+/// elevation, radians, in the object's frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewAngles {
     pub camera: (f64, f64),
@@ -43,24 +42,74 @@ fn angles_of(d: &Vector3<f64>) -> (f64, f64) {
     (d.y.atan2(d.x), d.z.clamp(-1.0, 1.0).asin())
 }
 
-impl Workspace {
-    fn within(range: (f64, f64), elevation: f64) -> bool {
-        let e = elevation.to_degrees();
-        e >= range.0 - 1e-9 && e <= range.1 + 1e-9
-    }
-
-    /// Whether `angles` lie in the workspace.
-    pub fn reachable(&self, angles: &ViewAngles) -> bool {
-        Self::within(self.camera_elevation_deg, angles.camera.1)
-            && Self::within(self.light_elevation_deg, angles.light.1)
-    }
-
-    /// Camera and lamp positions of `angles` about `centre`.
-    pub fn pose(&self, centre: &Point3<f64>, angles: &ViewAngles) -> ViewPose {
-        ViewPose {
-            camera: centre + direction(angles.camera.0, angles.camera.1) * self.camera_distance,
-            light: centre + direction(angles.light.0, angles.light.1) * self.light_distance,
+/// The range of elevations (degrees) an angle of a mount takes.
+fn angle_range(angle: &Angle) -> (f64, f64) {
+    match angle {
+        Angle::Fixed(v) => (*v, *v),
+        Angle::Axis {
+            zero_deg,
+            sign,
+            range_deg: (lo, hi),
+            ..
+        } => {
+            let (a, b) = (zero_deg + sign * lo, zero_deg + sign * hi);
+            (a.min(b), a.max(b))
         }
+    }
+}
+
+impl ViewAngles {
+    fn directions(&self) -> Directions {
+        let deg = |(a, e): (f64, f64)| (a.to_degrees(), e.to_degrees());
+        Directions {
+            camera: deg(self.camera),
+            lamp: deg(self.light),
+        }
+    }
+
+    fn of(directions: &Directions) -> Self {
+        let rad = |(a, e): (f64, f64)| (a.to_radians(), e.to_radians());
+        Self {
+            camera: rad(directions.camera),
+            light: rad(directions.lamp),
+        }
+    }
+}
+
+impl Workspace {
+    /// Camera elevations the rig can give, degrees.
+    pub fn camera_elevation_deg(&self) -> (f64, f64) {
+        angle_range(&self.kinematics.camera.elevation)
+    }
+
+    /// Lamp elevations the rig can give, degrees.
+    pub fn light_elevation_deg(&self) -> (f64, f64) {
+        angle_range(&self.kinematics.lamp.elevation)
+    }
+
+    /// Whether the rig reaches `angles` exactly.
+    pub fn reachable(&self, angles: &ViewAngles) -> bool {
+        self.kinematics.inverse(&angles.directions()).is_ok()
+    }
+
+    /// The view nearest to `angles` that the rig reaches.
+    pub fn reach(&self, angles: &ViewAngles) -> ViewAngles {
+        ViewAngles::of(&self.kinematics.nearest_reachable(&angles.directions()))
+    }
+
+    /// Camera and lamp positions of `angles` (object frame).
+    pub fn pose(&self, angles: &ViewAngles) -> ViewPose {
+        let k = &self.kinematics;
+        ViewPose {
+            camera: k.centre + direction(angles.camera.0, angles.camera.1) * k.camera.distance_m,
+            light: k.centre + direction(angles.light.0, angles.light.1) * k.lamp.distance_m,
+        }
+    }
+
+    fn separated(&self, angles: &ViewAngles) -> bool {
+        let pose = self.pose(angles);
+        let c = &self.kinematics.centre;
+        (pose.camera - c).angle(&(pose.light - c)) >= self.min_separation_deg.to_radians() - 1e-9
     }
 }
 
@@ -157,7 +206,8 @@ fn random_in(range: (f64, f64), rng: &mut dyn Rng) -> f64 {
     rng.random_range(a.min(b)..=a.max(b)).asin()
 }
 
-/// The view `planner` proposes as view number `index` (0-based) of a session of `budget`.
+/// The view `planner` proposes as view number `index` (0-based) of a session of `budget`;
+/// always one the rig reaches (the baselines' wishes are moved to the nearest reachable view).
 pub fn propose(
     planner: Planner,
     state: &PlanningState,
@@ -167,44 +217,42 @@ pub fn propose(
     budget: usize,
     rng: &mut dyn Rng,
 ) -> ViewAngles {
-    match planner {
-        Planner::Uncertainty => best_view(state, workspace, options, rng),
+    let (camera_range, light_range) = (
+        workspace.camera_elevation_deg(),
+        workspace.light_elevation_deg(),
+    );
+    let clamp_light = |e: f64| e.clamp(light_range.0.to_radians(), light_range.1.to_radians());
+    let wish = match planner {
+        Planner::Uncertainty => return best_view(state, workspace, options, rng),
         Planner::Uniform => {
             let golden = PI * (3.0 - 5f64.sqrt());
-            let (lo, hi) = workspace.camera_elevation_deg;
+            let (lo, hi) = camera_range;
             let t = (index as f64 + 0.5) / budget.max(1) as f64;
             let elevation = (lo + (hi - lo) * t).to_radians();
             let azimuth = index as f64 * golden;
-            let light_elevation = elevation.clamp(
-                workspace.light_elevation_deg.0.to_radians(),
-                workspace.light_elevation_deg.1.to_radians(),
-            );
             ViewAngles {
                 camera: (azimuth, elevation),
-                light: (azimuth + PI / 4.0, light_elevation),
+                light: (azimuth + PI / 4.0, clamp_light(elevation)),
             }
         }
-        Planner::Random => loop {
-            let angles = ViewAngles {
-                camera: (
-                    rng.random_range(-PI..PI),
-                    random_in(workspace.camera_elevation_deg, rng),
-                ),
-                light: (
-                    rng.random_range(-PI..PI),
-                    random_in(workspace.light_elevation_deg, rng),
-                ),
-            };
-            let pose = workspace.pose(&Point3::origin(), &angles);
-            if pose.camera.coords.angle(&pose.light.coords)
-                >= workspace.min_separation_deg.to_radians()
-            {
-                return angles;
+        Planner::Random => {
+            let mut last = None;
+            for _ in 0..200 {
+                let wish = ViewAngles {
+                    camera: (rng.random_range(-PI..PI), random_in(camera_range, rng)),
+                    light: (rng.random_range(-PI..PI), random_in(light_range, rng)),
+                };
+                let reached = workspace.reach(&wish);
+                last = Some(reached);
+                if workspace.separated(&reached) {
+                    break;
+                }
             }
-        },
+            return last.expect("at least one try");
+        }
         Planner::Expert => {
             let azimuth = rng.random_range(-PI / 2.0..PI / 2.0);
-            let (lo, hi) = workspace.camera_elevation_deg;
+            let (lo, hi) = camera_range;
             let elevation = rng.random_range(lo.max(0.0)..=hi.clamp(lo.max(0.0), 45.0));
             let offset = rng
                 .random_range(20f64..30.0)
@@ -213,41 +261,29 @@ pub fn propose(
                 camera: (azimuth, elevation.to_radians()),
                 light: (
                     azimuth + offset.to_radians(),
-                    elevation.to_radians().clamp(
-                        workspace.light_elevation_deg.0.to_radians(),
-                        workspace.light_elevation_deg.1.to_radians(),
-                    ),
+                    clamp_light(elevation.to_radians()),
                 ),
             }
         }
-    }
+    };
+    workspace.reach(&wish)
 }
 
-/// Gain of `angles`, or 0 outside the workspace.
-fn gain_of(
-    state: &PlanningState,
-    workspace: &Workspace,
-    centre: &Point3<f64>,
-    angles: &ViewAngles,
-) -> f64 {
-    if !workspace.reachable(angles) {
-        return 0.0;
-    }
-    state.gain(
-        &workspace.pose(centre, angles),
-        workspace.min_separation_deg,
-    )
+/// Gain of the reachable view nearest to `angles`, and that view.
+fn gain_of(state: &PlanningState, workspace: &Workspace, angles: &ViewAngles) -> (f64, ViewAngles) {
+    let reached = workspace.reach(angles);
+    let gain = state.gain(&workspace.pose(&reached), workspace.min_separation_deg);
+    (gain, reached)
 }
 
-/// The uncertainty planner's view: the best pair of sphere directions within the workspace,
-/// refined by the downhill simplex over the four angles.
+/// The uncertainty planner's view: the best pair of sphere directions (each moved to the
+/// nearest view the rig reaches), refined by the downhill simplex over the four angles.
 pub fn best_view(
     state: &PlanningState,
     workspace: &Workspace,
     options: &SearchOptions,
     rng: &mut dyn Rng,
 ) -> ViewAngles {
-    let centre = state.atlas.mesh.bounds().centre();
     let rotation = random_rotation(rng);
     let candidates: Vec<(f64, f64)> = sphere_directions(options.directions, &rotation)
         .iter()
@@ -256,19 +292,17 @@ pub fn best_view(
     let mut best = (f64::NEG_INFINITY, None);
     for &camera in &candidates {
         for &light in &candidates {
-            let angles = ViewAngles { camera, light };
-            if !workspace.reachable(&angles) {
-                continue;
-            }
-            let gain = gain_of(state, workspace, &centre, &angles);
+            let (gain, reached) = gain_of(state, workspace, &ViewAngles { camera, light });
             if gain > best.0 {
-                best = (gain, Some(angles));
+                best = (gain, Some(reached));
             }
         }
     }
-    let start = best.1.unwrap_or(ViewAngles {
-        camera: (0.0, workspace.camera_elevation_deg.0.to_radians()),
-        light: (PI / 2.0, workspace.light_elevation_deg.0.to_radians()),
+    let start = best.1.unwrap_or_else(|| {
+        workspace.reach(&ViewAngles {
+            camera: (0.0, 0.0),
+            light: (PI / 2.0, 0.0),
+        })
     });
     let x0 = DVector::from_vec(vec![
         start.camera.0,
@@ -281,7 +315,7 @@ pub fn best_view(
         camera: (x[0], x[1]),
         light: (x[2], x[3]),
     };
-    let mut objective = |x: &DVector<f64>| -gain_of(state, workspace, &centre, &to_angles(x));
+    let mut objective = |x: &DVector<f64>| -gain_of(state, workspace, &to_angles(x)).0;
     let refined = minimise(
         &mut objective,
         &x0,
@@ -293,7 +327,7 @@ pub fn best_view(
         rng,
     );
     if -refined.value > best.0 {
-        to_angles(&refined.x)
+        workspace.reach(&to_angles(&refined.x))
     } else {
         start
     }
@@ -348,7 +382,7 @@ pub struct PlanRun {
 }
 
 /// What a planned run may do and when it stops.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RunLimits {
     pub workspace: Workspace,
     pub search: SearchOptions,
@@ -372,10 +406,9 @@ pub fn plan_run(
         search: options,
         budget,
         threshold,
-    } = *limits;
-    let (workspace, options) = (&workspace, &options);
+    } = limits;
+    let (budget, threshold) = (*budget, *threshold);
     progress.stage(planner.name(), budget as u64);
-    let centre = state.atlas.mesh.bounds().centre();
     let mut run = PlanRun {
         views: Vec::new(),
         objective: Vec::new(),
@@ -385,7 +418,7 @@ pub fn plan_run(
     let mut before = (state.log_covariance_norms(), state.rank_sum());
     for index in 0..budget {
         let angles = propose(planner, state, workspace, options, index, budget, rng);
-        state.add_view(&workspace.pose(&centre, &angles));
+        state.add_view(&workspace.pose(&angles));
         run.views.push([
             angles.camera.0.to_degrees(),
             angles.camera.1.to_degrees(),
@@ -418,16 +451,51 @@ mod tests {
     use crate::objects::builtin;
     use crate::planner::truth_params;
     use crate::reconstruct::NoProgress;
+    use nalgebra::Point3;
     use rand::SeedableRng;
     use rand_pcg::Pcg64;
 
-    const WORKSPACE: Workspace = Workspace {
-        camera_elevation_deg: (-10.0, 70.0),
-        light_elevation_deg: (0.0, 80.0),
-        camera_distance: 0.6,
-        light_distance: 0.5,
-        min_separation_deg: 10.0,
-    };
+    /// sphere5's centre in its own coordinates.
+    const CENTRE: Point3<f64> = Point3::new(0.0, 0.0, 0.1);
+
+    fn manual(camera_elevation: (f64, f64), light_elevation: (f64, f64)) -> Workspace {
+        Workspace {
+            kinematics: Kinematics::manual(CENTRE, (0.6, camera_elevation), (0.5, light_elevation)),
+            min_separation_deg: 10.0,
+        }
+    }
+
+    /// A turntable rig: the camera on a fixed arc at azimuth 0 moving in elevation, the lamp on
+    /// an arm whose azimuth stops 30° short of straight behind.
+    fn turntable() -> Workspace {
+        let axis = |id: &str, range_deg| Angle::Axis {
+            id: id.to_owned(),
+            zero_deg: 0.0,
+            sign: 1.0,
+            range_deg,
+        };
+        Workspace {
+            kinematics: Kinematics {
+                centre: CENTRE,
+                turntable: Some(crate::kinematics::Turntable {
+                    id: "table".into(),
+                    sign: 1.0,
+                    range_deg: None,
+                }),
+                camera: crate::kinematics::Mount {
+                    azimuth: Angle::Fixed(0.0),
+                    elevation: axis("arc", (0.0, 60.0)),
+                    distance_m: 0.6,
+                },
+                lamp: crate::kinematics::Mount {
+                    azimuth: axis("lamp_az", (-150.0, 150.0)),
+                    elevation: axis("lamp_el", (10.0, 70.0)),
+                    distance_m: 0.5,
+                },
+            },
+            min_separation_deg: 10.0,
+        }
+    }
     const FAST: SearchOptions = SearchOptions {
         directions: 16,
         refine_evaluations: 30,
@@ -444,7 +512,7 @@ mod tests {
         let mut state = sphere5_state();
         let mut rng = Pcg64::seed_from_u64(seed);
         let limits = RunLimits {
-            workspace: WORKSPACE,
+            workspace: manual((-10.0, 70.0), (0.0, 80.0)),
             search: FAST,
             budget: views,
             threshold: 0.0,
@@ -468,30 +536,33 @@ mod tests {
         }
     }
 
-    /// No planner proposes a view outside a narrow workspace, however much it would gain there.
+    /// No planner proposes a view the rig cannot reach, however much it would gain there: a
+    /// narrow manual workspace and a turntable rig with a fixed camera arc; the axis positions
+    /// of every proposal put camera and lamp where the planner said.
     #[test]
     fn proposals_stay_in_the_workspace() {
-        let narrow = Workspace {
-            camera_elevation_deg: (30.0, 40.0),
-            light_elevation_deg: (50.0, 60.0),
-            ..WORKSPACE
-        };
         let state = sphere5_state();
         let mut rng = Pcg64::seed_from_u64(5);
-        for planner in [
-            Planner::Uncertainty,
-            Planner::Uniform,
-            Planner::Random,
-            Planner::Expert,
-        ] {
-            for index in 0..3 {
-                let angles = propose(planner, &state, &narrow, &FAST, index, 3, &mut rng);
-                assert!(narrow.reachable(&angles), "{planner:?}: {angles:?}");
-                let pose = narrow.pose(&Point3::origin(), &angles);
-                assert!(
-                    pose.camera.coords.angle(&pose.light.coords) >= 10f64.to_radians() - 1e-9,
-                    "{planner:?}: camera and lamp too close: {angles:?}"
-                );
+        for workspace in [manual((30.0, 40.0), (50.0, 60.0)), turntable()] {
+            for planner in Planner::ALL {
+                for index in 0..3 {
+                    let angles = propose(planner, &state, &workspace, &FAST, index, 3, &mut rng);
+                    let k = &workspace.kinematics;
+                    let positions = k
+                        .inverse(&angles.directions())
+                        .unwrap_or_else(|e| panic!("{planner:?}: {angles:?}: {e}"));
+                    let placed = k.forward(&positions).unwrap();
+                    let pose = workspace.pose(&angles);
+                    assert!(
+                        (placed.camera - pose.camera).norm() < 1e-9
+                            && (placed.lamp - pose.light).norm() < 1e-9,
+                        "{planner:?}: {placed:?} vs {pose:?}"
+                    );
+                    assert!(
+                        workspace.separated(&angles),
+                        "{planner:?}: camera and lamp too close: {angles:?}"
+                    );
+                }
             }
         }
     }

@@ -3,12 +3,14 @@
 //! frame is taken; then, after the HDR merge, its silhouette registered to the mesh and
 //! `registration.json` written. A registration that finds no pose is recorded, not raised.
 
+use std::collections::BTreeMap;
 use std::panic::AssertUnwindSafe;
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
 
 use lumitexel_core::camera::Intrinsics;
 use lumitexel_core::geometry::Mesh;
+use lumitexel_core::kinematics::Kinematics;
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_core::registration::{
     RegistrationError, RegistrationOptions, Silhouette, SilhouetteMesh, Start, register,
@@ -37,6 +39,8 @@ pub const MAX_BORDER_FRACTION: f64 = 0.5;
 pub struct RigRegistration {
     cameras: Vec<CameraSources>,
     simulated: Option<SimulatedRig>,
+    /// The rig file's `[kinematics]`: joints' axes and, where given, the arms' geometry.
+    kinematics: crate::config::rig::Kinematics,
 }
 
 /// Where one camera's intrinsics come from without a request naming them.
@@ -54,6 +58,7 @@ struct CameraSources {
 struct SimulatedRig {
     object: Option<String>,
     camera_distance_m: f64,
+    lamp_distance_m: f64,
     /// The `sim` axis moving each joint.
     axes: Vec<(Joint, String)>,
     /// The object's mesh, built on first use.
@@ -104,6 +109,7 @@ impl RigRegistration {
             .map(|sim| SimulatedRig {
                 object: sim.object,
                 camera_distance_m: sim.camera_distance_m,
+                lamp_distance_m: sim.lamp_distance_m,
                 axes: config
                     .devices
                     .iter()
@@ -118,7 +124,11 @@ impl RigRegistration {
                     .collect(),
                 mesh: OnceLock::new(),
             });
-        Self { cameras, simulated }
+        Self {
+            cameras,
+            simulated,
+            kinematics: config.kinematics.clone(),
+        }
     }
 }
 
@@ -137,12 +147,9 @@ pub struct Prepared {
 /// How the start pose is found once the rig's axis positions are known.
 enum StartPlan {
     Automatic,
-    /// Simulated arms: the pose the `sim` axes' reported (commanded) positions give.
-    Commanded {
-        arms: ArmGeometry,
-        turntable: Option<String>,
-        elevation: Option<String>,
-    },
+    /// The pose the axes' reported positions give through the rig's kinematics: the rig
+    /// file's arms, else the simulated rig's.
+    Commanded(Box<Kinematics>),
 }
 
 fn invalid(field: &str, message: impl Into<String>) -> CaptureError {
@@ -226,14 +233,23 @@ pub fn prepare(
             ),
         ));
     }
-    let commanded = simulated_rig.map(|sim| StartPlan::Commanded {
-        arms: ArmGeometry {
-            centre: arm_centre(sim.mesh().as_deref()),
-            camera_distance_m: sim.camera_distance_m,
-        },
-        turntable: sim.axis(Joint::Turntable).map(str::to_owned),
-        elevation: sim.axis(Joint::CameraElevation).map(str::to_owned),
-    });
+    let configured = rig
+        .kinematics
+        .arms
+        .as_ref()
+        .map(|arms| rig.kinematics.describe(arms, arm_centre(Some(&mesh))));
+    let simulated = || {
+        simulated_rig.map(|sim| {
+            let arms = ArmGeometry {
+                centre: arm_centre(sim.mesh().as_deref()),
+                camera_distance_m: sim.camera_distance_m,
+            };
+            arms.kinematics(sim.lamp_distance_m, |j| sim.axis(j).map(str::to_owned))
+        })
+    };
+    let commanded = configured
+        .or_else(simulated)
+        .map(|k| StartPlan::Commanded(Box::new(k)));
     let mut notes = Vec::new();
     let start = match (request.start, commanded) {
         (Some(RegistrationStart::Auto), _) => StartPlan::Automatic,
@@ -242,7 +258,7 @@ pub fn prepare(
             return Err(invalid(
                 "register.start",
                 format!(
-                    "the configuration gives no arm geometry to place camera `{camera}` from its axes; use auto"
+                    "the configuration gives no arm geometry to place camera `{camera}` from its axes: set [kinematics] camera_distance_m, or use auto"
                 ),
             ));
         }
@@ -273,24 +289,19 @@ impl Prepared {
         rig_state: &[RigDeviceState],
         notes: &mut Vec<String>,
     ) -> Result<Start, RegistrationFailure> {
-        let StartPlan::Commanded {
-            arms,
-            turntable,
-            elevation,
-        } = &self.start
-        else {
+        let StartPlan::Commanded(kinematics) = &self.start else {
             return Ok(Start::Automatic);
         };
-        let position = |axis: &Option<String>| match axis {
-            None => Some(0.0),
-            Some(id) => rig_state.iter().find_map(|s| match &s.status {
-                DeviceStatus::Axis(a) if s.device == *id => Some(a.position),
+        let positions: BTreeMap<String, f64> = rig_state
+            .iter()
+            .filter_map(|s| match &s.status {
+                DeviceStatus::Axis(a) => Some((s.device.clone(), a.position)),
                 _ => None,
-            }),
-        };
+            })
+            .collect();
         let missing = "an arm's axis did not report its position at capture time";
-        match (position(turntable), position(elevation)) {
-            (Some(t), Some(e)) => Ok(Start::Commanded(arms.object_camera(t, e, &self.intrinsics))),
+        match kinematics.camera(&positions, &self.intrinsics) {
+            Ok(camera) => Ok(Start::Commanded(camera)),
             _ if self.commanded_asked => Err(RegistrationFailure {
                 code: "invalid".into(),
                 field: "register.start".into(),

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use lumitexel_core::atlas::{AtlasOptions, build};
+use lumitexel_core::kinematics::Kinematics;
 use lumitexel_core::objects;
 use lumitexel_core::planner::pictures::{
     Picture, SERIES_COLOURS, log_norm_range, objective_chart, painted_views, uncertainty_atlas,
@@ -118,12 +119,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let atlas = build(&object.mesh, args.atlas, &AtlasOptions::default())
         .context("planning atlas of the object")?;
     let params = truth_params(&atlas, &object);
-    let radius = 0.5 * object.mesh.bounds().size().norm();
+    let bounds = object.mesh.bounds();
+    let radius = 0.5 * bounds.size().norm();
     let workspace = Workspace {
-        camera_elevation_deg: (args.camera_elevation[0], args.camera_elevation[1]),
-        light_elevation_deg: (args.light_elevation[0], args.light_elevation[1]),
-        camera_distance: 4.0 * radius,
-        light_distance: 3.5 * radius,
+        kinematics: Kinematics::manual(
+            bounds.centre(),
+            (
+                4.0 * radius,
+                (args.camera_elevation[0], args.camera_elevation[1]),
+            ),
+            (
+                3.5 * radius,
+                (args.light_elevation[0], args.light_elevation[1]),
+            ),
+        ),
         min_separation_deg: args.min_separation,
     };
     let options = SearchOptions {
@@ -140,7 +149,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut rng = Pcg64::seed_from_u64(args.seed);
         let started = Instant::now();
         let limits = RunLimits {
-            workspace,
+            workspace: workspace.clone(),
             search: options,
             budget: args.views,
             threshold: args.threshold,
@@ -191,10 +200,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         atlas_size: args.atlas,
         texels,
         workspace: WorkspaceOut {
-            camera_elevation_deg: workspace.camera_elevation_deg,
-            light_elevation_deg: workspace.light_elevation_deg,
-            camera_distance_m: workspace.camera_distance,
-            light_distance_m: workspace.light_distance,
+            camera_elevation_deg: workspace.camera_elevation_deg(),
+            light_elevation_deg: workspace.light_elevation_deg(),
+            camera_distance_m: workspace.kinematics.camera.distance_m,
+            light_distance_m: workspace.kinematics.lamp.distance_m,
             min_separation_deg: workspace.min_separation_deg,
         },
         planners: results,

@@ -310,11 +310,49 @@ mod tests {
             "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\n[kinematics]\nturntabel = \"x\"\n",
             &["turntabel"],
         );
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\n[kinematics]\ncamera_distance_m = -1.0\n",
+            &["kinematics.camera_distance_m", "positive"],
+        );
+        check_error(
+            "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\n[kinematics]\nlamp_distance_m = 1.0\n",
+            &["kinematics.camera_distance_m", "missing"],
+        );
         check_error("[rig]\nname = \"r\"\n", &["devices", "no devices"]);
         check_error(
             "[devices.cam]\nkind = \"camera\"\ndriver = \"sim\"\nwidth = \n",
             &["test.toml", "line 4"],
         );
+    }
+
+    /// The arms a rig file describes place the camera as the simulated rig's own arms do, for
+    /// the same axis positions: a real rig with the default rig's geometry gets the same
+    /// commanded registration start.
+    #[test]
+    fn described_arms_place_the_camera_as_the_simulated_arms_do() {
+        use lumitexel_core::camera::Intrinsics;
+        use lumitexel_simulator::ArmGeometry;
+        let text = DEFAULT_RIG_TOML.replace(
+            "[kinematics]\n",
+            "[kinematics]\ncamera_distance_m = 1.0\nlamp_distance_m = 1.2\n",
+        );
+        let rig = parse(&text, "test.toml").unwrap();
+        let arms = rig.kinematics.arms.expect("arms given");
+        let centre = nalgebra::Point3::new(0.0, 0.0, 0.12);
+        let described = rig.kinematics.describe(&arms, centre);
+        let simulated = ArmGeometry {
+            centre,
+            camera_distance_m: 1.0,
+        };
+        let intrinsics = Intrinsics::from_fov(200, 150, 0.7);
+        for (t, e) in [(0.0, 0.0), (2.0, 0.5), (-1.0, 1.1)] {
+            let positions = [("turntable".to_owned(), t), ("camera_arc".to_owned(), e)].into();
+            let camera = described.camera(&positions, &intrinsics).unwrap();
+            let truth = simulated.object_camera(t, e, &intrinsics);
+            let difference =
+                camera.world_to_camera.to_homogeneous() - truth.world_to_camera.to_homogeneous();
+            assert!(difference.norm() < 1e-9, "{t} {e}: {difference}");
+        }
     }
 
     #[test]

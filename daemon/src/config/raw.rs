@@ -49,7 +49,8 @@ impl Default for RawRig {
     }
 }
 
-/// `[kinematics]`: which axis device moves which joint of the rig.
+/// `[kinematics]`: which axis device moves which joint of the rig, and where the arms put
+/// camera and lamp.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawKinematics {
@@ -57,6 +58,14 @@ pub struct RawKinematics {
     pub camera_elevation: Option<String>,
     pub lamp_azimuth: Option<String>,
     pub lamp_elevation: Option<String>,
+    /// Camera's centre of projection to the object's centre, m.
+    pub camera_distance_m: Option<f64>,
+    /// Lamp to the object's centre, m.
+    pub lamp_distance_m: Option<f64>,
+    /// Azimuth of the camera's arc, degrees from the turntable's +x.
+    pub camera_azimuth_deg: Option<f64>,
+    /// The object's centre on the turntable axis, mesh coordinates, m.
+    pub centre_m: Option<[f64; 3]>,
 }
 
 /// Parse the TOML text; the error is toml's own, which names the line and the key.

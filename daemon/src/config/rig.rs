@@ -7,6 +7,7 @@ use lumitexel_core::camera::Intrinsics;
 use lumitexel_drivers::options::Options;
 use lumitexel_drivers::{DeviceSpec, RecoveryPolicy};
 use lumitexel_protocol::{DeviceKind, SensorNoiseModel};
+use nalgebra::Point3;
 
 use super::ConfigError;
 use super::raw::{RawConfig, RawDarks, RawKinematics, RawNoise};
@@ -54,13 +55,68 @@ pub struct ConfiguredIntrinsics {
     pub intrinsics: Intrinsics,
 }
 
-/// Axis device ids by the joint they move; sessions use them to place camera and lamp.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+/// Axis device ids by the joint they move, and where the arms put camera and lamp; sessions
+/// and commanded registration starts use them to place camera and lamp.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Kinematics {
     pub turntable: Option<String>,
     pub camera_elevation: Option<String>,
     pub lamp_azimuth: Option<String>,
     pub lamp_elevation: Option<String>,
+    /// The arms' geometry, where `camera_distance_m` is given.
+    pub arms: Option<Arms>,
+}
+
+/// Distances and fixed angles of a rig's arms (`[kinematics]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arms {
+    pub camera_distance_m: f64,
+    /// Defaults to the camera's distance.
+    pub lamp_distance_m: f64,
+    pub camera_azimuth_deg: f64,
+    /// The object's centre (mesh coordinates, m); default on the turntable axis at the height
+    /// of the mesh's bounding-box centre.
+    pub centre_m: Option<[f64; 3]>,
+}
+
+impl Kinematics {
+    /// These joints and arms as a rig description about `centre` (mesh coordinates): the
+    /// turntable, the camera on an arc at the fixed azimuth raised by its elevation axis, the
+    /// lamp on its azimuth and elevation axes; joints without an axis stay at 0.
+    pub fn describe(
+        &self,
+        arms: &Arms,
+        centre: Point3<f64>,
+    ) -> lumitexel_core::kinematics::Kinematics {
+        use lumitexel_core::kinematics::{Angle, Mount, Turntable};
+        let angle = |axis: &Option<String>| match axis {
+            Some(id) => Angle::Axis {
+                id: id.clone(),
+                zero_deg: 0.0,
+                sign: 1.0,
+                range_deg: (-360.0, 360.0),
+            },
+            None => Angle::Fixed(0.0),
+        };
+        lumitexel_core::kinematics::Kinematics {
+            centre: arms.centre_m.map_or(centre, Point3::from),
+            turntable: self.turntable.as_ref().map(|id| Turntable {
+                id: id.clone(),
+                sign: 1.0,
+                range_deg: None,
+            }),
+            camera: Mount {
+                azimuth: Angle::Fixed(arms.camera_azimuth_deg),
+                elevation: angle(&self.camera_elevation),
+                distance_m: arms.camera_distance_m,
+            },
+            lamp: Mount {
+                azimuth: angle(&self.lamp_azimuth),
+                elevation: angle(&self.lamp_elevation),
+                distance_m: arms.lamp_distance_m,
+            },
+        }
+    }
 }
 
 impl RigConfig {
@@ -362,10 +418,58 @@ fn kinematics(
             ))
         }
     };
+    let positive = |key: &str, value: f64| {
+        if value.is_finite() && value > 0.0 {
+            Ok(value)
+        } else {
+            Err((
+                format!("kinematics.{key}"),
+                format!("{value}: must be a positive distance in metres"),
+            ))
+        }
+    };
+    let geometry_given =
+        raw.lamp_distance_m.is_some() || raw.camera_azimuth_deg.is_some() || raw.centre_m.is_some();
+    let arms = match raw.camera_distance_m {
+        None if geometry_given => {
+            return Err((
+                "kinematics.camera_distance_m".into(),
+                "missing: the arms' geometry starts with the camera's distance (m)".into(),
+            ));
+        }
+        None => None,
+        Some(d) => {
+            let camera_distance_m = positive("camera_distance_m", d)?;
+            let lamp_distance_m = match raw.lamp_distance_m {
+                Some(l) => positive("lamp_distance_m", l)?,
+                None => camera_distance_m,
+            };
+            let camera_azimuth_deg = raw.camera_azimuth_deg.unwrap_or(0.0);
+            if !camera_azimuth_deg.is_finite() {
+                return Err((
+                    "kinematics.camera_azimuth_deg".into(),
+                    "must be a finite angle in degrees".into(),
+                ));
+            }
+            if let Some(c) = raw.centre_m.filter(|c| c.iter().any(|v| !v.is_finite())) {
+                return Err((
+                    "kinematics.centre_m".into(),
+                    format!("{c:?}: must be three finite coordinates in metres"),
+                ));
+            }
+            Some(Arms {
+                camera_distance_m,
+                lamp_distance_m,
+                camera_azimuth_deg,
+                centre_m: raw.centre_m,
+            })
+        }
+    };
     Ok(Kinematics {
         turntable: check("turntable", raw.turntable)?,
         camera_elevation: check("camera_elevation", raw.camera_elevation)?,
         lamp_azimuth: check("lamp_azimuth", raw.lamp_azimuth)?,
         lamp_elevation: check("lamp_elevation", raw.lamp_elevation)?,
+        arms,
     })
 }
