@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use crate::atlas::Atlas;
 use crate::geometry::{Ray, RayCaster};
+use crate::lumitexel::Lumitexels;
 use crate::planner::hessian::{CUT_OFF_DEG, LobeParams, TexelHessian, uncertainty};
 
 /// A camera and lamp position in object coordinates (m).
@@ -156,5 +157,174 @@ impl PlanningState {
                 }
             })
             .collect()
+    }
+}
+
+/// Planning texels by position: a hash grid of cell `cell` metres.
+struct TexelGrid {
+    cell: f64,
+    cells: std::collections::HashMap<[i64; 3], Vec<usize>>,
+}
+
+impl TexelGrid {
+    fn new(atlas: &Atlas) -> Self {
+        let bounds = atlas.mesh.bounds();
+        let area_per_texel = bounds.size().norm_squared() / atlas.texels.len().max(1) as f64;
+        let cell = area_per_texel.sqrt().max(1e-6);
+        let mut cells: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+        for (t, texel) in atlas.texels.iter().enumerate() {
+            cells
+                .entry(Self::key(cell, &texel.position))
+                .or_default()
+                .push(t);
+        }
+        Self { cell, cells }
+    }
+
+    fn key(cell: f64, p: &Point3<f64>) -> [i64; 3] {
+        [p.x, p.y, p.z].map(|v| (v / cell).floor() as i64)
+    }
+
+    /// The nearest texel facing within 60° of `normal`, searching the 27 cells around `p`.
+    fn nearest(&self, atlas: &Atlas, p: &Point3<f64>, normal: &Vector3<f64>) -> Option<usize> {
+        let [x, y, z] = Self::key(self.cell, p);
+        let mut best: Option<(f64, usize)> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(list) = self.cells.get(&[x + dx, y + dy, z + dz]) else {
+                        continue;
+                    };
+                    for &t in list {
+                        let texel = &atlas.texels[t];
+                        if texel.normal.dot(normal) < 0.5 {
+                            continue;
+                        }
+                        let d = (texel.position - p).norm_squared();
+                        if best.is_none_or(|(b, _)| d < b) {
+                            best = Some((d, t));
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|(_, t)| t)
+    }
+}
+
+impl PlanningState {
+    /// Add what view `view` of `lumitexels` (on the fine atlas `fine`) measured: each sample
+    /// goes to the nearest planning texel, about that texel's normal, weighted as a planned
+    /// sample is (cosine weights, unit variance) and shared among the fine texels that fell on
+    /// the same planning texel, so a captured view adds what its plan predicted. Time per view
+    /// is that of its samples.
+    pub fn add_measured(&mut self, fine: &Atlas, lumitexels: &Lumitexels, view: u16) {
+        let grid = TexelGrid::new(&self.atlas);
+        let mut per_texel: Vec<Vec<(Vector3<f64>, Vector3<f64>)>> =
+            vec![Vec::new(); self.params.len()];
+        for i in 0..lumitexels.len() {
+            let fine_texel = &fine.texels[lumitexels.texel[i] as usize];
+            let Some(t) = grid.nearest(&self.atlas, &fine_texel.position, &fine_texel.normal)
+            else {
+                continue;
+            };
+            for s in lumitexels.samples(i) {
+                if lumitexels.view[s] != view {
+                    continue;
+                }
+                let n = self.atlas.texels[t].normal;
+                let (tangent, bitangent) = frame(&n);
+                let local = |d: [f32; 3]| {
+                    let d = Vector3::from(d).cast::<f64>();
+                    Vector3::new(d.dot(&tangent), d.dot(&bitangent), d.dot(&n))
+                };
+                per_texel[t].push((
+                    local(lumitexels.to_light[s]),
+                    local(lumitexels.to_viewer[s]),
+                ));
+            }
+        }
+        for (t, samples) in per_texel.iter().enumerate() {
+            if samples.is_empty() {
+                continue;
+            }
+            let share = 1.0 / samples.len() as f64;
+            let before = self.hessians[t].samples;
+            for (l, v) in samples {
+                self.hessians[t].add(&self.params[t], l, v, share);
+            }
+            if self.hessians[t].samples > before {
+                self.scores[t] = uncertainty(&self.hessians[t]).score;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::atlas::{AtlasOptions, build};
+    use crate::lumitexel::{AssembleOptions, assemble};
+    use crate::objects::builtin;
+    use crate::planner::truth_params;
+    use crate::reconstruct::NoProgress;
+    use crate::reconstruct::simulated::{Placement, SimulatedViews};
+
+    /// What rendered views measure, resampled into the planning atlas, agrees with what their
+    /// poses predicted: the same rank at most texels and objectives within a few per cent.
+    #[test]
+    fn measured_views_add_what_their_plan_predicted() {
+        let object = builtin("sphere5").unwrap();
+        let setup = SimulatedViews {
+            views: 6,
+            width: 240,
+            height: 180,
+            noise: 0.01,
+            placement: Placement::AllAround,
+            seed: 3,
+        };
+        let views: Vec<_> = setup.render(&object).into_iter().map(|v| v.view).collect();
+        let fine = build(&object.mesh, 64, &AtlasOptions::default()).unwrap();
+        let lumitexels = assemble(&fine, &views, &AssembleOptions::default(), &NoProgress);
+        let coarse = build(&object.mesh, 16, &AtlasOptions::default()).unwrap();
+        let params = truth_params(&coarse, &object);
+        let mut measured = PlanningState::new(coarse.clone(), params.clone());
+        let mut predicted = PlanningState::new(coarse, params);
+        for (k, view) in views.iter().enumerate() {
+            measured.add_measured(&fine, &lumitexels, k as u16);
+            predicted.add_view(&ViewPose {
+                camera: view.camera.position(),
+                light: view.light_position,
+            });
+        }
+        let ranks = |s: &PlanningState| -> Vec<u8> {
+            s.hessians.iter().map(|h| uncertainty(h).rank).collect()
+        };
+        let (a, b) = (ranks(&measured), ranks(&predicted));
+        let touched = a.iter().zip(&b).filter(|(x, y)| **x > 0 || **y > 0).count();
+        let same = a
+            .iter()
+            .zip(&b)
+            .filter(|(x, y)| (**x > 0 || **y > 0) && x == y)
+            .count();
+        let near = a
+            .iter()
+            .zip(&b)
+            .filter(|(x, y)| (**x > 0 || **y > 0) && x.abs_diff(**y) <= 1)
+            .count();
+        let (om, op) = (measured.objective(), predicted.objective());
+        eprintln!("same rank {same}, within one {near}, of {touched}; objective {om:e} vs {op:e}");
+        // A planning texel's fine texels see it from slightly different directions, so the
+        // measurement can be a rank richer than the prediction at its centre.
+        assert!(touched > 50, "{touched}");
+        assert!(
+            same as f64 >= 0.7 * touched as f64,
+            "same rank {same} of {touched}"
+        );
+        assert!(
+            near as f64 >= 0.95 * touched as f64,
+            "within one {near} of {touched}"
+        );
+        assert!((om - op).abs() <= 0.1 * op, "objective {om:e} vs {op:e}");
     }
 }
