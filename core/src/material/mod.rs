@@ -3,7 +3,7 @@
 
 mod files;
 #[cfg(test)]
-mod fixtures;
+pub(crate) mod fixtures;
 mod gltf;
 mod relight;
 

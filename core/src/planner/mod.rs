@@ -13,7 +13,20 @@ pub use search::{PlanRun, Planner, RunLimits, SearchOptions, StopReason, Workspa
 pub use state::{PlanningState, ViewPose};
 
 use crate::atlas::Atlas;
+use crate::brdf::LafortuneChannel;
+use crate::material::MaterialModel;
 use crate::objects::BuiltinObject;
+
+/// A channel's first lobe as the planner's monochrome model.
+fn lobe_params(channel: &LafortuneChannel) -> LobeParams {
+    let lobe = channel.lobes.first();
+    LobeParams {
+        rho_d: channel.rho_d,
+        cxy: lobe.map_or(0.0, |l| l.cxy),
+        cz: lobe.map_or(0.0, |l| l.cz),
+        n: lobe.map_or(1.0, |l| l.n),
+    }
+}
 
 /// Each texel's one-lobe monochrome estimate from `object`'s truth (its green channel), for
 /// planning against a simulated object before any fit exists.
@@ -23,14 +36,30 @@ pub fn truth_params(atlas: &Atlas, object: &BuiltinObject) -> Vec<LobeParams> {
         .iter()
         .map(|t| {
             let point = atlas.mesh.surface_point(t.triangle, t.barycentric);
-            let green = &object.brdf.brdf_at(&point).channels[1];
-            let lobe = green.lobes.first();
-            LobeParams {
-                rho_d: green.rho_d,
-                cxy: lobe.map_or(0.0, |l| l.cxy),
-                cz: lobe.map_or(0.0, |l| l.cz),
-                n: lobe.map_or(1.0, |l| l.n),
-            }
+            lobe_params(&object.brdf.brdf_at(&point).channels[1])
+        })
+        .collect()
+}
+
+/// Each planning texel's estimate from the current material model (on the fine atlas `fine`):
+/// the green channel of the cluster BRDF of the nearest model texel facing the same way, or
+/// `fallback` where none is near (section 7.6: the Hessians are evaluated at the current
+/// per-cluster estimate).
+pub fn model_params(
+    planning: &Atlas,
+    fine: &Atlas,
+    model: &MaterialModel,
+    fallback: LobeParams,
+) -> Vec<LobeParams> {
+    let grid = state::TexelGrid::new(fine);
+    planning
+        .texels
+        .iter()
+        .map(|t| {
+            grid.nearest(fine, &t.position, &t.normal)
+                .and_then(|f| model.clusters.get(model.cluster[f] as usize))
+                .and_then(|c| c.basis.first())
+                .map_or(fallback, |brdf| lobe_params(&brdf.channels[1]))
         })
         .collect()
 }

@@ -160,14 +160,14 @@ impl PlanningState {
     }
 }
 
-/// Planning texels by position: a hash grid of cell `cell` metres.
-struct TexelGrid {
+/// An atlas's texels by position: a hash grid of cell `cell` metres.
+pub(crate) struct TexelGrid {
     cell: f64,
     cells: std::collections::HashMap<[i64; 3], Vec<usize>>,
 }
 
 impl TexelGrid {
-    fn new(atlas: &Atlas) -> Self {
+    pub(crate) fn new(atlas: &Atlas) -> Self {
         let bounds = atlas.mesh.bounds();
         let area_per_texel = bounds.size().norm_squared() / atlas.texels.len().max(1) as f64;
         let cell = area_per_texel.sqrt().max(1e-6);
@@ -186,7 +186,12 @@ impl TexelGrid {
     }
 
     /// The nearest texel facing within 60° of `normal`, searching the 27 cells around `p`.
-    fn nearest(&self, atlas: &Atlas, p: &Point3<f64>, normal: &Vector3<f64>) -> Option<usize> {
+    pub(crate) fn nearest(
+        &self,
+        atlas: &Atlas,
+        p: &Point3<f64>,
+        normal: &Vector3<f64>,
+    ) -> Option<usize> {
         let [x, y, z] = Self::key(self.cell, p);
         let mut best: Option<(f64, usize)> = None;
         for dx in -1..=1 {
@@ -269,6 +274,28 @@ mod tests {
     use crate::planner::truth_params;
     use crate::reconstruct::NoProgress;
     use crate::reconstruct::simulated::{Placement, SimulatedViews};
+
+    /// Planning from a model: each planning texel takes its nearest model texel's cluster lobe,
+    /// which for a model of the truth's materials is the truth's.
+    #[test]
+    fn planning_texels_take_the_lobe_of_the_model_texel_beneath() {
+        let (object, fine, model) = crate::material::fixtures::sphere5_model(48, 1);
+        let coarse = build(&object.mesh, 16, &AtlasOptions::default()).unwrap();
+        let fallback = LobeParams {
+            rho_d: 0.0,
+            cxy: 0.0,
+            cz: 0.0,
+            n: 1.0,
+        };
+        let params = crate::planner::model_params(&coarse, &fine, &model, fallback);
+        let truth = truth_params(&coarse, &object);
+        let agree = params.iter().zip(&truth).filter(|(p, t)| p == t).count();
+        assert!(
+            agree as f64 >= 0.9 * truth.len() as f64,
+            "{agree} of {}",
+            truth.len()
+        );
+    }
 
     /// What rendered views measure, resampled into the planning atlas, agrees with what their
     /// poses predicted: the same rank at most texels and objectives within a few per cent.

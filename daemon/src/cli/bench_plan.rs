@@ -8,7 +8,6 @@ use std::time::Instant;
 use anyhow::Context;
 use lumitexel_core::atlas::{AtlasOptions, build};
 use lumitexel_core::kinematics::Kinematics;
-use lumitexel_core::objects;
 use lumitexel_core::planner::pictures::{
     Picture, SERIES_COLOURS, log_norm_range, objective_chart, painted_views, uncertainty_atlas,
 };
@@ -101,12 +100,7 @@ fn write_png(path: &Path, picture: &Picture) -> anyhow::Result<()> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let object = objects::builtin(&args.object).with_context(|| {
-        format!(
-            "--object {}: not a built-in object (sphere5, figurine, tile)",
-            args.object
-        )
-    })?;
+    let object = crate::cli::bench_reconstruct::builtin_object(&args.object)?;
     let planners: Vec<Planner> = if args.planner == "all" {
         Planner::ALL.to_vec()
     } else {

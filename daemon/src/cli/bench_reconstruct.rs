@@ -52,13 +52,15 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// The built-in object `--object` names.
+pub fn builtin_object(name: &str) -> anyhow::Result<objects::BuiltinObject> {
+    objects::builtin(name).with_context(|| {
+        format!("--object {name}: not a built-in object (sphere5, figurine, tile)")
+    })
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let object = objects::builtin(&args.object).with_context(|| {
-        format!(
-            "--object {}: not a built-in object (sphere5, figurine, tile)",
-            args.object
-        )
-    })?;
+    let object = builtin_object(&args.object)?;
     let placement = match args.placement.as_str() {
         "around" => Placement::AllAround,
         "seed" => Placement::SeedFiveViews,
