@@ -134,6 +134,13 @@ fn rotary_a_axis_moves_in_radians_with_wpos_reports() {
     let mut a = open(&GrblFactory::default(), "a", &path, A);
     assert_eq!(a.limits().motion, AxisMotion::Rotary);
     assert!((a.limits().max - 2.0 * PI).abs() < 1e-12);
+    // One motor step of the controller's $103 = 250 steps/°, so arrivals between steps count.
+    let step = (1.0f64 / 250.0).to_radians();
+    assert!(
+        (a.limits().repeatability - step).abs() < 1e-12,
+        "{:?}",
+        a.limits()
+    );
     home(&mut a);
     a.start_move(PI / 2.0).unwrap();
     let status = settle(&mut a);

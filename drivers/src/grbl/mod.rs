@@ -111,7 +111,9 @@ impl<T: Transport> GrblAxis<T> {
             max_speed: max_rate / 60.0 / ups,
             acceleration: acceleration / ups,
             homing,
-            repeatability: 0.0,
+            // A carriage stands on whole motor steps and GRBL reports three decimals: it can
+            // stop a step (or a report digit) off a target between them.
+            repeatability: (1.0 / steps).max(1e-3) / ups,
         };
         let info = DeviceInfo {
             id: id.to_owned(),
