@@ -221,6 +221,7 @@ pub fn fake_axis(id: &str, world: Arc<FakeWorld>, min: f64, max: f64) -> FakeAxi
             acceleration: 2.0,
             homing: true,
             repeatability: 0.0,
+            speed: None,
         },
         position: 0.0,
         target: 0.0,

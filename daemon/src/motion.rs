@@ -290,9 +290,14 @@ fn reached(
     }
 }
 
-/// Time a trapezoidal move over `distance` takes, including the time to brake from full speed.
+/// Time a trapezoidal move over `distance` takes at the axis's speed (its `speed` where it
+/// moves slower than `max_speed`), including the time to brake.
 fn travel_time(limits: &AxisCapabilities, distance: f64) -> Duration {
-    let (v, a) = (limits.max_speed, limits.acceleration);
+    let speed = limits
+        .speed
+        .filter(|s| s.is_finite() && *s > 0.0)
+        .map_or(limits.max_speed, |s| s.min(limits.max_speed));
+    let (v, a) = (speed, limits.acceleration);
     if !(v.is_finite() && v > 0.0 && a.is_finite() && a > 0.0) {
         return Duration::from_secs(120);
     }
@@ -413,6 +418,7 @@ mod tests {
             acceleration: 1.0,
             homing: false,
             repeatability: 1e-3,
+            speed: None,
         };
         let at = |position| AxisStatus {
             position,
@@ -476,10 +482,23 @@ mod tests {
             acceleration: 1.0,
             homing: false,
             repeatability: 0.0,
+            speed: None,
         };
         // 8 units: 2 s ramp up (2 units), 2 s cruise (4 units), 2 s ramp down, plus 2 s braking reserve.
         assert!((travel_time(&limits, 8.0).as_secs_f64() - 8.0).abs() < 1e-9);
         // 1 unit never reaches full speed: 2·sqrt(1/1) = 2 s, plus 2 s.
         assert!((travel_time(&limits, 1.0).as_secs_f64() - 4.0).abs() < 1e-9);
+        // A driver moving at half speed: 8 units take 1 s up, 7 s cruise, 1 s down, 1 s reserve.
+        let slower = AxisCapabilities {
+            speed: Some(1.0),
+            ..limits.clone()
+        };
+        assert!((travel_time(&slower, 8.0).as_secs_f64() - 10.0).abs() < 1e-9);
+        // A stated speed above the maximum does not shorten the budget.
+        let faster = AxisCapabilities {
+            speed: Some(5.0),
+            ..limits
+        };
+        assert!((travel_time(&faster, 8.0).as_secs_f64() - 8.0).abs() < 1e-9);
     }
 }

@@ -171,6 +171,10 @@ pub struct AxisCapabilities {
     pub homing: bool,
     /// Placement error the device may have, standard deviation in its units (0 when unknown).
     pub repeatability: f64,
+    /// Speed its moves are made at now, units per second, where the driver moves slower than
+    /// `max_speed` (a feed rate it sends); absent: `max_speed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<f64>,
 }
 
 /// What a lamp can do.

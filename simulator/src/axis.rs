@@ -257,6 +257,7 @@ impl Axis for SimAxis {
             acceleration: self.config.acceleration,
             homing: self.config.homing,
             repeatability: self.config.placement_error,
+            speed: None,
         }
     }
 

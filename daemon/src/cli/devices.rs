@@ -172,6 +172,7 @@ mod tests {
                     acceleration: 1.0,
                     homing: true,
                     repeatability: 0.0,
+                    speed: None,
                 }),
                 status: None,
                 fault: None,

@@ -114,6 +114,7 @@ impl<T: Transport> GrblAxis<T> {
             // A carriage stands on whole motor steps and GRBL reports three decimals: it can
             // stop a step (or a report digit) off a target between them.
             repeatability: (1.0 / steps).max(1e-3) / ups,
+            speed: None,
         };
         let info = DeviceInfo {
             id: id.to_owned(),
@@ -222,8 +223,12 @@ impl<T: Transport> Axis for GrblAxis<T> {
             .map_err(|e| self.error(e))
     }
 
+    /// The controller's limits, with the feed rate moves are sent at as their speed.
     fn limits(&self) -> AxisCapabilities {
-        self.limits.clone()
+        AxisCapabilities {
+            speed: Some(self.speed),
+            ..self.limits.clone()
+        }
     }
 
     fn set_speed(&mut self, speed: f64) -> Result<f64, DeviceError> {

@@ -293,6 +293,7 @@ impl Axis for ManualAxis {
             acceleration: 0.0,
             homing: false,
             repeatability: self.config.repeatability,
+            speed: None,
         }
     }
 

@@ -180,6 +180,7 @@ impl<U: TicUsb + 'static> TicAxis<U> {
             acceleration,
             homing: config.homing.is_some(),
             repeatability: 0.5 / spu,
+            speed: None,
         };
         let product = protocol::product_name(identity.product_id).unwrap_or("Tic");
         let serial = identity
