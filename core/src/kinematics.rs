@@ -216,7 +216,53 @@ impl Mount {
     }
 }
 
+/// The axes moving a turntable rig's joints; a joint without one stays at 0.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ArcAxes {
+    pub turntable: Option<String>,
+    pub camera_elevation: Option<String>,
+    pub lamp_azimuth: Option<String>,
+    pub lamp_elevation: Option<String>,
+}
+
 impl Kinematics {
+    /// A turntable rig: the camera on an arc standing at `camera_azimuth_deg`, raised by its
+    /// elevation axis, the lamp on an arm with azimuth and elevation axes, distances in m.
+    pub fn on_arcs(
+        centre: Point3<f64>,
+        axes: &ArcAxes,
+        camera_azimuth_deg: f64,
+        (camera_distance_m, lamp_distance_m): (f64, f64),
+    ) -> Self {
+        let angle = |axis: &Option<String>| match axis {
+            Some(id) => Angle::Axis {
+                id: id.clone(),
+                zero_deg: 0.0,
+                sign: 1.0,
+                range_deg: (-360.0, 360.0),
+            },
+            None => Angle::Fixed(0.0),
+        };
+        Self {
+            centre,
+            turntable: axes.turntable.as_ref().map(|id| Turntable {
+                id: id.clone(),
+                sign: 1.0,
+                range_deg: None,
+            }),
+            camera: Mount {
+                azimuth: Angle::Fixed(camera_azimuth_deg),
+                elevation: angle(&axes.camera_elevation),
+                distance_m: camera_distance_m,
+            },
+            lamp: Mount {
+                azimuth: angle(&axes.lamp_azimuth),
+                elevation: angle(&axes.lamp_elevation),
+                distance_m: lamp_distance_m,
+            },
+        }
+    }
+
     /// A rig a person arranges by hand: camera and lamp anywhere on spheres of the given radii,
     /// elevations within the given ranges (degrees), no turntable. Its axes are
     /// `camera_azimuth`, `camera_elevation`, `lamp_azimuth` and `lamp_elevation`.

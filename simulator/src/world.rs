@@ -18,7 +18,7 @@ use std::time::Duration;
 
 use lumitexel_core::camera::{Camera, Intrinsics};
 use lumitexel_core::geometry::{Mesh, RayCaster};
-use lumitexel_core::kinematics::{Angle, Kinematics, Mount, Turntable};
+use lumitexel_core::kinematics::{ArcAxes, Kinematics};
 use lumitexel_core::objects::{self, BuiltinObject};
 use lumitexel_core::render::props::Prop;
 use lumitexel_core::render::scene::{Background, PointLight, Scene, SceneObject};
@@ -240,33 +240,18 @@ impl ArmGeometry {
         lamp_distance_m: f64,
         axis_of: impl Fn(Joint) -> Option<String>,
     ) -> Kinematics {
-        let angle = |joint: Joint| match axis_of(joint) {
-            Some(id) => Angle::Axis {
-                id,
-                zero_deg: 0.0,
-                sign: 1.0,
-                range_deg: (-360.0, 360.0),
-            },
-            None => Angle::Fixed(0.0),
+        let axes = ArcAxes {
+            turntable: axis_of(Joint::Turntable),
+            camera_elevation: axis_of(Joint::CameraElevation),
+            lamp_azimuth: axis_of(Joint::LampAzimuth),
+            lamp_elevation: axis_of(Joint::LampElevation),
         };
-        Kinematics {
-            centre: self.centre,
-            turntable: axis_of(Joint::Turntable).map(|id| Turntable {
-                id,
-                sign: 1.0,
-                range_deg: None,
-            }),
-            camera: Mount {
-                azimuth: Angle::Fixed(0.0),
-                elevation: angle(Joint::CameraElevation),
-                distance_m: self.camera_distance_m,
-            },
-            lamp: Mount {
-                azimuth: angle(Joint::LampAzimuth),
-                elevation: angle(Joint::LampElevation),
-                distance_m: lamp_distance_m,
-            },
-        }
+        Kinematics::on_arcs(
+            self.centre,
+            &axes,
+            0.0,
+            (self.camera_distance_m, lamp_distance_m),
+        )
     }
 
     /// The camera at `elevation` in the coordinates of the object on the turntable at

@@ -345,7 +345,7 @@ pub fn fit_brdf(samples: &[FitSample], init: Option<&BrdfFit>) -> BrdfFit {
         .into_par_iter()
         .map(|c| {
             let mut best = first[c];
-            for other in first.iter().take(3) {
+            for other in &first {
                 let (n, n_other) = (first[c].params[3], other.params[3]);
                 if (n - n_other).abs() <= 0.1 * n.max(n_other) {
                     continue;

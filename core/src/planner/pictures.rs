@@ -8,37 +8,12 @@ use rayon::prelude::*;
 use crate::camera::{Camera, Intrinsics};
 use crate::geometry::RayCaster;
 use crate::planner::state::PlanningState;
+use image::{Rgb, RgbImage};
 
-/// An 8-bit RGB picture, rows top to bottom.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Picture {
-    pub width: u32,
-    pub height: u32,
-    pub rgb: Vec<u8>,
-}
-
-impl Picture {
-    fn new(width: u32, height: u32, background: [u8; 3]) -> Self {
-        let rgb = background
-            .iter()
-            .copied()
-            .cycle()
-            .take((width * height * 3) as usize)
-            .collect();
-        Self { width, height, rgb }
-    }
-
-    fn put(&mut self, x: i64, y: i64, colour: [u8; 3]) {
-        if x < 0 || y < 0 || x >= i64::from(self.width) || y >= i64::from(self.height) {
-            return;
-        }
-        let k = 3 * (y as usize * self.width as usize + x as usize);
-        self.rgb[k..k + 3].copy_from_slice(&colour);
-    }
-
-    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
-        let k = 3 * (y as usize * self.width as usize + x as usize);
-        [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
+/// Set pixel (x, y) of `picture` where it lies inside.
+fn put(picture: &mut RgbImage, x: i64, y: i64, colour: [u8; 3]) {
+    if x >= 0 && y >= 0 && x < i64::from(picture.width()) && y < i64::from(picture.height()) {
+        picture.put_pixel(x as u32, y as u32, Rgb(colour));
     }
 }
 
@@ -80,26 +55,27 @@ fn texel_colours(state: &PlanningState, range: (f64, f64)) -> Vec<[u8; 3]> {
     state
         .log_covariance_norms()
         .iter()
-        .zip(&state.hessians)
-        .map(|(&v, h)| {
+        .zip(state.uncertainties())
+        .map(|(&v, u)| {
             if v.is_finite() {
                 ramp((v - range.0) / span)
             } else {
-                rank_colour(crate::planner::uncertainty(h).rank)
+                rank_colour(u.rank)
             }
         })
         .collect()
 }
 
 /// The planning atlas, one pixel per texel scaled up by `scale`; black where no texel is.
-pub fn uncertainty_atlas(state: &PlanningState, range: (f64, f64), scale: u32) -> Picture {
+pub fn uncertainty_atlas(state: &PlanningState, range: (f64, f64), scale: u32) -> RgbImage {
     let size = state.atlas.size;
     let colours = texel_colours(state, range);
-    let mut picture = Picture::new(size * scale, size * scale, [0, 0, 0]);
+    let mut picture = RgbImage::from_pixel(size * scale, size * scale, Rgb([0, 0, 0]));
     for (texel, colour) in state.atlas.texels.iter().zip(&colours) {
         for dy in 0..scale {
             for dx in 0..scale {
-                picture.put(
+                put(
+                    &mut picture,
                     i64::from(texel.x * scale + dx),
                     i64::from(texel.y * scale + dy),
                     *colour,
@@ -117,7 +93,7 @@ pub fn painted_views(
     range: (f64, f64),
     directions: &[Vector3<f64>],
     side: u32,
-) -> Picture {
+) -> RgbImage {
     let colours = texel_colours(state, range);
     let atlas = &state.atlas;
     let caster = RayCaster::new(&atlas.mesh);
@@ -125,7 +101,8 @@ pub fn painted_views(
     let (centre, radius) = (bounds.centre(), 0.5 * bounds.size().norm());
     let intrinsics = Intrinsics::from_fov(side, side, 30f64.to_radians());
     let distance = radius * intrinsics.fx / (0.45 * f64::from(side));
-    let mut picture = Picture::new(side * directions.len() as u32, side, [255, 255, 255]);
+    let mut picture =
+        RgbImage::from_pixel(side * directions.len() as u32, side, Rgb([255, 255, 255]));
     for (k, direction) in directions.iter().enumerate() {
         let eye: Point3<f64> = centre + direction.normalize() * distance;
         let up = if direction.normalize().z.abs() > 0.95 {
@@ -155,7 +132,12 @@ pub fn painted_views(
         for (y, row) in rows.iter().enumerate() {
             for (x, colour) in row.iter().enumerate() {
                 if let Some(colour) = colour {
-                    picture.put((k as u32 * side) as i64 + x as i64, y as i64, *colour);
+                    put(
+                        &mut picture,
+                        (k as u32 * side) as i64 + x as i64,
+                        y as i64,
+                        *colour,
+                    );
                 }
             }
         }
@@ -170,8 +152,8 @@ pub const SERIES_COLOURS: [[u8; 3]; 4] =
 /// log10 of each series' objective against the view number, one line per series in
 /// `SERIES_COLOURS`, on a white ground with grey grid lines at every view and at every decade
 /// (every tenth of a decade when the range spans less than two).
-pub fn objective_chart(series: &[Vec<f64>], width: u32, height: u32) -> Picture {
-    let mut picture = Picture::new(width, height, [255, 255, 255]);
+pub fn objective_chart(series: &[Vec<f64>], width: u32, height: u32) -> RgbImage {
+    let mut picture = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
     let logs: Vec<Vec<f64>> = series
         .iter()
         .map(|s| s.iter().map(|v| v.max(1e-300).log10()).collect())
@@ -207,13 +189,13 @@ pub fn objective_chart(series: &[Vec<f64>], width: u32, height: u32) -> Picture 
     for line in first..=last {
         let (_, y) = at(0.0, line as f64 * grid_step);
         for x in margin as i64..(margin + w) as i64 {
-            picture.put(x, y.round() as i64, grey);
+            put(&mut picture, x, y.round() as i64, grey);
         }
     }
     for view in 0..views {
         let (x, _) = at(view as f64, lo);
         for y in margin as i64..(margin + h) as i64 {
-            picture.put(x.round() as i64, y, grey);
+            put(&mut picture, x.round() as i64, y, grey);
         }
     }
     for (values, colour) in logs.iter().zip(SERIES_COLOURS.iter().cycle()) {
@@ -225,7 +207,12 @@ pub fn objective_chart(series: &[Vec<f64>], width: u32, height: u32) -> Picture 
                 let f = s as f64 / steps as f64;
                 let (x, y) = (x0 + (x1 - x0) * f, y0 + (y1 - y0) * f);
                 for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                    picture.put(x.round() as i64 + dx, y.round() as i64 + dy, *colour);
+                    put(
+                        &mut picture,
+                        x.round() as i64 + dx,
+                        y.round() as i64 + dy,
+                        *colour,
+                    );
                 }
             }
         }
@@ -253,11 +240,11 @@ mod tests {
     #[test]
     fn the_chart_draws_a_falling_objective_falling() {
         let picture = objective_chart(&[vec![1e6, 1e4, 1e2]], 200, 120);
-        let red_rows: Vec<u32> = (0..picture.height)
-            .filter(|&y| picture.pixel(22, y) == SERIES_COLOURS[0])
+        let red_rows: Vec<u32> = (0..picture.height())
+            .filter(|&y| picture.get_pixel(22, y).0 == SERIES_COLOURS[0])
             .collect();
-        let last_rows: Vec<u32> = (0..picture.height)
-            .filter(|&y| picture.pixel(178, y) == SERIES_COLOURS[0])
+        let last_rows: Vec<u32> = (0..picture.height())
+            .filter(|&y| picture.get_pixel(178, y).0 == SERIES_COLOURS[0])
             .collect();
         assert!(!red_rows.is_empty() && !last_rows.is_empty());
         assert!(red_rows[0] < last_rows[0], "{red_rows:?} vs {last_rows:?}");

@@ -87,11 +87,6 @@ impl Workspace {
         angle_range(&self.kinematics.lamp.elevation)
     }
 
-    /// Whether the rig reaches `angles` exactly.
-    pub fn reachable(&self, angles: &ViewAngles) -> bool {
-        self.kinematics.inverse(&angles.directions()).is_ok()
-    }
-
     /// The view nearest to `angles` that the rig reaches.
     pub fn reach(&self, angles: &ViewAngles) -> ViewAngles {
         ViewAngles::of(&self.kinematics.nearest_reachable(&angles.directions()))
@@ -269,10 +264,15 @@ pub fn propose(
     workspace.reach(&wish)
 }
 
-/// Gain of the reachable view nearest to `angles`, and that view.
+/// Gain of the reachable view nearest to `angles` (0 where camera and lamp are closer than the
+/// workspace allows, section 7.6.2), and that view.
 fn gain_of(state: &PlanningState, workspace: &Workspace, angles: &ViewAngles) -> (f64, ViewAngles) {
     let reached = workspace.reach(angles);
-    let gain = state.gain(&workspace.pose(&reached), workspace.min_separation_deg);
+    let gain = if workspace.separated(&reached) {
+        state.gain(&workspace.pose(&reached))
+    } else {
+        0.0
+    };
     (gain, reached)
 }
 

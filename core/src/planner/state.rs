@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::atlas::Atlas;
 use crate::geometry::{Ray, RayCaster};
 use crate::lumitexel::Lumitexels;
-use crate::planner::hessian::{CUT_OFF_DEG, LobeParams, TexelHessian, uncertainty};
+use crate::planner::hessian::{CUT_OFF_DEG, LobeParams, TexelHessian, Uncertainty, uncertainty};
 
 /// A camera and lamp position in object coordinates (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,10 +25,12 @@ pub struct PlanningState {
     /// Per texel: the current one-lobe monochrome estimate.
     pub params: Vec<LobeParams>,
     /// Per texel: the accumulated Hessian.
-    pub hessians: Vec<TexelHessian>,
-    /// Per texel: the current uncertainty score (kept so a gain needs no eigen-decomposition of
-    /// the texels a view misses).
-    scores: Vec<f64>,
+    hessians: Vec<TexelHessian>,
+    /// Per texel: the uncertainty of its Hessian, kept in step with it so that gains, the
+    /// objective and the pictures need no eigen-decomposition of texels a view did not change.
+    uncertainties: Vec<Uncertainty>,
+    /// Texels by position, for resampling captured lumitexels.
+    grid: TexelGrid,
 }
 
 /// Local frame of a unit normal: (tangent, bitangent, normal).
@@ -48,14 +50,31 @@ impl PlanningState {
         assert_eq!(params.len(), atlas.texels.len(), "one estimate per texel");
         let caster = RayCaster::new(&atlas.mesh);
         let hessians = vec![TexelHessian::default(); params.len()];
-        let scores = hessians.iter().map(|h| uncertainty(h).score).collect();
+        let uncertainties = vec![uncertainty(&TexelHessian::default()); params.len()];
+        let grid = TexelGrid::new(&atlas);
         Self {
             atlas,
             caster,
             params,
             hessians,
-            scores,
+            uncertainties,
+            grid,
         }
+    }
+
+    /// Per texel: its accumulated Hessian.
+    pub fn hessians(&self) -> &[TexelHessian] {
+        &self.hessians
+    }
+
+    /// Per texel: its Hessian's uncertainty.
+    pub fn uncertainties(&self) -> &[Uncertainty] {
+        &self.uncertainties
+    }
+
+    fn set(&mut self, t: usize, hessian: TexelHessian) {
+        self.hessians[t] = hessian;
+        self.uncertainties[t] = uncertainty(&hessian);
     }
 
     /// Whether `target` is seen from texel `t` (within the cut-off and unoccluded).
@@ -99,17 +118,11 @@ impl PlanningState {
     }
 
     /// Expected decrease of the objective (eq. 7.5 summed over texels as in eq. 7.7) if a view
-    /// at `pose` were captured; 0 where camera and lamp are closer than `min_separation_deg` seen
-    /// from the object's centre (section 7.6.2).
-    pub fn gain(&self, pose: &ViewPose, min_separation_deg: f64) -> f64 {
-        let centre = self.atlas.mesh.bounds().centre();
-        let (c, l) = (pose.camera - centre, pose.light - centre);
-        if c.angle(&l) < min_separation_deg.to_radians() {
-            return 0.0;
-        }
+    /// at `pose` were captured.
+    pub fn gain(&self, pose: &ViewPose) -> f64 {
         self.updated(pose)
             .par_iter()
-            .map(|(t, h)| self.scores[*t] - uncertainty(h).score)
+            .map(|(t, h)| self.uncertainties[*t].score - uncertainty(h).score)
             .sum()
     }
 
@@ -117,39 +130,31 @@ impl PlanningState {
     pub fn add_view(&mut self, pose: &ViewPose) -> usize {
         let updated = self.updated(pose);
         for (t, h) in &updated {
-            self.hessians[*t] = *h;
-            self.scores[*t] = uncertainty(h).score;
+            self.set(*t, *h);
         }
         updated.len()
     }
 
     /// The objective: the sum over texels of their uncertainty scores (eq. 7.7, rank-aware).
     pub fn objective(&self) -> f64 {
-        self.scores.iter().sum()
+        self.uncertainties.iter().map(|u| u.score).sum()
     }
 
     /// Texels whose Hessian has full rank (all four parameters measured).
     pub fn full_rank_texels(&self) -> usize {
-        self.hessians
-            .iter()
-            .filter(|h| uncertainty(h).rank == 4)
-            .count()
+        self.uncertainties.iter().filter(|u| u.rank == 4).count()
     }
 
     /// Sum over texels of their Hessians' ranks.
     pub fn rank_sum(&self) -> u64 {
-        self.hessians
-            .iter()
-            .map(|h| u64::from(uncertainty(h).rank))
-            .sum()
+        self.uncertainties.iter().map(|u| u64::from(u.rank)).sum()
     }
 
     /// log10 ‖CoV‖ per texel (+inf below full rank): the map a person reads (Fig. 7.6).
     pub fn log_covariance_norms(&self) -> Vec<f64> {
-        self.hessians
+        self.uncertainties
             .iter()
-            .map(|h| {
-                let u = uncertainty(h);
+            .map(|u| {
                 if u.rank == 4 {
                     u.covariance_norm.log10()
                 } else {
@@ -224,12 +229,13 @@ impl PlanningState {
     /// the same planning texel, so a captured view adds what its plan predicted. Time per view
     /// is that of its samples.
     pub fn add_measured(&mut self, fine: &Atlas, lumitexels: &Lumitexels, view: u16) {
-        let grid = TexelGrid::new(&self.atlas);
         let mut per_texel: Vec<Vec<(Vector3<f64>, Vector3<f64>)>> =
             vec![Vec::new(); self.params.len()];
         for i in 0..lumitexels.len() {
             let fine_texel = &fine.texels[lumitexels.texel[i] as usize];
-            let Some(t) = grid.nearest(&self.atlas, &fine_texel.position, &fine_texel.normal)
+            let Some(t) = self
+                .grid
+                .nearest(&self.atlas, &fine_texel.position, &fine_texel.normal)
             else {
                 continue;
             };
@@ -254,12 +260,12 @@ impl PlanningState {
                 continue;
             }
             let share = 1.0 / samples.len() as f64;
-            let before = self.hessians[t].samples;
+            let mut hessian = self.hessians[t];
             for (l, v) in samples {
-                self.hessians[t].add(&self.params[t], l, v, share);
+                hessian.add(&self.params[t], l, v, share);
             }
-            if self.hessians[t].samples > before {
-                self.scores[t] = uncertainty(&self.hessians[t]).score;
+            if hessian.samples > self.hessians[t].samples {
+                self.set(t, hessian);
             }
         }
     }

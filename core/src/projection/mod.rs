@@ -129,16 +129,12 @@ pub fn bases(
 /// from texel to texel under any other light.
 pub const WEIGHT_PRIOR: f64 = 0.05;
 
-/// Normal equations of lumitexel `i`'s samples about `normal` over `basis`, with the prior
-/// `WEIGHT_PRIOR` added (its term is in the residual yᵀy − 2tᵀAᵀy + tᵀAᵀAt).
-pub(crate) fn regularised_normal_equations(
-    lumitexels: &Lumitexels,
-    i: usize,
-    normal: &Vector3<f64>,
-    basis: &[Lafortune],
+/// Normal equations `(AᵀWA, AᵀWy, yᵀWy)` with the prior `WEIGHT_PRIOR` added (its term is in
+/// the residual yᵀy − 2tᵀAᵀy + tᵀAᵀAt).
+pub(crate) fn with_prior(
+    (mut ata, mut aty, mut yty): (DMatrix<f64>, DVector<f64>, f64),
 ) -> (DMatrix<f64>, DVector<f64>, f64) {
-    let (mut ata, mut aty, mut yty) = normal_equations(lumitexels, i, normal, basis);
-    for k in 0..basis.len() {
+    for k in 0..aty.len() {
         let lambda = WEIGHT_PRIOR * ata[(k, k)];
         ata[(k, k)] += lambda;
         if k == 0 {
@@ -216,9 +212,9 @@ pub fn project_one(
     normal: &Vector3<f64>,
     basis: &[Lafortune],
 ) -> TexelProjection {
-    let (ata, _, _) = normal_equations(lumitexels, i, normal, basis);
-    let (rank, log_covariance_norm) = covariance_summary(&ata);
-    let (ata, aty, yty) = regularised_normal_equations(lumitexels, i, normal, basis);
+    let equations = normal_equations(lumitexels, i, normal, basis);
+    let (rank, log_covariance_norm) = covariance_summary(&equations.0);
+    let (ata, aty, yty) = with_prior(equations);
     let solution = nnls(&ata, &aty, yty);
     TexelProjection {
         weights: solution.weights.iter().copied().collect(),

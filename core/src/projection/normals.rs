@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use crate::brdf::Lafortune;
 use crate::fit::nnls;
 use crate::lumitexel::Lumitexels;
-use crate::projection::regularised_normal_equations;
+use crate::projection::{normal_equations, with_prior};
 
 /// How to fit normals.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,7 +51,7 @@ fn tilted(n0: &Vector3<f64>, t: &(Vector3<f64>, Vector3<f64>), p: &Vector2<f64>)
 
 /// χ² after projection with the normal tilted by `p`.
 fn chi2_at(lumitexels: &Lumitexels, i: usize, normal: &Vector3<f64>, basis: &[Lafortune]) -> f64 {
-    let (ata, aty, yty) = regularised_normal_equations(lumitexels, i, normal, basis);
+    let (ata, aty, yty) = with_prior(normal_equations(lumitexels, i, normal, basis));
     nnls(&ata, &aty, yty).residual
 }
 

@@ -9,7 +9,7 @@ use anyhow::Context;
 use lumitexel_core::atlas::{AtlasOptions, build};
 use lumitexel_core::kinematics::Kinematics;
 use lumitexel_core::planner::pictures::{
-    Picture, SERIES_COLOURS, log_norm_range, objective_chart, painted_views, uncertainty_atlas,
+    SERIES_COLOURS, log_norm_range, objective_chart, painted_views, uncertainty_atlas,
 };
 use lumitexel_core::planner::{
     PlanRun, Planner, PlanningState, RunLimits, SearchOptions, Workspace, plan_run, truth_params,
@@ -87,16 +87,10 @@ struct WorkspaceOut {
     min_separation_deg: f64,
 }
 
-fn write_png(path: &Path, picture: &Picture) -> anyhow::Result<()> {
-    image::save_buffer_with_format(
-        path,
-        &picture.rgb,
-        picture.width,
-        picture.height,
-        image::ColorType::Rgb8,
-        image::ImageFormat::Png,
-    )
-    .with_context(|| format!("{}", path.display()))
+fn write_png(path: &Path, picture: &image::RgbImage) -> anyhow::Result<()> {
+    picture
+        .save(path)
+        .with_context(|| format!("{}", path.display()))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

@@ -88,34 +88,18 @@ impl Kinematics {
         arms: &Arms,
         centre: Point3<f64>,
     ) -> lumitexel_core::kinematics::Kinematics {
-        use lumitexel_core::kinematics::{Angle, Mount, Turntable};
-        let angle = |axis: &Option<String>| match axis {
-            Some(id) => Angle::Axis {
-                id: id.clone(),
-                zero_deg: 0.0,
-                sign: 1.0,
-                range_deg: (-360.0, 360.0),
-            },
-            None => Angle::Fixed(0.0),
+        let axes = lumitexel_core::kinematics::ArcAxes {
+            turntable: self.turntable.clone(),
+            camera_elevation: self.camera_elevation.clone(),
+            lamp_azimuth: self.lamp_azimuth.clone(),
+            lamp_elevation: self.lamp_elevation.clone(),
         };
-        lumitexel_core::kinematics::Kinematics {
-            centre: arms.centre_m.map_or(centre, Point3::from),
-            turntable: self.turntable.as_ref().map(|id| Turntable {
-                id: id.clone(),
-                sign: 1.0,
-                range_deg: None,
-            }),
-            camera: Mount {
-                azimuth: Angle::Fixed(arms.camera_azimuth_deg),
-                elevation: angle(&self.camera_elevation),
-                distance_m: arms.camera_distance_m,
-            },
-            lamp: Mount {
-                azimuth: angle(&self.lamp_azimuth),
-                elevation: angle(&self.lamp_elevation),
-                distance_m: arms.lamp_distance_m,
-            },
-        }
+        lumitexel_core::kinematics::Kinematics::on_arcs(
+            arms.centre_m.map_or(centre, Point3::from),
+            &axes,
+            arms.camera_azimuth_deg,
+            (arms.camera_distance_m, arms.lamp_distance_m),
+        )
     }
 }
 
