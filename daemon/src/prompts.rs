@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use lumitexel_drivers::{DeviceError, DeviceErrorKind, Operator, OperatorAnswer, OperatorRequest};
-use lumitexel_protocol::{Event, Prompt, PromptClosed, PromptOutcome};
+use lumitexel_protocol::{Event, Prompt, PromptClosed, PromptOutcome, PromptPlacement};
 use tokio::sync::broadcast;
 
 use crate::actor::lock;
@@ -89,6 +89,18 @@ impl PromptQueue {
         request: &OperatorRequest,
         timeout: Duration,
     ) -> Result<OperatorAnswer, DeviceError> {
+        self.ask_placing(session, request, None, timeout)
+    }
+
+    /// Open a prompt for `request` that carries a session's view placement (with its two
+    /// previews) and wait up to `timeout` for its answer.
+    pub fn ask_placing(
+        &self,
+        session: Option<&str>,
+        request: &OperatorRequest,
+        placement: Option<PromptPlacement>,
+        timeout: Duration,
+    ) -> Result<OperatorAnswer, DeviceError> {
         let device = request.device.as_deref().unwrap_or("operator");
         let (reply, answer) = mpsc::channel();
         let prompt = Prompt {
@@ -97,6 +109,7 @@ impl PromptQueue {
             device: request.device.clone(),
             target: request.target,
             session: session.map(str::to_owned),
+            placement,
             created_unix_ms: SystemTime::now()
                 .duration_since(UNIX_EPOCH)
                 .map_or(0, |d| d.as_millis() as u64),

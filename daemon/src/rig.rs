@@ -76,6 +76,9 @@ pub struct Rig {
     registration: RigRegistration,
     /// The session that owns the rig, while one runs.
     owner: Arc<std::sync::Mutex<Option<String>>>,
+    /// The simulated world its `sim` devices act on, where they do (a simulated person
+    /// answering a manual session's prompts acts on it too).
+    world: Option<SharedWorld>,
 }
 
 /// A session's hold on the rig: while it lives, commands from anyone else are refused
@@ -126,8 +129,10 @@ impl Rig {
         events: broadcast::Sender<Event>,
         unopened: IfUnopened,
     ) -> Result<(Self, Vec<RigError>), RigError> {
-        let registry = Arc::new(configured_registry(config)?.0);
-        Self::open_devices(config, registry, events, unopened)
+        let (registry, world) = configured_registry(config)?;
+        let (mut rig, failures) = Self::open_devices(config, Arc::new(registry), events, unopened)?;
+        rig.world = world;
+        Ok((rig, failures))
     }
 
     fn open_devices(
@@ -207,6 +212,7 @@ impl Rig {
             prompts,
             registration: RigRegistration::of_config(config),
             owner: Arc::default(),
+            world: None,
         };
         Ok((rig, failures))
     }
@@ -229,7 +235,14 @@ impl Rig {
         events: broadcast::Sender<Event>,
     ) -> Result<(Self, Option<SharedWorld>), RigError> {
         let (registry, world) = configured_registry(config)?;
-        Ok((Self::open(config, registry, events)?, world))
+        let mut rig = Self::open(config, registry, events)?;
+        rig.world = world.clone();
+        Ok((rig, world))
+    }
+
+    /// The simulated world the rig's `sim` devices act on, where they do.
+    pub fn simulated_world(&self) -> Option<&SharedWorld> {
+        self.world.as_ref()
     }
 
     /// Check every device's driver and options without opening anything; the devices at

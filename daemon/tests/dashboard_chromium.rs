@@ -1,8 +1,9 @@
 //! The dashboard in a real browser: headless Chromium (Debian's `chromium`) driven over the
 //! DevTools protocol loads `/`, starts a session with the form, and sees its row advance view
 //! by view to `done` from the WebSocket's events, with the session's uncertainty atlas and
-//! objective plot. Without Chromium the test fails with how to
-//! install it (under CI=true) or says it did not run.
+//! objective plot; and a manual session's placement prompt with its two previews, confirmed
+//! with a click. Without Chromium the tests fail with how to install it (under CI=true) or say
+//! they did not run.
 
 mod common;
 
@@ -191,26 +192,40 @@ impl Page {
     }
 }
 
-#[test]
-fn the_dashboard_starts_a_session_and_shows_it_advance_to_done() {
-    let Some(binary) = chromium() else {
+/// Chromium, or `None` where it is missing outside CI (the test then says it did not run).
+fn chromium_or_skip() -> Option<PathBuf> {
+    let binary = chromium();
+    if binary.is_none() {
         assert!(
             std::env::var("CI").is_err(),
             "Chromium is needed for the dashboard test: apt-get install chromium"
         );
         eprintln!("chromium not found: the dashboard test did not run");
-        return;
-    };
-    let dir = tempfile::tempdir().unwrap();
-    let rig = small_rig(dir.path(), 320, 240);
-    let served = serve_with(&dir.path().join("data"), &["--config", &rig], Stdio::null());
-    let browser = Browser::open(&binary, &format!("http://{}/", served.address));
+    }
+    binary
+}
+
+/// The dashboard of a daemon serving the small simulated rig, loaded in Chromium.
+fn dashboard(binary: &Path, dir: &Path) -> (common::Served, Browser, Page) {
+    let rig = small_rig(dir, 320, 240);
+    let served = serve_with(&dir.join("data"), &["--config", &rig], Stdio::null());
+    let browser = Browser::open(binary, &format!("http://{}/", served.address));
     let mut page = Page::attach(browser.port());
     page.wait_for(
         "document.readyState === 'complete' && document.querySelectorAll('#devices tr').length > 0",
         Duration::from_secs(30),
         "the dashboard lists the devices",
     );
+    (served, browser, page)
+}
+
+#[test]
+fn the_dashboard_starts_a_session_and_shows_it_advance_to_done() {
+    let Some(binary) = chromium_or_skip() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (served, _browser, mut page) = dashboard(&binary, dir.path());
     // Two views, small atlases are what the API defaults leave big: set what the form has.
     page.eval("document.getElementById('session-views').value = '2'; true");
     page.eval("document.querySelector('#session-form button').click(); true");
@@ -241,4 +256,60 @@ fn the_dashboard_starts_a_session_and_shows_it_advance_to_done() {
     let sessions: Value = serde_json::from_str(&body).unwrap();
     assert_eq!(sessions[0]["state"], "done", "{sessions}");
     assert_eq!(sessions[0]["views_done"], 2);
+}
+
+/// A manual session started from the form asks for each placement with the two previews; a
+/// click on Confirm takes the session on to the next placement, and then to its first view.
+#[test]
+fn the_dashboard_shows_a_manual_prompt_with_previews_and_confirm_advances_the_session() {
+    let Some(binary) = chromium_or_skip() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (served, _browser, mut page) = dashboard(&binary, dir.path());
+    page.eval("document.getElementById('session-views').value = '2'; document.getElementById('session-manual').checked = true; true");
+    page.eval("document.querySelector('#session-form button').click(); true");
+    let shown = "!document.getElementById('placement').hidden && document.getElementById('camera-preview').naturalWidth > 0 && document.getElementById('light-preview').naturalWidth > 0";
+    page.wait_for(
+        shown,
+        Duration::from_secs(120),
+        "the placement prompt shows both previews",
+    );
+    let message = page.eval("document.getElementById('placement-message').innerText");
+    let message = message.as_str().unwrap_or_default().to_owned();
+    assert!(
+        message.contains("put the camera at azimuth")
+            && message.contains("mm from the object's centre"),
+        "{message}"
+    );
+    let step = page.eval("document.querySelector('#sessions tr').cells[3].innerText");
+    assert!(
+        step.as_str()
+            .is_some_and(|s| s.contains("waiting for the operator")),
+        "{step}"
+    );
+    page.eval("document.getElementById('confirm').click(); true");
+    page.wait_for(
+        &format!(
+            "{shown} && document.getElementById('placement-message').innerText.includes('leave the camera')"
+        ),
+        Duration::from_secs(120),
+        "after Confirm, the session captures the silhouette and asks for the lamp",
+    );
+    page.eval("document.getElementById('confirm').click(); true");
+    page.wait_for(
+        "document.querySelector('#sessions tr progress').value >= 1",
+        Duration::from_secs(300),
+        "after the second Confirm the first view is measured",
+    );
+    let (status, body) = get(&served.address, "/api/v1/sessions");
+    assert_eq!(status, 200);
+    let sessions: Value = serde_json::from_str(&body).unwrap();
+    assert!(
+        sessions[0]["views_done"].as_u64().unwrap() >= 1,
+        "{sessions}"
+    );
+    let id = sessions[0]["id"].as_str().unwrap().to_owned();
+    let (status, body) = get(&served.address, &format!("/api/v1/sessions/{id}/prompt"));
+    assert_eq!(status, 200, "{body}");
 }

@@ -20,10 +20,43 @@ pub struct Prompt {
     /// Session that asked, where one did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub session: Option<String>,
+    /// A session's view placement: where camera and lamp go, and the two previews.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub placement: Option<PromptPlacement>,
     /// When the prompt opened, milliseconds since the Unix epoch.
     pub created_unix_ms: u64,
     /// How long it waits for an answer before the command fails with `timeout`, seconds.
     pub timeout_s: f64,
+}
+
+/// Where a manual session asks a person to put camera and lamp for a view (seed section 7.8).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PromptPlacement {
+    /// The session's view this placement is for (0-based).
+    pub view: u32,
+    /// `silhouette` (camera to its place, lamp beside it) or `view` (lamp to its place).
+    pub step: String,
+    /// Where the camera goes; absent: leave it where it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<Spherical>,
+    /// Where the lamp goes; absent: leave it where it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lamp: Option<Spherical>,
+    /// The rig's axes at the placement, radians or metres, by device id.
+    pub axes: std::collections::BTreeMap<String, f64>,
+    /// Preview rendered from the proposed camera (PNG, a path under the API).
+    pub camera_preview: String,
+    /// Preview rendered from the proposed light: what the lamp will light (PNG).
+    pub light_preview: String,
+}
+
+/// A position about the object's centre in the object's frame (azimuth from its +x towards
+/// +y, elevation above its base plane).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Spherical {
+    pub azimuth_deg: f64,
+    pub elevation_deg: f64,
+    pub distance_m: f64,
 }
 
 /// Body of `POST /api/v1/prompts/{id}`: `{ "done": true }` (optionally with

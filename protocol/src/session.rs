@@ -16,8 +16,11 @@ pub struct SessionOptions {
     pub planner: String,
     /// View budget.
     pub views: usize,
-    /// Every axis is placed by a person answering prompts.
+    /// Camera and lamp are placed by a person answering a prompt per placement.
     pub manual: bool,
+    /// Simulated rig only: a simulated person answers the manual prompts, placing with errors
+    /// of up to ±5° per joint and ±10 % of the distance.
+    pub simulated_operator: bool,
     /// Seed of the planner's random choices (same seed, same session).
     pub seed: u64,
     /// Stop early when a view gains no rank and shrinks the measured texels' ‖CoV‖ by less than
@@ -47,6 +50,7 @@ impl Default for SessionOptions {
             planner: "uncertainty".into(),
             views: 12,
             manual: false,
+            simulated_operator: false,
             seed: 1,
             threshold: 0.0,
             planning_atlas: 128,

@@ -8,6 +8,7 @@ pub mod config;
 pub mod emulators;
 pub mod factory;
 pub mod faults;
+pub mod hands;
 pub mod lamp;
 pub mod motion;
 pub mod operator;
@@ -22,12 +23,15 @@ pub use camera::{SimCamera, SimCameraConfig};
 pub use config::OptionError;
 pub use factory::{DRIVER_NAME, SimFactory};
 pub use faults::{FaultConfig, FaultHandle};
+pub use hands::{HandErrors, HandPlacement, SimHands};
 pub use lamp::{SimLamp, SimLampConfig};
 pub use operator::{SimOperator, SimOperatorConfig};
 pub use props::PropKind;
 pub use response::ResponseCurve;
 pub use sensor::{Sensor, SensorConfig};
-pub use world::{ArmGeometry, Joint, SharedWorld, SimError, SimulationConfig, World, arm_centre};
+pub use world::{
+    ArmGeometry, DistanceScale, Joint, SharedWorld, SimError, SimulationConfig, World, arm_centre,
+};
 
 /// The simulator's driver factories on `world`, for the daemon's registry.
 pub fn factories(world: SharedWorld) -> Vec<Box<dyn lumitexel_drivers::DriverFactory>> {

@@ -9,6 +9,7 @@ pub(crate) const DOMAIN_FRAME_NOISE: u64 = 1;
 pub(crate) const DOMAIN_HOT_PIXELS: u64 = 2;
 pub(crate) const DOMAIN_PLACEMENT: u64 = 3;
 pub(crate) const DOMAIN_OPERATOR: u64 = 4;
+pub(crate) const DOMAIN_HANDS: u64 = 5;
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits.
 fn mix(mut z: u64) -> u64 {

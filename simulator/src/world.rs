@@ -318,7 +318,26 @@ pub struct World {
     /// A cap (or a hand) over the camera's lens: what a person does for a camera that cannot
     /// take darks by itself.
     lens_covered: bool,
+    /// How far from their arms' radii a person put camera and lamp by hand: factors on
+    /// `camera_distance_m` and `lamp_distance_m` (1 on motorised arms).
+    distance_scale: DistanceScale,
     clock: Clock,
+}
+
+/// Factors on the arms' radii where a person placed camera or lamp off them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DistanceScale {
+    pub camera: f64,
+    pub lamp: f64,
+}
+
+impl Default for DistanceScale {
+    fn default() -> Self {
+        Self {
+            camera: 1.0,
+            lamp: 1.0,
+        }
+    }
 }
 
 impl World {
@@ -377,6 +396,7 @@ impl World {
                 intensity_w_sr: [20.0; 3],
             },
             lens_covered: false,
+            distance_scale: DistanceScale::default(),
             clock: Clock::real(),
         })
     }
@@ -432,8 +452,18 @@ impl World {
     pub fn arms(&self) -> ArmGeometry {
         ArmGeometry {
             centre: self.centre,
-            camera_distance_m: self.config.camera_distance_m,
+            camera_distance_m: self.config.camera_distance_m * self.distance_scale.camera,
         }
+    }
+
+    /// Factors on the arms' radii (a person placed camera or lamp off them).
+    pub fn distance_scale(&self) -> DistanceScale {
+        self.distance_scale
+    }
+
+    /// Put camera and lamp at these factors of their arms' radii, as a person would by hand.
+    pub fn set_distance_scale(&mut self, scale: DistanceScale) {
+        self.distance_scale = scale;
     }
 
     /// Where the camera's centre of projection truly is.
@@ -464,6 +494,7 @@ impl World {
         let e = self.true_position(Joint::LampElevation);
         self.centre
             + self.config.lamp_distance_m
+                * self.distance_scale.lamp
                 * Vector3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin())
     }
 

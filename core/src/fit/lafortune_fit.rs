@@ -261,6 +261,8 @@ fn clamp(p: &mut Vector4<f64>) {
 
 /// Levenberg–Marquardt from `p` for channel `c`.
 fn refine(samples: &[FitSample], c: usize, mut p: Vector4<f64>) -> ChannelFit {
+    // A start LM cannot improve on is the result: it must be physical too.
+    clamp(&mut p);
     let mut normal = accumulate(samples, c, &p);
     let mut lambda = 1e-3;
     for _ in 0..MAX_ITERATIONS {
@@ -392,6 +394,33 @@ pub(crate) mod tests {
         let mut q = Vector4::new(0.2, -0.9, 0.9, 30.0);
         clamp(&mut q);
         assert_eq!(q, Vector4::new(0.2, -0.9, 0.9, 30.0));
+    }
+
+    /// A start whose lobe no sample sees (LM has nothing to move it with) is still bounded: a
+    /// channel restarted from a neighbour's lobe shape once kept C_xy = -85 at N = 2.9, and
+    /// relit held-out views 40 times too bright.
+    #[test]
+    fn a_start_no_sample_sees_is_kept_physical() {
+        let samples: Vec<FitSample> = (0..50)
+            .map(|k| {
+                let lz = 0.2 + 0.015 * k as f32;
+                FitSample {
+                    a: 0.3,
+                    b: lz * 0.9,
+                    lz,
+                    r: [0.1 * lz; 3],
+                    w: [1.0; 3],
+                }
+            })
+            .collect();
+        // C_xy·a + C_z·b < 0 for every sample: the lobe is zero where there are data.
+        let start = Vector4::new(0.1, -85.0, 1.0, 2.87);
+        let fit = refine(&samples, 0, start);
+        let p = fit.params;
+        let peak = p[1].abs().max(p[2].abs()).powf(p[3]);
+        let bound = MAX_LOBE_ALBEDO * (p[3] + 2.0) / (2.0 * std::f64::consts::PI);
+        assert!(peak <= bound * (1.0 + 1e-9), "{p:?}: peak {peak} > {bound}");
+        assert!((p[0] - 0.1).abs() < 1e-3, "ρ_d {}", p[0]);
     }
 
     pub fn hemisphere(rng: &mut Pcg64) -> Vector3<f64> {

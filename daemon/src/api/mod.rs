@@ -92,6 +92,8 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(sessions::create, sessions::list))
         .routes(routes!(sessions::get_one))
         .routes(routes!(sessions::picture))
+        .routes(routes!(sessions::prompts))
+        .routes(routes!(sessions::confirm))
         .routes(routes!(sessions::pause))
         .routes(routes!(sessions::resume))
         .routes(routes!(sessions::abort))

@@ -6,8 +6,12 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use lumitexel_protocol::{ErrorBody, ErrorCode, SessionOptions, SessionStatus};
+use lumitexel_drivers::OperatorAnswer;
+use lumitexel_protocol::{
+    ErrorBody, ErrorCode, Prompt, PromptAnswer, PromptClosed, SessionOptions, SessionStatus,
+};
 
+use super::error::OptionalJson;
 use super::{ApiError, AppJson, AppState};
 use crate::session::service::SessionsError;
 
@@ -75,29 +79,31 @@ pub async fn get_one(
 
 /// A session's pictures, updated after every view: `uncertainty.png` (per-texel log10 ‖CoV‖
 /// of the planning atlas, blue low to red high, grey below full rank) and `objective.png` (the
-/// planner's objective against views).
+/// planner's objective against views); in manual sessions the open prompt's two previews.
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/pictures/{name}", tag = "sessions",
     params(("id" = String, Path, description = "Session id"),
-        ("name" = String, Path, description = "`uncertainty.png` or `objective.png`")),
+        ("name" = String, Path, description = "`uncertainty.png`, `objective.png`, or the open placement prompt's previews `prompt_camera.png` and `prompt_light.png`")),
     responses((status = 200, description = "PNG", content_type = "image/png"),
         (status = 404, description = "No such session or picture, or none yet", body = ErrorBody)))]
 pub async fn picture(
     State(state): State<AppState>,
     Path((id, name)): Path<(String, String)>,
 ) -> Result<Response, ApiError> {
+    use crate::session::by_hand::PREVIEWS;
     use crate::session::estimate::{PICTURES, PICTURES_FOLDER};
     let status = state.sessions.get(&id)?;
+    let names: Vec<&str> = PICTURES.iter().chain(&PREVIEWS).copied().collect();
     let not_found = || {
         ApiError::new(
             StatusCode::NOT_FOUND,
             ErrorCode::NotFound,
             format!(
                 "session `{id}` has no picture `{name}` (yet); pictures: {}",
-                PICTURES.join(", ")
+                names.join(", ")
             ),
         )
     };
-    if !PICTURES.contains(&name.as_str()) {
+    if !names.contains(&name.as_str()) {
         return Err(not_found());
     }
     let path = std::path::Path::new(&status.folder)
@@ -151,4 +157,55 @@ pub async fn abort(
     Path(id): Path<String>,
 ) -> Result<(StatusCode, Json<SessionStatus>), ApiError> {
     Ok((StatusCode::ACCEPTED, Json(state.sessions.abort(&id)?)))
+}
+
+/// The session's open prompts (a manual session's placement, with its previews), oldest first.
+#[utoipa::path(get, path = "/api/v1/sessions/{id}/prompt", tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses((status = 200, body = Vec<Prompt>), (status = 404, body = ErrorBody)))]
+pub async fn prompts(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Vec<Prompt>>, ApiError> {
+    state.sessions.get(&id)?;
+    Ok(Json(state.rig.prompts().pending(Some(&id))))
+}
+
+/// Confirm the session's placement prompt (`{"done": true}`, also with no body) or decline it
+/// (`{"cancel": true}`: the session pauses, and resuming asks again).
+#[utoipa::path(post, path = "/api/v1/sessions/{id}/prompt/{prompt_id}", tag = "sessions",
+    params(("id" = String, Path, description = "Session id"),
+        ("prompt_id" = String, Path, description = "Prompt id")),
+    request_body = PromptAnswer,
+    responses((status = 200, description = "The prompt, closed", body = PromptClosed),
+        (status = 400, description = "Both `done` and `cancel`", body = ErrorBody),
+        (status = 404, description = "No such session, or no such open prompt of it", body = ErrorBody)))]
+pub async fn confirm(
+    State(state): State<AppState>,
+    Path((id, prompt_id)): Path<(String, String)>,
+    OptionalJson(answer): OptionalJson<PromptAnswer>,
+) -> Result<Json<PromptClosed>, ApiError> {
+    state.sessions.get(&id)?;
+    let queue = state.rig.prompts();
+    let prompt = queue.get(&prompt_id)?;
+    if prompt.session.as_deref() != Some(id.as_str()) {
+        return Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            ErrorCode::NotFound,
+            format!("prompt `{prompt_id}` is not session `{id}`'s"),
+        ));
+    }
+    let answer = match (answer.done, answer.cancel) {
+        (Some(true), Some(true)) => {
+            return Err(ApiError::new(
+                StatusCode::BAD_REQUEST,
+                ErrorCode::BadRequest,
+                "answer `done` or `cancel`, not both",
+            )
+            .field("cancel"));
+        }
+        (_, Some(true)) => OperatorAnswer::Cancelled,
+        _ => OperatorAnswer::Done { reported: None },
+    };
+    Ok(Json(queue.answer(&prompt_id, answer)?))
 }

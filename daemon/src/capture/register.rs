@@ -89,6 +89,21 @@ impl RigRegistration {
         self.simulated.as_ref()?.object.as_deref()
     }
 
+    /// The simulated rig's joints and the `sim` axis moving each.
+    pub fn simulated_joints(&self) -> &[(Joint, String)] {
+        self.simulated.as_ref().map_or(&[], |s| s.axes.as_slice())
+    }
+
+    /// Camera `camera`'s intrinsics: its `intrinsics` file, else the simulated camera's own.
+    pub fn intrinsics(&self, camera: &str) -> Option<Intrinsics> {
+        let sources = self.cameras.iter().find(|c| c.id == camera)?;
+        sources
+            .configured
+            .as_ref()
+            .map(|(_, i)| *i)
+            .or(sources.simulated)
+    }
+
     /// Where the axes put camera `camera` and the lamp about `mesh`: the rig file's arms, else
     /// the simulated rig's (for a simulated camera); `None` where neither is known.
     pub fn camera_kinematics(&self, camera: &str, mesh: &Mesh) -> Option<Kinematics> {

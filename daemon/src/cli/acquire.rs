@@ -49,6 +49,11 @@ pub struct Args {
     /// Materials to split into (default: chosen by the split criterion)
     #[arg(long, value_name = "N")]
     pub materials: Option<usize>,
+    /// A person places camera and lamp for every view; on the simulated rig a simulated person
+    /// does, with errors of up to ±5° and ±10 % of the distance (on a real rig, run the session
+    /// under `lumitexel serve` and confirm each placement on the dashboard)
+    #[arg(long)]
+    pub manual: bool,
     /// Dark frames per exposure
     #[arg(long, value_name = "N", default_value_t = SessionOptions::default().darks)]
     pub darks: u32,
@@ -129,8 +134,15 @@ fn create(args: &Args) -> anyhow::Result<(SessionFolder, RigConfig)> {
         materials: args.materials,
         darks: args.darks,
         heldout: args.heldout,
+        manual: args.manual,
+        simulated_operator: args.manual,
         ..SessionOptions::default()
     };
+    if args.manual && !config.uses_simulator() {
+        bail!(
+            "--manual: on a real rig a person confirms each placement on the dashboard: start the session there (`lumitexel serve`, POST /api/v1/sessions with \"manual\": true)"
+        );
+    }
     lumitexel_daemon::session::options::check(&options)
         .map_err(|(field, message)| anyhow::anyhow!("--{}: {message}", field.replace('_', "-")))?;
     let text = match &args.config {

@@ -4,6 +4,7 @@
 //! journalled before the next begins, so a session cut off anywhere resumes from its folder
 //! with no view lost or taken twice. `lumitexel acquire` runs it in-process.
 
+pub mod by_hand;
 pub mod estimate;
 mod finish;
 pub mod folder;
@@ -60,6 +61,12 @@ pub enum SessionError {
     Measuring { view: u32, message: String },
     #[error("reconstructing: {0}")]
     Reconstructing(String),
+    /// A person did not confirm a placement (declined, or nobody answered in time).
+    #[error("view {view}: {message}")]
+    Operator { view: u32, message: String },
+    /// A pause or abort was asked for while a placement prompt waited.
+    #[error("interrupted while waiting for the operator")]
+    Interrupted,
 }
 
 /// A step of the session, as it begins; for progress bars and events.
@@ -78,6 +85,11 @@ pub enum Step {
         view: u32,
         camera_deg: (f64, f64),
         lamp_deg: (f64, f64),
+    },
+    /// Waiting for a person to place camera or lamp (manual sessions).
+    Asking {
+        view: u32,
+        message: String,
     },
     Capturing {
         view: u32,
@@ -117,6 +129,7 @@ pub fn describe(step: &Step) -> String {
             "view {view}: camera to azimuth {:.0}°, elevation {:.0}°; lamp to {:.0}°, {:.0}°",
             camera_deg.0, camera_deg.1, lamp_deg.0, lamp_deg.1
         ),
+        Step::Asking { message, .. } => format!("waiting for the operator: {message}"),
         Step::Capturing { view } => format!("view {view}: capturing"),
         Step::Retrying { view, attempt, .. } => {
             format!("view {view}: trying again ({attempt} of {RETRIES})")
@@ -188,6 +201,8 @@ enum FaultKind {
     Retry,
     /// Writing failed (disk full, permissions): pause at once.
     Pause,
+    /// A person did not confirm: pause; resuming asks again.
+    Operator,
     /// Nothing a retry or a resume mends.
     Fatal,
 }
@@ -212,6 +227,7 @@ impl SessionError {
                 _ => FaultKind::Retry,
             },
             SessionError::Lamp { .. } => FaultKind::Retry,
+            SessionError::Operator { .. } | SessionError::Interrupted => FaultKind::Operator,
             SessionError::Folder(_) | SessionError::Journal(_) => FaultKind::Pause,
             _ => FaultKind::Fatal,
         }
@@ -230,6 +246,7 @@ fn halt(error: SessionError, rig: &Rig) -> Result<Outcome, SessionError> {
         FaultKind::Pause => {
             format!("{error}; free space or fix the folder's permissions and resume")
         }
+        FaultKind::Operator => format!("{error}; resume to be asked again"),
         FaultKind::Fatal => return Err(error),
     };
     tracing::warn!("session paused: {fault}");
@@ -314,6 +331,18 @@ pub async fn run(
         kinematics,
         min_separation_deg: options.min_separation_deg,
     };
+    let hands = if options.manual {
+        Some(by_hand::ByHand::new(
+            &rig,
+            &folder.path,
+            &workspace.kinematics,
+            &camera,
+            &mesh,
+            (options.simulated_operator, options.seed),
+        )?)
+    } else {
+        None
+    };
     let mut timings = Timings::default();
     let mut estimate = Estimate::new(
         &mesh,
@@ -338,7 +367,7 @@ pub async fn run(
             tokio::task::block_in_place(|| estimate.add(view.as_ref()));
         }
     }
-    while folder.done.stopped.is_none() {
+    'views: while folder.done.stopped.is_none() {
         if control.abort.load(Ordering::SeqCst) {
             folder.journal.append(Entry::Aborted)?;
             return Ok(Outcome::Aborted);
@@ -372,9 +401,13 @@ pub async fn run(
                 kinematics: &workspace.kinematics,
                 camera: &camera,
                 options: &options,
+                hands: hands.as_ref(),
+                control,
             };
             match shot.take(&planned, &mut timings, observer).await {
                 Ok(records) => break records,
+                // The loop's head pauses or aborts.
+                Err(SessionError::Interrupted) => continue 'views,
                 Err(e) if e.kind(&rig) == FaultKind::Retry && attempt < RETRIES => {
                     let wait = FIRST_BACKOFF * 2u32.pow(attempt);
                     attempt += 1;
@@ -483,6 +516,9 @@ struct Shot<'a> {
     kinematics: &'a lumitexel_core::kinematics::Kinematics,
     camera: &'a str,
     options: &'a SessionOptions,
+    /// Manual sessions: the person who places camera and lamp.
+    hands: Option<&'a by_hand::ByHand<'a>>,
+    control: &'a Control,
 }
 
 impl Shot<'_> {
@@ -513,7 +549,9 @@ impl Shot<'_> {
             camera_deg: planned.camera_deg,
             lamp_deg: beside.lamp,
         });
-        self.place(index, &silhouette_positions, timings).await?;
+        let first = (by_hand::HandStep::Silhouette, None);
+        self.place(index, &silhouette_positions, first, timings, observer)
+            .await?;
         observer.step(&Step::Capturing { view: index });
         let silhouette = self
             .capture(
@@ -528,7 +566,9 @@ impl Shot<'_> {
             camera_deg: planned.camera_deg,
             lamp_deg: planned.lamp_deg,
         });
-        self.place(index, &planned.positions, timings).await?;
+        let second = (by_hand::HandStep::View, Some(&silhouette_positions));
+        self.place(index, &planned.positions, second, timings, observer)
+            .await?;
         observer.step(&Step::Capturing { view: index });
         let view = self
             .capture(
@@ -541,14 +581,27 @@ impl Shot<'_> {
         Ok((silhouette, view))
     }
 
+    /// Put the axes at `positions`: moved by the rig, or by a person asked to (`step`, and where
+    /// the last placement put them).
     async fn place(
         &self,
         index: u32,
         positions: &std::collections::BTreeMap<String, f64>,
+        (step, previous): (
+            by_hand::HandStep,
+            Option<&std::collections::BTreeMap<String, f64>>,
+        ),
         timings: &mut Timings,
+        observer: &dyn Observer,
     ) -> Result<(), SessionError> {
         let placing = Instant::now();
-        place::place(self.rig, index, positions).await?;
+        match self.hands {
+            None => place::place(self.rig, index, positions).await?,
+            Some(hands) => {
+                let asked = (self.control, observer);
+                hands.place(index, step, positions, previous, asked).await?;
+            }
+        }
         place::lamps_on(self.rig, index).await?;
         timings.placing += placing.elapsed().as_secs_f64();
         Ok(())

@@ -70,10 +70,10 @@ pub fn check(options: &SessionOptions) -> Result<(), (&'static str, String)> {
             "",
         )?;
     }
-    if options.manual {
+    if options.simulated_operator && !options.manual {
         return Err((
-            "manual",
-            "manual sessions (a person placing camera and lamp) are not built yet; configure the axes as `driver = \"manual\"` instead".into(),
+            "simulated_operator",
+            "a simulated person answers a manual session's prompts: set `manual` too".into(),
         ));
     }
     Ok(())

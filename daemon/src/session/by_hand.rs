@@ -1,0 +1,456 @@
+//! Manual sessions (seed section 7.8): a person puts camera and lamp where a view needs them,
+//! asked in words and numbers (object-centred azimuth, elevation, distance) with two previews,
+//! one rendered from the proposed camera and one from the proposed light; the session waits for
+//! Confirm, then the silhouette's registration finds where the camera really went. On the
+//! simulated rig a simulated person may answer, placing with errors.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use lumitexel_core::brdf::spatial::UniformBrdf;
+use lumitexel_core::brdf::{Lafortune, LafortuneChannel, Lobe};
+use lumitexel_core::camera::{Camera, Intrinsics};
+use lumitexel_core::geometry::Mesh;
+use lumitexel_core::kinematics::Kinematics;
+use lumitexel_core::render::renderer::{RenderOptions, render};
+use lumitexel_core::render::scene::{Background, PointLight, Scene, SceneObject};
+use lumitexel_drivers::{OperatorAnswer, OperatorRequest};
+use lumitexel_protocol::{PromptPlacement, Spherical};
+use lumitexel_simulator::{HandErrors, HandPlacement, SimHands};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use super::estimate::{PICTURES_FOLDER, PRIOR};
+use super::{Control, Observer, SessionError, Step};
+use crate::rig::Rig;
+
+/// How long a placement prompt waits for Confirm before the session pauses.
+pub const PROMPT_TIMEOUT: Duration = Duration::from_secs(3600);
+/// The previews of the open placement prompt, in the session folder's `plan/`.
+pub const PREVIEWS: [&str; 2] = ["prompt_camera.png", "prompt_light.png"];
+/// Width of the previews, pixels.
+const PREVIEW_WIDTH: u32 = 320;
+/// How often a waiting placement looks for a pause or abort.
+const POLL: Duration = Duration::from_millis(100);
+
+/// The two placements of a view: camera (with the lamp beside it) for the silhouette, then
+/// the lamp alone for the view's bracket.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HandStep {
+    Silhouette,
+    View,
+}
+
+impl HandStep {
+    fn as_str(self) -> &'static str {
+        match self {
+            HandStep::Silhouette => "silhouette",
+            HandStep::View => "view",
+        }
+    }
+}
+
+/// What asking a person needs: the rig's prompt queue, the session and its previews' scene.
+pub struct ByHand<'a> {
+    pub rig: &'a Rig,
+    /// The session's id (its folder's name), which prompts carry.
+    pub session: String,
+    pub folder: PathBuf,
+    pub kinematics: &'a Kinematics,
+    pub intrinsics: Intrinsics,
+    /// The object as the previews show it: the session's mesh in the prior's grey gloss.
+    pub scene: Scene,
+    /// A simulated person answers (simulated rig only).
+    pub simulated: Option<Arc<SimHands>>,
+}
+
+impl<'a> ByHand<'a> {
+    /// Ready to ask for `mesh`'s views on `rig`; a simulated person answers where
+    /// `simulated_operator` (and the rig is simulated, else an options error).
+    pub fn new(
+        rig: &'a Rig,
+        folder: &Path,
+        kinematics: &'a Kinematics,
+        camera: &str,
+        mesh: &Mesh,
+        (simulated_operator, seed): (bool, u64),
+    ) -> Result<Self, SessionError> {
+        let options_error = |field, message: String| SessionError::Options { field, message };
+        if let Some(device) = kinematics_axes(kinematics)
+            .iter()
+            .filter_map(|id| rig.device(id).ok())
+            .find(|d| d.driver() == lumitexel_drivers::manual::DRIVER_NAME)
+        {
+            return Err(options_error(
+                "manual",
+                format!(
+                    "axis `{}` is a `manual` device, which prompts for itself: run the session without `manual`, or give the axis its rig driver",
+                    device.id()
+                ),
+            ));
+        }
+        let simulated = match (simulated_operator, rig.simulated_world()) {
+            (false, _) => None,
+            (true, Some(world)) => Some(Arc::new(SimHands::new(
+                world.clone(),
+                HandErrors::DEFAULT,
+                seed,
+            ))),
+            (true, None) => {
+                return Err(options_error(
+                    "simulated_operator",
+                    "a simulated person can only place things on the simulated rig".into(),
+                ));
+            }
+        };
+        let intrinsics = rig.registration().intrinsics(camera).ok_or_else(|| {
+            options_error(
+                "camera",
+                format!("camera `{camera}` has no intrinsics to render the previews with"),
+            )
+        })?;
+        let folder_name = folder
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Ok(Self {
+            rig,
+            session: folder_name,
+            folder: folder.to_owned(),
+            kinematics,
+            intrinsics: scaled(&intrinsics, PREVIEW_WIDTH),
+            scene: preview_scene(mesh),
+            simulated,
+        })
+    }
+
+    /// Ask for `view`'s `step` at the axes' `positions` (`previous`: where the last placement
+    /// put them; axes left there are not asked to move) and wait for Confirm. `Interrupted`
+    /// where `control` asked to pause or abort meanwhile.
+    pub async fn place(
+        &self,
+        view: u32,
+        step: HandStep,
+        positions: &BTreeMap<String, f64>,
+        previous: Option<&BTreeMap<String, f64>>,
+        (control, observer): (&Control, &dyn Observer),
+    ) -> Result<(), SessionError> {
+        let measuring = |message: String| SessionError::Measuring { view, message };
+        let placement = self
+            .kinematics
+            .forward(positions)
+            .map_err(|e| measuring(format!("the placement to ask for: {e}")))?;
+        let dir = self.folder.join(PICTURES_FOLDER);
+        let (scene, intrinsics) = (self.scene.clone(), self.intrinsics);
+        let (kinematics, at) = (self.kinematics.clone(), positions.clone());
+        tokio::task::block_in_place(|| write_previews(&dir, &scene, &kinematics, &at, intrinsics))
+            .map_err(|e| measuring(format!("the placement's previews: {e}")))?;
+        let directions = self.kinematics.directions_of(&placement);
+        let spherical = |(azimuth_deg, elevation_deg): (f64, f64), distance_m| Spherical {
+            azimuth_deg,
+            elevation_deg,
+            distance_m,
+        };
+        let camera = (step == HandStep::Silhouette)
+            .then(|| spherical(directions.camera, self.kinematics.camera.distance_m));
+        let lamp = spherical(directions.lamp, self.kinematics.lamp.distance_m);
+        let id = format!("{}-view{view}-{}", self.session, step.as_str());
+        let preview = |name: &str| {
+            format!(
+                "/api/v1/sessions/{}/pictures/{name}?prompt={id}",
+                self.session
+            )
+        };
+        let prompt = PromptPlacement {
+            view,
+            step: step.as_str().to_owned(),
+            camera,
+            lamp: Some(lamp),
+            axes: positions.clone(),
+            camera_preview: preview(PREVIEWS[0]),
+            light_preview: preview(PREVIEWS[1]),
+        };
+        let request = OperatorRequest {
+            id: id.clone(),
+            message: message(&prompt),
+            device: None,
+            target: None,
+        };
+        if let Some(hands) = &self.simulated {
+            let moved: Vec<_> = positions
+                .iter()
+                .filter(|(axis, p)| previous.and_then(|q| q.get(*axis)) != Some(p))
+                .filter_map(|(axis, p)| {
+                    let joints = self.rig.registration().simulated_joints();
+                    let joint = joints.iter().find(|(_, a)| a == axis)?.0;
+                    Some((joint, *p))
+                })
+                .collect();
+            let placing = HandPlacement {
+                key: u64::from(view) * 2 + u64::from(step == HandStep::View),
+                joints: moved,
+                camera_moved: step == HandStep::Silhouette,
+                lamp_moved: true,
+            };
+            answer_when_open(self.rig.prompts().clone(), hands.clone(), &id, placing);
+        }
+        observer.step(&Step::Asking {
+            view,
+            message: request.message.clone(),
+        });
+        let queue = self.rig.prompts().clone();
+        let (session, asked) = (self.session.clone(), request.clone());
+        let mut asking = tokio::task::spawn_blocking(move || {
+            queue.ask_placing(Some(&session), &asked, Some(prompt), PROMPT_TIMEOUT)
+        });
+        let answer = loop {
+            tokio::select! {
+                answer = &mut asking => break answer,
+                () = tokio::time::sleep(POLL) => {
+                    if control.pause.load(Ordering::SeqCst) || control.abort.load(Ordering::SeqCst) {
+                        self.rig.prompts().withdraw(&id);
+                    }
+                }
+            }
+        };
+        let answer = answer.map_err(|e| measuring(format!("the placement prompt: {e}")))?;
+        if control.pause.load(Ordering::SeqCst) || control.abort.load(Ordering::SeqCst) {
+            return Err(SessionError::Interrupted);
+        }
+        match answer {
+            Ok(OperatorAnswer::Done { .. }) => Ok(()),
+            Ok(OperatorAnswer::Cancelled) => Err(SessionError::Operator {
+                view,
+                message: format!("the operator declined: {}", request.message),
+            }),
+            Err(e) => Err(SessionError::Operator {
+                view,
+                message: e.message,
+            }),
+        }
+    }
+}
+
+/// The prompt's sentence: where to put what, units named.
+fn message(placement: &PromptPlacement) -> String {
+    let at = |s: &Spherical| {
+        format!(
+            "azimuth {:.0}°, elevation {:.0}°, {:.0} mm from the object's centre",
+            s.azimuth_deg,
+            s.elevation_deg,
+            1000.0 * s.distance_m
+        )
+    };
+    let axes: Vec<String> = placement
+        .axes
+        .iter()
+        .map(|(id, p)| format!("{id} {:.1}°", p.to_degrees()))
+        .collect();
+    let lamp = placement.lamp.as_ref().map(at).unwrap_or_default();
+    let what = match &placement.camera {
+        Some(camera) => format!(
+            "put the camera at {}, and the lamp beside it ({lamp})",
+            at(camera)
+        ),
+        None => format!("leave the camera; put the lamp at {lamp}"),
+    };
+    format!(
+        "View {} ({}): {what}; axes {}; then confirm.",
+        placement.view + 1,
+        placement.step,
+        axes.join(", ")
+    )
+}
+
+/// On its own thread: once prompt `id` is open, the simulated person places as asked and
+/// confirms, as a person at the dashboard would.
+fn answer_when_open(
+    queue: Arc<crate::prompts::PromptQueue>,
+    hands: Arc<SimHands>,
+    id: &str,
+    placement: HandPlacement,
+) {
+    let id = id.to_owned();
+    std::thread::spawn(move || {
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        while queue.get(&id).is_err() {
+            if std::time::Instant::now() > deadline {
+                tracing::warn!(prompt = %id, "the simulated person never saw the prompt");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        hands.place(&placement);
+        if let Err(e) = queue.answer(&id, OperatorAnswer::Done { reported: None }) {
+            tracing::warn!(prompt = %id, "the simulated person's answer: {e}");
+        }
+    });
+}
+
+/// The axes the kinematics moves.
+fn kinematics_axes(kinematics: &Kinematics) -> Vec<String> {
+    use lumitexel_core::kinematics::Angle;
+    let mut axes: Vec<String> = kinematics.turntable.iter().map(|t| t.id.clone()).collect();
+    for mount in [&kinematics.camera, &kinematics.lamp] {
+        for angle in [&mount.azimuth, &mount.elevation] {
+            if let Angle::Axis { id, .. } = angle {
+                axes.push(id.clone());
+            }
+        }
+    }
+    axes
+}
+
+/// `intrinsics` shrunk to `width` pixels across, the same field of view.
+fn scaled(intrinsics: &Intrinsics, width: u32) -> Intrinsics {
+    let k = f64::from(width) / f64::from(intrinsics.width.max(1));
+    let height = ((f64::from(intrinsics.height) * k).round() as u32).max(1);
+    let fov_x = 2.0 * (f64::from(intrinsics.width) / (2.0 * intrinsics.fx)).atan();
+    Intrinsics::from_fov(width, height, fov_x)
+}
+
+/// The mesh in the object's frame, grey and glossy as the prior estimate.
+fn preview_scene(mesh: &Mesh) -> Scene {
+    let channel = LafortuneChannel {
+        rho_d: PRIOR.rho_d,
+        lobes: vec![Lobe {
+            cxy: PRIOR.cxy,
+            cz: PRIOR.cz,
+            n: PRIOR.n,
+        }],
+    };
+    let brdf = UniformBrdf {
+        name: "prior".into(),
+        brdf: Lafortune {
+            channels: [channel.clone(), channel.clone(), channel],
+        },
+    };
+    Scene {
+        object: Some(SceneObject::new(
+            Arc::new(mesh.clone()),
+            Arc::new(brdf),
+            Isometry3::identity(),
+        )),
+        props: Vec::new(),
+        background: Background::BlackFelt,
+    }
+}
+
+/// Render the placement at `positions` from the camera and from the light, both lit by the
+/// lamp, into `dir`'s previews.
+fn write_previews(
+    dir: &Path,
+    scene: &Scene,
+    kinematics: &Kinematics,
+    positions: &BTreeMap<String, f64>,
+    intrinsics: Intrinsics,
+) -> Result<(), String> {
+    let camera = kinematics
+        .camera(positions, &intrinsics)
+        .map_err(|e| e.to_string())?;
+    let lamp = kinematics
+        .forward(positions)
+        .map_err(|e| e.to_string())?
+        .lamp;
+    let centre = kinematics.centre;
+    let towards = (centre - lamp).normalize();
+    let up = if towards.z.abs() > 0.99 {
+        Vector3::x()
+    } else {
+        Vector3::z()
+    };
+    let from_light = Camera::look_at(intrinsics, &lamp, &centre, &up);
+    let light = PointLight {
+        position: Point3::from(lamp.coords),
+        intensity: [1.0; 3],
+        radius: 0.01,
+    };
+    let options = RenderOptions {
+        shadows: true,
+        samples_per_axis: 1,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for (name, view) in [(PREVIEWS[0], &camera), (PREVIEWS[1], &from_light)] {
+        let image = render(scene, view, &[light], &options);
+        let part = dir.join(format!(".part-{name}"));
+        image
+            .write_preview_png(&part, image.auto_exposure_scale(0.99))
+            .map_err(|e| e.to_string())?;
+        std::fs::rename(&part, dir.join(name)).map_err(|e| format!("{name}: {e}"))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_message_names_units_and_what_stays() {
+        let placement = PromptPlacement {
+            view: 2,
+            step: "view".into(),
+            camera: None,
+            lamp: Some(Spherical {
+                azimuth_deg: 40.0,
+                elevation_deg: 25.0,
+                distance_m: 1.2,
+            }),
+            axes: BTreeMap::from([("lamp_azimuth".to_string(), 40f64.to_radians())]),
+            camera_preview: String::new(),
+            light_preview: String::new(),
+        };
+        let text = message(&placement);
+        assert!(
+            text.starts_with("View 3 (view): leave the camera"),
+            "{text}"
+        );
+        assert!(
+            text.contains("azimuth 40°, elevation 25°, 1200 mm"),
+            "{text}"
+        );
+        assert!(text.contains("lamp_azimuth 40.0°"), "{text}");
+    }
+
+    #[test]
+    fn previews_show_the_object_from_camera_and_light() {
+        let mesh = lumitexel_core::objects::builtin("sphere5").unwrap().mesh;
+        let centre = lumitexel_simulator::arm_centre(Some(&mesh));
+        let kinematics = lumitexel_simulator::ArmGeometry {
+            centre,
+            camera_distance_m: 1.0,
+        }
+        .kinematics(1.2, |j| Some(j.as_str().to_owned()));
+        let positions: BTreeMap<String, f64> = [
+            ("turntable", 0.3),
+            ("camera_elevation", 0.4),
+            ("lamp_azimuth", 1.2),
+            ("lamp_elevation", 0.5),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let intrinsics = Intrinsics::from_fov(80, 60, 30f64.to_radians());
+        write_previews(
+            dir.path(),
+            &preview_scene(&mesh),
+            &kinematics,
+            &positions,
+            intrinsics,
+        )
+        .unwrap();
+        for name in PREVIEWS {
+            let image = image::open(dir.path().join(name)).unwrap().to_rgb8();
+            assert_eq!(image.dimensions(), (80, 60));
+            let lit = image.pixels().filter(|p| p.0[1] > 20).count();
+            // The object fills a part of the frame, not all of it.
+            assert!(
+                (100..4000).contains(&lit),
+                "{name}: {lit} lit pixels of 4800"
+            );
+        }
+    }
+}
