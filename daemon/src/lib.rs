@@ -4,6 +4,7 @@
 
 pub mod actor;
 pub mod api;
+pub mod authority;
 pub mod camera_files;
 pub mod capture;
 pub mod config;

@@ -48,6 +48,10 @@ pub enum RigError {
         "session `{session}` owns the rig; pause or abort it (POST /api/v1/sessions/{session}/pause) to command devices; the e-stop always works"
     )]
     Owned { session: String },
+    #[error(
+        "client `{client}` holds the rig's control lease ({expires_in_s:.0} s left unless renewed); wait for it to lapse or be released"
+    )]
+    Leased { client: String, expires_in_s: f64 },
 }
 
 impl RigError {
@@ -57,7 +61,7 @@ impl RigError {
             RigError::Open { id, .. }
             | RigError::Thread { id, .. }
             | RigError::UnknownDevice { id, .. } => Some(id),
-            RigError::Simulation(_) | RigError::Owned { .. } => None,
+            RigError::Simulation(_) | RigError::Owned { .. } | RigError::Leased { .. } => None,
         }
     }
 }
@@ -74,25 +78,16 @@ pub struct Rig {
     prompts: Arc<PromptQueue>,
     /// Mesh, intrinsics and arm geometry the configuration gives registrations.
     registration: RigRegistration,
-    /// The session that owns the rig, while one runs.
-    owner: Arc<std::sync::Mutex<Option<String>>>,
+    /// The session that owns the rig, or the client leasing it.
+    authority: Arc<crate::authority::Authority>,
     /// The simulated world its `sim` devices act on, where they do (a simulated person
     /// answering a manual session's prompts acts on it too).
     world: Option<SharedWorld>,
+    /// The ring flash and mirror-sphere bar, where the rig has them.
+    light_calibration: Option<crate::config::rig::LightCalibrationConfig>,
 }
 
-/// A session's hold on the rig: while it lives, commands from anyone else are refused
-/// (`Rig::check_not_owned`); dropped, the rig is free again.
-#[derive(Debug)]
-pub struct Ownership {
-    owner: Arc<std::sync::Mutex<Option<String>>>,
-}
-
-impl Drop for Ownership {
-    fn drop(&mut self) {
-        *crate::actor::lock(&self.owner) = None;
-    }
-}
+pub use crate::authority::Ownership;
 
 impl Rig {
     /// Open every configured device with `registry` (plus the `manual` driver, whose prompts
@@ -211,8 +206,9 @@ impl Rig {
             dark_policy: config.darks,
             prompts,
             registration: RigRegistration::of_config(config),
-            owner: Arc::default(),
+            authority: Arc::default(),
             world: None,
+            light_calibration: config.light_calibration.clone(),
         };
         Ok((rig, failures))
     }
@@ -238,6 +234,11 @@ impl Rig {
         let mut rig = Self::open(config, registry, events)?;
         rig.world = world.clone();
         Ok((rig, world))
+    }
+
+    /// The ring flash and mirror-sphere bar of `[light_calibration]`, where the rig has them.
+    pub fn light_calibration(&self) -> Option<&crate::config::rig::LightCalibrationConfig> {
+        self.light_calibration.as_ref()
     }
 
     /// The simulated world the rig's `sim` devices act on, where they do.
@@ -308,28 +309,25 @@ impl Rig {
         }
     }
 
-    /// Take the rig for session `session`, refused while another session holds it.
+    /// Take the rig for session `session`, refused while another session or a lease holds it.
     pub fn take_ownership(&self, session: &str) -> Result<Ownership, RigError> {
-        let mut owner = crate::actor::lock(&self.owner);
-        if let Some(other) = owner.as_ref() {
-            return Err(RigError::Owned {
-                session: other.clone(),
-            });
-        }
-        *owner = Some(session.to_owned());
-        Ok(Ownership {
-            owner: self.owner.clone(),
-        })
+        self.authority.own(session)
     }
 
-    /// Refuse a command from outside the session that owns the rig, if one does.
+    /// Refuse a command from outside the session or lease that holds the rig, if one does;
+    /// `lease` is the id the command carries.
+    pub fn check_control(&self, lease: Option<&str>) -> Result<(), RigError> {
+        self.authority.check(lease)
+    }
+
+    /// Refuse a command while anything holds the rig (a command that carries no lease).
     pub fn check_not_owned(&self) -> Result<(), RigError> {
-        match crate::actor::lock(&self.owner).as_ref() {
-            Some(session) => Err(RigError::Owned {
-                session: session.clone(),
-            }),
-            None => Ok(()),
-        }
+        self.check_control(None)
+    }
+
+    /// Control leases of the rig.
+    pub fn authority(&self) -> &crate::authority::Authority {
+        &self.authority
     }
 
     /// The device with that id, or an error listing the ids there are.

@@ -1,6 +1,8 @@
 //! `lumitexel acquire` end to end on a small simulated rig: a session plans, moves, captures,
 //! registers and reconstructs, and its report holds what the simulator's truth says; killed
-//! with SIGKILL anywhere, it resumes from its folder and takes every view exactly once.
+//! with SIGKILL anywhere, it resumes from its folder and takes every view exactly once; a
+//! manual one, answered by the simulated person, registers every view, finds the lamp from the
+//! mirror spheres and models the object about as well as the automated one.
 
 mod common;
 
@@ -9,7 +11,7 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::small_rig;
+use common::{flash_rig, small_rig};
 use serde_json::Value;
 
 const VIEWS: usize = 4;
@@ -250,5 +252,45 @@ fn a_session_killed_anywhere_resumes_and_takes_every_view_once() {
         "held-out error {} resumed against {} uninterrupted",
         heldout(&report),
         heldout(&whole)
+    );
+}
+
+/// `acquire --manual` on a rig with a ring flash and the mirror-sphere bar: the simulated person
+/// places camera and lamp off by up to ±5° per joint and ±10 % of the distance; every view
+/// registers, light calibration finds each lamp, and the model's held-out error stays within
+/// 1.5× an automated session's on the same rig and seed.
+#[test]
+fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_lamp() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = flash_rig(dir.path(), 640, 480);
+    let (manual, automated) = (dir.path().join("manual"), dir.path().join("automated"));
+    finished(acquire(&rig, &automated, 3).output().unwrap());
+    finished(acquire(&rig, &manual, 3).arg("--manual").output().unwrap());
+    let (report, baseline) = (report(&manual), report(&automated));
+    assert_eq!(report["views_registered"], VIEWS, "{report:#}");
+    let captured: Vec<Value> = journal(&manual)
+        .into_iter()
+        .filter(|e| e["step"] == "captured")
+        .collect();
+    assert_eq!(captured.len(), VIEWS);
+    for view in &captured {
+        let fix = &view["light_fix"];
+        assert!(fix["confidence"].as_f64().unwrap() > 0.5, "{view}");
+    }
+    let truth = &report["truth"];
+    let light = truth["light_position_error_rel_p95"].as_f64().unwrap();
+    let rotation = truth["rotation_error_deg_p95"].as_f64().unwrap();
+    // The person's own errors: up to 5° per joint and 10 % of the distance.
+    assert!(
+        light < 0.05,
+        "light calibration {light} of the distance off: {truth}"
+    );
+    assert!(rotation < 1.0, "registration {rotation}° off: {truth}");
+    let heldout = |r: &Value| r["heldout"]["relative_rms"].as_f64().unwrap();
+    assert!(
+        heldout(&report) <= 1.5 * heldout(&baseline),
+        "held-out error {} manual against {} automated",
+        heldout(&report),
+        heldout(&baseline)
     );
 }

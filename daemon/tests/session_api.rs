@@ -197,3 +197,110 @@ fn a_restarted_daemon_goes_on_with_an_unfinished_session() {
     assert_eq!(done["state"], "done", "{done}");
     assert_eq!(done["views_done"], 3);
 }
+
+/// The session's open prompts, once there is one (bounded wait).
+fn open_prompt(served: &Served, id: &str, limit: Duration) -> Value {
+    let deadline = Instant::now() + limit;
+    loop {
+        let (status, body) = get(&served.address, &format!("/api/v1/sessions/{id}/prompt"));
+        assert_eq!(status, 200, "{body}");
+        let prompts = json(&body);
+        if let Some(first) = prompts.as_array().and_then(|p| p.first()) {
+            return first.clone();
+        }
+        let s = session(served, id);
+        assert!(Instant::now() < deadline, "no prompt came: {s}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A manual session over the API: its placement waits at `/sessions/{id}/prompt` with the two
+/// previews written; a pause withdraws the prompt and pauses the session; resumed, the same
+/// placement is asked again; confirming each one (no body needed) takes the session to done.
+#[test]
+fn a_manual_session_waits_for_confirmation_pauses_while_asking_and_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = small_rig(dir.path(), 320, 240);
+    let served = serve_with(&dir.path().join("data"), &["--config", &rig], Stdio::null());
+    let (status, body) = post(
+        &served.address,
+        "/api/v1/sessions",
+        r#"{"views": 2, "simulated_operator": true}"#,
+    );
+    assert_eq!(
+        status, 422,
+        "a simulated person without a manual session: {body}"
+    );
+    assert!(body.contains("simulated_operator"), "{body}");
+    let options = r#"{"views": 2, "planning_atlas": 32, "model_atlas": 64, "heldout": 1, "seed": 4, "manual": true}"#;
+    let (status, body) = post(&served.address, "/api/v1/sessions", options);
+    assert_eq!(status, 202, "{body}");
+    let id = json(&body)["id"].as_str().unwrap().to_owned();
+    let folder = std::path::PathBuf::from(json(&body)["folder"].as_str().unwrap());
+
+    let first = open_prompt(&served, &id, Duration::from_secs(60));
+    let placement = &first["placement"];
+    assert_eq!(placement["step"], "silhouette", "{first}");
+    assert_eq!(placement["view"], 0);
+    assert!(placement["camera"]["distance_m"].as_f64().unwrap() > 0.0);
+    assert!(first["message"].as_str().unwrap().contains("azimuth"));
+    for name in ["prompt_camera.png", "prompt_light.png"] {
+        let bytes = std::fs::read(folder.join("plan").join(name)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+    }
+    assert!(
+        session(&served, &id)["step"]
+            .as_str()
+            .unwrap()
+            .contains("waiting for the operator")
+    );
+    // Not this session's prompt, or none: 404.
+    let (status, _) = post(
+        &served.address,
+        &format!("/api/v1/sessions/{id}/prompt/nothing-open"),
+        "",
+    );
+    assert_eq!(status, 404);
+
+    // Paused while asking: the prompt is withdrawn; resumed, the same placement is asked again.
+    let (status, body) = post(&served.address, &format!("/api/v1/sessions/{id}/pause"), "");
+    assert_eq!(status, 202, "{body}");
+    wait_until(&served, &id, Duration::from_secs(30), |s| {
+        s["state"] == "paused"
+    });
+    let (_, body) = get(&served.address, &format!("/api/v1/sessions/{id}/prompt"));
+    assert_eq!(json(&body), Value::Array(vec![]), "withdrawn on pause");
+    let (status, body) = post(
+        &served.address,
+        &format!("/api/v1/sessions/{id}/resume"),
+        "",
+    );
+    assert_eq!(status, 202, "{body}");
+    let again = open_prompt(&served, &id, Duration::from_secs(60));
+    assert_eq!(again["id"], first["id"]);
+
+    // Each placement confirmed as it comes (nobody moves the simulated rig: registration finds
+    // the camera where it stood).
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let mut confirmed = 0;
+    while session(&served, &id)["state"] != "done" {
+        assert!(Instant::now() < deadline, "{}", session(&served, &id));
+        let (_, body) = get(&served.address, &format!("/api/v1/sessions/{id}/prompt"));
+        if let Some(prompt) = json(&body).as_array().and_then(|p| p.first()).cloned() {
+            let pid = prompt["id"].as_str().unwrap();
+            let (status, body) = post(
+                &served.address,
+                &format!("/api/v1/sessions/{id}/prompt/{pid}"),
+                "",
+            );
+            assert_eq!(status, 200, "{body}");
+            assert_eq!(json(&body)["outcome"], "done");
+            confirmed += 1;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(confirmed >= 2, "{confirmed} placements confirmed");
+    let report: Value =
+        serde_json::from_slice(&std::fs::read(folder.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["views_captured"], 2);
+}

@@ -14,8 +14,11 @@
 use std::sync::Arc;
 
 use lumitexel_core::camera::Intrinsics;
+use lumitexel_core::light::psf::{HighlightRendering, render_highlights};
 use lumitexel_core::linear_image::LinearImage;
+use lumitexel_core::render::props::{Prop, STEEL_REFLECTANCE};
 use lumitexel_core::render::renderer::{RenderOptions, render};
+use lumitexel_core::render::scene::PointLight;
 use lumitexel_drivers::{
     Camera, Device, DeviceError, DeviceInfo, ExposureSettings, FaultInjection, Frame,
 };
@@ -31,6 +34,24 @@ use crate::world::{SharedWorld, lock};
 
 /// Longest timed (non-bulb) exposure step of `third_stops` cameras, seconds.
 pub const LONGEST_STEP_S: f64 = 30.0;
+
+/// Lens blur of highlights, standard deviation in pixels.
+const LENS_BLUR_PX: f64 = 0.8;
+/// Fine samples per pixel along each axis inside highlights.
+const HIGHLIGHT_SAMPLES: u32 = 16;
+/// Share of a mirrored emitter's radiance above which a pixel is part of its highlight.
+const HIGHLIGHT_FRACTION: f64 = 0.02;
+
+/// The dimmest radiance a mirror sphere shows of the lamps that are on (W m⁻² sr⁻¹).
+fn mirrored_radiance(lights: &[PointLight]) -> f64 {
+    lights
+        .iter()
+        .map(|l| {
+            let mean = l.intensity.iter().sum::<f64>() / 3.0;
+            STEEL_REFLECTANCE * mean / (std::f64::consts::PI * l.radius * l.radius)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
 
 /// Which exposure times the camera accepts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -311,11 +332,22 @@ impl SimCamera {
         {
             return image.clone();
         }
-        let options = RenderOptions {
-            shadows: true,
-            samples_per_axis: self.config.supersampling,
-        };
-        let image = Arc::new(render(&scene, &key.camera, &key.lights, &options));
+        let image = Arc::new(if scene.props.iter().any(Prop::is_mirror) {
+            // Lamps seen in mirror spheres are sub-pixel: rendered as a lens blurs them.
+            let how = HighlightRendering {
+                samples_per_axis: self.config.supersampling,
+                bright: HIGHLIGHT_FRACTION * mirrored_radiance(&key.lights),
+                sigma_px: LENS_BLUR_PX,
+                fine: HIGHLIGHT_SAMPLES,
+            };
+            render_highlights(&scene, &key.camera, &key.lights, &how)
+        } else {
+            let options = RenderOptions {
+                shadows: true,
+                samples_per_axis: self.config.supersampling,
+            };
+            render(&scene, &key.camera, &key.lights, &options)
+        });
         self.last_render = Some((key, image.clone()));
         image
     }

@@ -1,7 +1,10 @@
 //! The simulated lamp: switches the world's point light on and off and dims it.
 //!
 //! Options: `intensity_w_sr` (radiant intensity at full power, W/sr, a number for grey or three
-//! for RGB; default 20), `faults` (see `faults`). The world has one lamp, off at start.
+//! for RGB; default 20), `mount` (`arm`, default: the lamp arm; `camera`: a ring flash on the
+//! lens, at the centre of projection), `radius_m` (of the emitter, what mirror spheres reflect;
+//! default 0.01), `faults` (see `faults`). The world has one lamp on each
+//! mount, off at start.
 
 use lumitexel_drivers::{Device, DeviceError, DeviceInfo, FaultInjection, Lamp};
 use lumitexel_protocol::{Capabilities, DeviceKind, LampCapabilities, LampStatus};
@@ -9,12 +12,14 @@ use toml::Table;
 
 use crate::config::{OptionError, Options};
 use crate::faults::{FaultConfig, FaultHandle};
-use crate::world::{SharedWorld, lock};
+use crate::world::{LampMount, SharedWorld, lock};
 
 /// A simulated lamp's options.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimLampConfig {
     pub intensity_w_sr: [f64; 3],
+    pub mount: LampMount,
+    pub radius_m: f64,
     pub faults: FaultConfig,
 }
 
@@ -25,10 +30,20 @@ impl SimLampConfig {
         if intensity_w_sr.iter().any(|i| *i < 0.0) {
             return Err(o.invalid("intensity_w_sr", "must not be negative"));
         }
+        let mount = match o.opt_str("mount")? {
+            None | Some("arm") => LampMount::Arm,
+            Some("camera") => LampMount::Camera,
+            Some(other) => {
+                return Err(o.invalid("mount", format!("`{other}`: expected `arm` or `camera`")));
+            }
+        };
+        let radius_m = o.positive_f64("radius_m", crate::world::LAMP_RADIUS_M)?;
         let faults = FaultConfig::from_table(o.table("faults")?, "faults of a sim lamp")?;
         o.finish()?;
         Ok(Self {
             intensity_w_sr,
+            mount,
+            radius_m,
             faults,
         })
     }
@@ -46,7 +61,11 @@ impl SimLamp {
     /// Open lamp `id`; sets the world lamp's full-power intensity.
     pub fn open(id: &str, options: &Table, world: SharedWorld) -> Result<Self, DeviceError> {
         let config = SimLampConfig::from_options(options).map_err(|e| e.into_device_error(id))?;
-        lock(&world).set_lamp_intensity(config.intensity_w_sr);
+        {
+            let mut w = lock(&world);
+            w.set_intensity_on(config.mount, config.intensity_w_sr);
+            w.set_radius_on(config.mount, config.radius_m);
+        }
         let info = DeviceInfo {
             id: id.to_owned(),
             kind: DeviceKind::Lamp,
@@ -101,8 +120,8 @@ impl Lamp for SimLamp {
             ));
         }
         let mut world = lock(&self.world);
-        world.set_lamp(on, intensity);
-        let lamp = world.lamp();
+        world.set_lamp_on(self.config.mount, on, intensity);
+        let lamp = world.lamp_on(self.config.mount);
         Ok(LampStatus {
             on: lamp.on,
             intensity: lamp.level,
@@ -111,7 +130,7 @@ impl Lamp for SimLamp {
 
     fn status(&mut self) -> Result<LampStatus, DeviceError> {
         self.faults.before_command(&self.info.id)?;
-        let lamp = lock(&self.world).lamp();
+        let lamp = lock(&self.world).lamp_on(self.config.mount);
         Ok(LampStatus {
             on: lamp.on,
             intensity: lamp.level,
@@ -156,6 +175,26 @@ mod tests {
         assert_eq!(lock(&world).lights()[0].intensity, [2.5, 5.0, 10.0]);
         lamp.set(false, 0.25).unwrap();
         assert!(lock(&world).lights().is_empty());
+    }
+
+    #[test]
+    fn a_ring_flash_lights_from_the_camera_and_leaves_the_arm_lamp_alone() {
+        let (world, mut flash) = setup("mount = \"camera\"\nintensity_w_sr = 3");
+        flash.set(true, 1.0).unwrap();
+        let w = lock(&world);
+        assert!(!w.lamp().on);
+        let lights = w.lights();
+        assert_eq!(lights.len(), 1);
+        assert_eq!(lights[0].position, w.camera_position());
+        assert_eq!(lights[0].intensity, [3.0; 3]);
+        drop(w);
+        assert!(setup_err("mount = \"tripod\"").contains("`tripod`"));
+    }
+
+    fn setup_err(options: &str) -> String {
+        SimLampConfig::from_options(&toml::from_str(options).unwrap())
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]

@@ -30,7 +30,8 @@ pub use props::PropKind;
 pub use response::ResponseCurve;
 pub use sensor::{Sensor, SensorConfig};
 pub use world::{
-    ArmGeometry, DistanceScale, Joint, SharedWorld, SimError, SimulationConfig, World, arm_centre,
+    ArmGeometry, DistanceScale, Joint, LampMount, SharedWorld, SimError, SimulationConfig, World,
+    arm_centre,
 };
 
 /// The simulator's driver factories on `world`, for the daemon's registry.

@@ -265,6 +265,13 @@ impl ArmGeometry {
     }
 }
 
+/// Where a simulated lamp stands: on the lamp arm, or on the camera's lens (a ring flash).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LampMount {
+    Arm,
+    Camera,
+}
+
 /// The lamp as the world sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LampState {
@@ -273,6 +280,8 @@ pub struct LampState {
     pub level: f64,
     /// Radiant intensity at full power, W/sr per channel.
     pub intensity_w_sr: [f64; 3],
+    /// Radius of the emitter, m (what mirror spheres reflect).
+    pub radius_m: f64,
 }
 
 /// One joint's motion and the placement error it carries: the error grows from `error_from`
@@ -315,6 +324,9 @@ pub struct World {
     props: Vec<Prop>,
     joints: [JointState; 4],
     lamp: LampState,
+    /// A ring flash on the camera's lens, at its centre of projection (lights the mirror
+    /// spheres for light calibration, and the object without shadows for silhouettes).
+    ring_flash: LampState,
     /// A cap (or a hand) over the camera's lens: what a person does for a camera that cannot
     /// take darks by itself.
     lens_covered: bool,
@@ -394,6 +406,13 @@ impl World {
                 on: false,
                 level: 1.0,
                 intensity_w_sr: [20.0; 3],
+                radius_m: LAMP_RADIUS_M,
+            },
+            ring_flash: LampState {
+                on: false,
+                level: 1.0,
+                intensity_w_sr: [20.0; 3],
+                radius_m: LAMP_RADIUS_M,
             },
             lens_covered: false,
             distance_scale: DistanceScale::default(),
@@ -508,30 +527,65 @@ impl World {
         self.lens_covered = covered;
     }
 
-    /// The lights of the scene: the lamp when it is on.
+    /// The lights of the scene: the lamp and the ring flash, each when it is on.
     pub fn lights(&self) -> Vec<PointLight> {
-        if !self.lamp.on || self.lamp.level <= 0.0 {
-            return Vec::new();
-        }
-        vec![PointLight {
-            position: self.lamp_position(),
-            intensity: self.lamp.intensity_w_sr.map(|i| i * self.lamp.level),
-            radius: LAMP_RADIUS_M,
-        }]
+        [
+            (self.lamp, self.lamp_position()),
+            (self.ring_flash, self.camera_position()),
+        ]
+        .into_iter()
+        .filter(|(lamp, _)| lamp.on && lamp.level > 0.0)
+        .map(|(lamp, position)| PointLight {
+            position,
+            intensity: lamp.intensity_w_sr.map(|i| i * lamp.level),
+            radius: lamp.radius_m,
+        })
+        .collect()
     }
 
     pub fn lamp(&self) -> LampState {
-        self.lamp
+        self.lamp_on(LampMount::Arm)
     }
 
     pub fn set_lamp(&mut self, on: bool, level: f64) {
-        self.lamp.on = on;
-        self.lamp.level = level;
+        self.set_lamp_on(LampMount::Arm, on, level);
     }
 
     /// Radiant intensity of the lamp at full power, W/sr per channel.
     pub fn set_lamp_intensity(&mut self, intensity_w_sr: [f64; 3]) {
-        self.lamp.intensity_w_sr = intensity_w_sr;
+        self.set_intensity_on(LampMount::Arm, intensity_w_sr);
+    }
+
+    /// The lamp on `mount`.
+    pub fn lamp_on(&self, mount: LampMount) -> LampState {
+        match mount {
+            LampMount::Arm => self.lamp,
+            LampMount::Camera => self.ring_flash,
+        }
+    }
+
+    fn lamp_mut(&mut self, mount: LampMount) -> &mut LampState {
+        match mount {
+            LampMount::Arm => &mut self.lamp,
+            LampMount::Camera => &mut self.ring_flash,
+        }
+    }
+
+    /// Switch the lamp on `mount` and set its power (0..1).
+    pub fn set_lamp_on(&mut self, mount: LampMount, on: bool, level: f64) {
+        let lamp = self.lamp_mut(mount);
+        lamp.on = on;
+        lamp.level = level;
+    }
+
+    /// Radiant intensity of the lamp on `mount` at full power, W/sr per channel.
+    pub fn set_intensity_on(&mut self, mount: LampMount, intensity_w_sr: [f64; 3]) {
+        self.lamp_mut(mount).intensity_w_sr = intensity_w_sr;
+    }
+
+    /// Radius of the emitter of the lamp on `mount`, m.
+    pub fn set_radius_on(&mut self, mount: LampMount, radius_m: f64) {
+        self.lamp_mut(mount).radius_m = radius_m;
     }
 
     /// The joint's position as its encoder reads it: the commanded motion profile.

@@ -7,7 +7,7 @@ use nalgebra::{DVector, Isometry3, Matrix3, Point2, Point3, SymmetricEigen, Vect
 use crate::camera::Intrinsics;
 use crate::geometry::Ray;
 use crate::light::mirror::{reflect, specular_point};
-use crate::light::solve::levenberg_marquardt;
+use crate::light::solve::{difference_jacobian, levenberg_marquardt};
 use crate::light::{BAR_SPHERES, BarFit, LightError, Shot};
 
 /// Reprojection error (RMS over one image's highlights) at which confidence falls to e^-½, px.
@@ -28,7 +28,14 @@ pub struct LampFit {
     /// exp(−½·(r / 0.25 px)²), r the larger reprojection RMS of the bar's and the lamp's fit:
     /// near 1 for a consistent fit, near 0 for a bad one.
     pub confidence: f64,
+    /// Covariance of `position_camera`, m², from the fit's Jacobian and the highlights' scatter
+    /// (at least `MIN_HIGHLIGHT_SIGMA_PX`): large along the rays when they are near parallel,
+    /// as they are for a lamp far from a short bar.
+    pub covariance_camera: Matrix3<f64>,
 }
+
+/// Smallest standard deviation assumed of a highlight's centroid, px (sampling, blur).
+pub const MIN_HIGHLIGHT_SIGMA_PX: f64 = 0.01;
 
 /// Locate the lamp from its highlights on the spheres of `bar` (in the bar's order).
 pub fn locate_lamp(
@@ -77,9 +84,10 @@ pub fn locate_lamp(
         Some(r)
     };
     let distance = closest.coords.norm();
+    let scale = DVector::from_element(3, distance);
     let fit = levenberg_marquardt(
         DVector::from_column_slice(closest.coords.as_slice()),
-        &DVector::from_element(3, distance),
+        &scale,
         residuals,
     )
     .ok_or(LightError::Degenerate {
@@ -89,12 +97,24 @@ pub fn locate_lamp(
     let position = Point3::new(fit.parameters[0], fit.parameters[1], fit.parameters[2]);
     let reprojection_rms_px = (fit.residuals.norm_squared() / BAR_SPHERES as f64).sqrt();
     let worse = bar.reprojection_rms_px.max(reprojection_rms_px);
+    let dof = (2 * BAR_SPHERES - 3) as f64;
+    let sigma2 = (fit.residuals.norm_squared() / dof).max(MIN_HIGHLIGHT_SIGMA_PX.powi(2));
+    let covariance_camera =
+        difference_jacobian(&fit.parameters, &fit.residuals, &scale, &residuals)
+            .and_then(|j| {
+                let jtj = j.transpose() * j;
+                Matrix3::from_fn(|r, c| jtj[(r, c)]).try_inverse()
+            })
+            .map_or(Matrix3::from_diagonal_element(f64::INFINITY), |inverse| {
+                inverse * sigma2
+            });
     Ok(LampFit {
         position_camera: position,
         position_world: world_to_camera.map(|pose| pose.inverse_transform_point(&position)),
         residual_m: ray_rms(&rays, &position),
         reprojection_rms_px,
         confidence: (-0.5 * (worse / CONFIDENCE_RMS_PX).powi(2)).exp(),
+        covariance_camera,
     })
 }
 
@@ -135,7 +155,7 @@ fn ray_rms(rays: &[Ray], point: &Point3<f64>) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::{Translation3, UnitQuaternion};
+    use nalgebra::{Translation3, UnitQuaternion, Vector2};
 
     use super::*;
     use crate::light::bar::tests::camera_and_bar;
@@ -191,6 +211,44 @@ mod tests {
         )
         .unwrap();
         assert_eq!(fit.position_world, None);
+    }
+
+    /// Highlights with Gaussian noise of 0.2 px: the lamp's errors measured in its covariance
+    /// are χ² with 3 degrees of freedom (mean 3), near and far lamps alike, although a far
+    /// lamp's error along its rays is many times its error across them.
+    #[test]
+    fn the_lamp_covariance_predicts_its_errors() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (intrinsics, bar) = camera_and_bar();
+        let noise = Normal::new(0.0, 0.2).unwrap();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let mut chi2 = Vec::new();
+        let mut along_over_across = Vec::new();
+        for k in 0..300 {
+            let lamp = if k % 2 == 0 {
+                Point3::new(0.9, -0.6, 0.2)
+            } else {
+                Point3::new(2.4, -1.8, 0.6)
+            };
+            let pixels: Vec<Point2<f64>> = highlights(&intrinsics, &bar, &lamp)
+                .into_iter()
+                .map(|p| p + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng)))
+                .collect();
+            let Ok(fit) = locate_lamp(&intrinsics, &bar, &pixels, None) else {
+                continue;
+            };
+            let error = fit.position_camera - lamp;
+            let inverse = fit.covariance_camera.try_inverse().unwrap();
+            chi2.push((error.transpose() * inverse * error)[0]);
+            let eigen = SymmetricEigen::new(fit.covariance_camera).eigenvalues;
+            along_over_across.push((eigen.max() / eigen.min()).sqrt());
+        }
+        assert!(chi2.len() > 280, "{} fits", chi2.len());
+        let mean = chi2.iter().sum::<f64>() / chi2.len() as f64;
+        assert!((2.2..4.0).contains(&mean), "mean χ² {mean}, expected 3");
+        let spread = along_over_across.iter().fold(0.0f64, |a, &b| a.max(b));
+        assert!(spread > 3.0, "σ along the rays / across: {spread}");
     }
 
     #[test]

@@ -1,7 +1,9 @@
-//! Rendering highlights as a lens images them: bright spots found in an ordinary render are
-//! rendered again on a fine grid, blurred by a Gaussian point-spread function and integrated
+//! Rendering highlights as a lens images them: bright spots found in an ordinary render, and
+//! where each light shows in each mirror sphere (an image too small for the ordinary render
+//! to hit), are rendered again on a fine grid, blurred by a Gaussian point-spread function and integrated
 //! over each pixel, so their centroids carry the sub-pixel position a real camera records.
 
+use nalgebra::Point3;
 use rayon::prelude::*;
 
 use crate::camera::{Camera, Intrinsics};
@@ -47,7 +49,8 @@ pub fn render_highlights(
     };
     let mut image = render(scene, camera, lights, &ordinary);
     let margin = (KERNEL_SIGMAS * how.sigma_px).ceil() as u32 + 1;
-    let windows = windows(&image, how.bright, margin);
+    let known = mirror_windows(scene, camera, lights, margin);
+    let windows = windows(&image, how.bright, margin, known);
     let sharp: Vec<(Window, Vec<[f32; 3]>)> = windows
         .par_iter()
         .map(|w| (*w, blurred_window(scene, camera, lights, how, w)))
@@ -61,10 +64,51 @@ pub fn render_highlights(
     image
 }
 
-/// Boxes around the bright pixels, grown by `margin` and merged where they overlap.
-fn windows(image: &LinearImage, bright: f64, margin: u32) -> Vec<Window> {
+/// Boxes of `margin` pixels about where each light shows in each of the scene's mirror
+/// spheres: the sphere's point whose normal halves the angle between the camera and the light
+/// (exact in the limit of a small sphere; the margin takes up the rest).
+fn mirror_windows(
+    scene: &Scene,
+    camera: &Camera,
+    lights: &[PointLight],
+    margin: u32,
+) -> Vec<Window> {
+    let i = &camera.intrinsics;
+    let eye = camera
+        .world_to_camera
+        .inverse_transform_point(&Point3::origin());
+    let mut found = Vec::new();
+    for prop in &scene.props {
+        let crate::render::props::Prop::MirrorSphere { centre, radius, .. } = prop else {
+            continue;
+        };
+        for light in lights {
+            let normal = ((eye - centre).normalize() + (light.position - centre).normalize())
+                .try_normalize(1e-12);
+            let Some(pixel) = normal.and_then(|n| camera.project(&(centre + n * *radius))) else {
+                continue;
+            };
+            let reach = f64::from(margin) + 1.0;
+            let clip = |v: f64, end: u32| v.clamp(0.0, f64::from(end)) as u32;
+            let w = Window {
+                x0: clip((pixel.x - reach).floor(), i.width),
+                y0: clip((pixel.y - reach).floor(), i.height),
+                x1: clip((pixel.x + reach).ceil() + 1.0, i.width),
+                y1: clip((pixel.y + reach).ceil() + 1.0, i.height),
+            };
+            if w.x1 > w.x0 && w.y1 > w.y0 {
+                found.push(w);
+            }
+        }
+    }
+    found
+}
+
+/// Boxes around the bright pixels and the boxes `known`, grown by `margin` and merged where
+/// they overlap.
+fn windows(image: &LinearImage, bright: f64, margin: u32, known: Vec<Window>) -> Vec<Window> {
     let (width, height) = (image.width, image.height);
-    let mut found: Vec<Window> = Vec::new();
+    let mut found: Vec<Window> = known;
     for (i, p) in image.pixels.iter().enumerate() {
         let value = (f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])) / 3.0;
         if value > bright {

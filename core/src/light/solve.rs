@@ -68,7 +68,7 @@ pub(crate) fn levenberg_marquardt(
 }
 
 /// Central differences, falling back to a one-sided step where the model ends on one side.
-fn difference_jacobian(
+pub(crate) fn difference_jacobian(
     x: &DVector<f64>,
     r: &DVector<f64>,
     scale: &DVector<f64>,

@@ -122,11 +122,12 @@ pub fn bases(
 }
 
 /// Strength of the prior that pulls a texel's weights towards its cluster's own BRDF (weight 1
-/// on `basis[0]`, 0 on the rest): along each basis BRDF, this fraction of the information its
-/// own samples give. Where the samples decide the weights it changes them by about this
-/// fraction of their σ; where they cannot tell the basis BRDFs apart (a highlight no sample of
-/// the texel saw), the texel keeps its cluster's lobe instead of an arbitrary mix that differs
-/// from texel to texel under any other light.
+/// on `basis[0]`, 0 on the rest): this fraction of the information the texel's samples give
+/// along the basis BRDF they see best. Where the samples decide the weights it changes them by
+/// about this fraction of their σ; where they cannot tell the basis BRDFs apart (a highlight no
+/// sample of the texel saw), the texel keeps its cluster's lobe instead of an arbitrary mix
+/// that differs from texel to texel under any other light; and a basis BRDF its samples barely
+/// see (only a lobe's tail) cannot take a weight of thousands that relights as a blaze.
 pub const WEIGHT_PRIOR: f64 = 0.05;
 
 /// Normal equations `(AᵀWA, AᵀWy, yᵀWy)` with the prior `WEIGHT_PRIOR` added (its term is in
@@ -134,8 +135,9 @@ pub const WEIGHT_PRIOR: f64 = 0.05;
 pub(crate) fn with_prior(
     (mut ata, mut aty, mut yty): (DMatrix<f64>, DVector<f64>, f64),
 ) -> (DMatrix<f64>, DVector<f64>, f64) {
+    let best_seen = (0..aty.len()).fold(0.0f64, |m, k| m.max(ata[(k, k)]));
+    let lambda = WEIGHT_PRIOR * best_seen;
     for k in 0..aty.len() {
-        let lambda = WEIGHT_PRIOR * ata[(k, k)];
         ata[(k, k)] += lambda;
         if k == 0 {
             aty[0] += lambda;
@@ -288,6 +290,22 @@ mod tests {
 
     /// Unseen highlights keep the cluster's lobe: over many noisy texels that never saw their
     /// highlight, the projected BRDF in the mirror direction stays within 3 % of the truth.
+    /// Samples that see a basis BRDF only faintly (1e-8 of the information of the other) and
+    /// would give it a weight of 10⁴: the prior keeps it near 0.
+    #[test]
+    fn a_basis_brdf_the_samples_barely_see_gets_no_huge_weight() {
+        let ata = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1e-8]);
+        let aty = DVector::from_vec(vec![1.0, 1e-4]);
+        let (ata, aty, yty) = with_prior((ata, aty, 1.0));
+        let solution = nnls(&ata, &aty, yty);
+        assert!(
+            (solution.weights[0] - 1.0).abs() < 1e-6,
+            "{:?}",
+            solution.weights
+        );
+        assert!(solution.weights[1] < 0.01, "{:?}", solution.weights);
+    }
+
     #[test]
     fn a_texel_that_missed_its_highlight_keeps_its_clusters_lobe() {
         let truth = Lafortune::grey_lobes([0.15, 0.3, 0.1], vec![Lafortune::phong_lobe(40.0)]);

@@ -388,6 +388,9 @@ pub fn truth(
             mesh_normal_error_deg_median: median(mesh_normal),
             pure_clusters: pure,
             true_materials: names.len(),
+            rotation_error_deg_p95: None,
+            translation_error_rel_p95: None,
+            light_position_error_rel_p95: None,
         },
         majorities,
     )

@@ -67,6 +67,16 @@ pub struct Truth {
     /// Clusters whose decisive texels are at least 95 % of one true material, a different one each.
     pub pure_clusters: usize,
     pub true_materials: usize,
+    /// Angle between the registered and the true camera rotation, 95th percentile over views.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotation_error_deg_p95: Option<f64>,
+    /// |t − t_true| / |t_true| of the registered camera, 95th percentile over views.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub translation_error_rel_p95: Option<f64>,
+    /// Distance of the light position used from the true one over the true lamp distance from
+    /// the object's centre, 95th percentile over views.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub light_position_error_rel_p95: Option<f64>,
 }
 
 /// One cluster's fitted BRDF with its standard deviations.

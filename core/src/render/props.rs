@@ -58,6 +58,11 @@ pub enum PropSurface {
 }
 
 impl Prop {
+    /// Whether the prop is a mirror (its highlights need a lens-blurred rendering).
+    pub fn is_mirror(&self) -> bool {
+        matches!(self, Prop::MirrorSphere { .. })
+    }
+
     /// The seed's bar of six mirror spheres (section 6.3): centres from `start` along `direction`.
     /// The spheres are polished steel (`STEEL_REFLECTANCE`); a zero `direction` means +x.
     pub fn mirror_sphere_bar(

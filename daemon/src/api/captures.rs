@@ -13,6 +13,7 @@ use serde::Deserialize;
 use tower::ServiceExt;
 use tower_http::services::ServeFile;
 
+use super::lease::Leaseholder;
 use super::{ApiError, AppJson, AppState, range};
 use crate::capture;
 use crate::jobs::{EndGuard, Job};
@@ -46,9 +47,10 @@ pub struct CreateOptions {
 pub async fn create(
     State(state): State<AppState>,
     Query(options): Query<CreateOptions>,
+    Leaseholder(lease): Leaseholder,
     AppJson(request): AppJson<CaptureRequest>,
 ) -> Result<Response, ApiError> {
-    state.rig.check_not_owned()?;
+    state.rig.check_control(lease.as_deref())?;
     let library = state.storage.darks_folder(&request.camera);
     let started =
         capture::begin(state.rig.clone(), state.storage.clone(), request, library).await?;

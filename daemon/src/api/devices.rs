@@ -11,6 +11,7 @@ use lumitexel_protocol::{
 };
 
 use super::error::OptionalJson;
+use super::lease::Leaseholder;
 use super::{ApiError, AppJson, AppState};
 use crate::motion;
 use lumitexel_protocol::ErrorCode;
@@ -58,9 +59,10 @@ pub async fn get_one(
 pub async fn move_axis(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    Leaseholder(lease): Leaseholder,
     AppJson(request): AppJson<MoveRequest>,
 ) -> Result<Json<AxisStatus>, ApiError> {
-    state.rig.check_not_owned()?;
+    state.rig.check_control(lease.as_deref())?;
     let device = state.rig.device(&id)?.clone();
     let wait = request.wait.unwrap_or(true);
     detached(async move { motion::move_to(&device, request.position, wait).await }).await
@@ -78,9 +80,10 @@ pub async fn move_axis(
 pub async fn home(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    Leaseholder(lease): Leaseholder,
     OptionalJson(request): OptionalJson<WaitRequest>,
 ) -> Result<Json<AxisStatus>, ApiError> {
-    state.rig.check_not_owned()?;
+    state.rig.check_control(lease.as_deref())?;
     let device = state.rig.device(&id)?.clone();
     let wait = request.wait.unwrap_or(true);
     detached(async move { motion::home(&device, wait).await }).await
@@ -115,8 +118,9 @@ pub async fn stop(
 pub async fn reconnect(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    Leaseholder(lease): Leaseholder,
 ) -> Result<Json<DeviceDescription>, ApiError> {
-    state.rig.check_not_owned()?;
+    state.rig.check_control(lease.as_deref())?;
     let device = state.rig.device(&id)?.clone();
     detached(async move {
         device.reconnect().await?;
@@ -139,9 +143,10 @@ pub async fn reconnect(
 pub async fn lamp(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    Leaseholder(lease): Leaseholder,
     AppJson(request): AppJson<LampRequest>,
 ) -> Result<Json<LampStatus>, ApiError> {
-    state.rig.check_not_owned()?;
+    state.rig.check_control(lease.as_deref())?;
     let device = state.rig.device(&id)?;
     if device.kind() != DeviceKind::Lamp {
         return Err(wrong_kind(&id, device.kind(), "a lamp"));

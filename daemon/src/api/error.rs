@@ -128,7 +128,7 @@ impl From<RigError> for ApiError {
                 Self::new(StatusCode::NOT_FOUND, ErrorCode::NotFound, e.to_string())
                     .device(id.clone())
             }
-            RigError::Owned { .. } => {
+            RigError::Owned { .. } | RigError::Leased { .. } => {
                 Self::new(StatusCode::CONFLICT, ErrorCode::Busy, e.to_string())
             }
             _ => Self::internal(e.to_string()),

@@ -9,6 +9,7 @@ pub mod error;
 pub mod estop;
 pub mod events;
 pub mod health;
+pub mod lease;
 pub mod openapi;
 pub mod previews;
 pub mod prompts;
@@ -97,6 +98,8 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(sessions::pause))
         .routes(routes!(sessions::resume))
         .routes(routes!(sessions::abort))
+        .routes(routes!(lease::take, lease::current))
+        .routes(routes!(lease::renew, lease::release))
         .routes(routes!(events::events))
         .split_for_parts();
     let mut document = document;

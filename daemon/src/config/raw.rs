@@ -20,6 +20,21 @@ pub struct RawConfig {
     pub kinematics: RawKinematics,
     #[serde(default)]
     pub darks: RawDarks,
+    #[serde(default)]
+    pub light_calibration: Option<RawLightCalibration>,
+}
+
+/// `[light_calibration]`: the ring flash on the camera's lens and the bar of six mirror
+/// spheres in view, with which a manual session finds where a person put the lamp.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLightCalibration {
+    /// The lamp device on the camera's lens.
+    pub flash: String,
+    /// Distance between neighbouring sphere centres, m (default 0.022).
+    pub bar_spacing_m: Option<f64>,
+    /// Radius of the spheres, m (default 0.01).
+    pub bar_radius_m: Option<f64>,
 }
 
 /// `[darks]`: when a master dark of a camera's dark library still stands for a frame.

@@ -30,7 +30,23 @@ pub struct RigConfig {
     pub kinematics: Kinematics,
     /// When stored master darks still stand for a frame (`[darks]`).
     pub darks: DarkPolicy,
+    /// The ring flash and mirror-sphere bar of `[light_calibration]`, where the rig has them.
+    pub light_calibration: Option<LightCalibrationConfig>,
 }
+
+/// How the rig finds its lamp from images (seed section 6.3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LightCalibrationConfig {
+    /// The lamp device on the camera's lens.
+    pub flash: String,
+    pub bar: lumitexel_core::light::BarSpec,
+}
+
+/// The built-in rig's bar: sphere centres 22 mm apart, radius 10 mm.
+pub const DEFAULT_BAR: lumitexel_core::light::BarSpec = lumitexel_core::light::BarSpec {
+    spacing: 0.022,
+    radius: 0.01,
+};
 
 /// One device: what the registry opens, and how long its actor waits for an answer.
 #[derive(Debug, Clone, PartialEq)]
@@ -236,6 +252,11 @@ pub fn validate(
     }
     let kinematics = kinematics(raw.kinematics, &devices).map_err(|(k, m)| invalid(k, m))?;
     let darks = darks(&raw.darks).map_err(|(k, m)| invalid(k, m))?;
+    let light_calibration = raw
+        .light_calibration
+        .map(|raw| light_calibration(raw, &devices))
+        .transpose()
+        .map_err(|(k, m)| invalid(k, m))?;
     let simulation =
         lumitexel_simulator::SimulationConfig::from_table(&raw.simulation.unwrap_or_default())
             .map_err(|e| invalid("simulation".into(), e.to_string()))?;
@@ -245,6 +266,39 @@ pub fn validate(
         devices,
         kinematics,
         darks,
+        light_calibration,
+    })
+}
+
+/// `[light_calibration]` checked: its flash is a lamp of the rig, its bar a bar.
+fn light_calibration(
+    raw: super::raw::RawLightCalibration,
+    devices: &[DeviceConfig],
+) -> Result<LightCalibrationConfig, (String, String)> {
+    let lamps: Vec<&str> = devices
+        .iter()
+        .filter(|d| d.spec.kind == DeviceKind::Lamp)
+        .map(|d| d.spec.id.as_str())
+        .collect();
+    if !lamps.contains(&raw.flash.as_str()) {
+        return Err((
+            "light_calibration.flash".into(),
+            format!(
+                "`{}` is not a lamp of the rig; lamps: {}",
+                raw.flash,
+                lamps.join(", ")
+            ),
+        ));
+    }
+    let bar = lumitexel_core::light::BarSpec {
+        spacing: raw.bar_spacing_m.unwrap_or(DEFAULT_BAR.spacing),
+        radius: raw.bar_radius_m.unwrap_or(DEFAULT_BAR.radius),
+    };
+    bar.validate()
+        .map_err(|e| ("light_calibration".to_owned(), e.to_string()))?;
+    Ok(LightCalibrationConfig {
+        flash: raw.flash,
+        bar,
     })
 }
 

@@ -59,6 +59,9 @@ pub struct ByHand<'a> {
     pub session: String,
     pub folder: PathBuf,
     pub kinematics: &'a Kinematics,
+    /// The camera's intrinsics, as light calibration takes them.
+    pub camera_intrinsics: Intrinsics,
+    /// The previews' (the camera's, shrunk).
     pub intrinsics: Intrinsics,
     /// The object as the previews show it: the session's mesh in the prior's grey gloss.
     pub scene: Scene,
@@ -120,10 +123,21 @@ impl<'a> ByHand<'a> {
             session: folder_name,
             folder: folder.to_owned(),
             kinematics,
+            camera_intrinsics: intrinsics,
             intrinsics: scaled(&intrinsics, PREVIEW_WIDTH),
             scene: preview_scene(mesh),
             simulated,
         })
+    }
+
+    /// The session's mesh in its own frame, for ray casts.
+    pub fn object(&self) -> &lumitexel_core::geometry::RayCaster {
+        &self
+            .scene
+            .object
+            .as_ref()
+            .expect("the previews' scene holds the object")
+            .caster
     }
 
     /// Ask for `view`'s `step` at the axes' `positions` (`previous`: where the last placement
@@ -249,12 +263,17 @@ fn message(placement: &PromptPlacement) -> String {
         .map(|(id, p)| format!("{id} {:.1}°", p.to_degrees()))
         .collect();
     let lamp = placement.lamp.as_ref().map(at).unwrap_or_default();
-    let what = match &placement.camera {
-        Some(camera) => format!(
+    let beside = |c: &Spherical, l: &Spherical| {
+        (c.azimuth_deg - l.azimuth_deg).abs() < 0.5
+            && (c.elevation_deg - l.elevation_deg).abs() < 0.5
+    };
+    let what = match (&placement.camera, &placement.lamp) {
+        (Some(camera), Some(l)) if beside(camera, l) => format!(
             "put the camera at {}, and the lamp beside it ({lamp})",
             at(camera)
         ),
-        None => format!("leave the camera; put the lamp at {lamp}"),
+        (Some(camera), _) => format!("put the camera at {}, and the lamp at {lamp}", at(camera)),
+        (None, _) => format!("leave the camera; put the lamp at {lamp}"),
     };
     format!(
         "View {} ({}): {what}; axes {}; then confirm.",

@@ -106,6 +106,22 @@ pub(super) fn reconstruct(
         let (figure, images) = heldout_against_truth(&reconstruction, &object, &heldout);
         model.heldout = figure;
         heldout_images = images;
+        if let Some(truth) = model.truth.as_mut() {
+            let registered = folder.done.captured.iter().filter(|v| v.registered);
+            let errors: Vec<PoseErrors> = registered
+                .zip(&views)
+                .filter_map(|(captured, view)| {
+                    let centre = lumitexel_simulator::arm_centre(Some(mesh));
+                    pose_errors(view, &captured.truth?, &centre)
+                })
+                .collect();
+            let p95 = |pick: fn(&PoseErrors) -> f64| {
+                percentile_95(errors.iter().map(pick).collect::<Vec<_>>())
+            };
+            truth.rotation_error_deg_p95 = p95(|e| e.rotation_deg);
+            truth.translation_error_rel_p95 = p95(|e| e.translation_rel);
+            truth.light_position_error_rel_p95 = p95(|e| e.light_rel);
+        }
     }
     let resampling = model.timings_s.get("resampling").copied().unwrap_or(0.0);
     for (stage, seconds) in [
@@ -141,4 +157,48 @@ pub(super) fn reconstruct(
     crate::model_output::write_outputs(&folder.path, &reconstruction, &report, &heldout_images)
         .map_err(|e| failed(format!("{e:#}")))?;
     Ok(report)
+}
+
+/// One view's registration and light against the simulator's truth.
+struct PoseErrors {
+    rotation_deg: f64,
+    translation_rel: f64,
+    light_rel: f64,
+}
+
+fn pose_errors(
+    view: &lumitexel_core::reconstruct::View,
+    truth: &super::journal::ViewTruth,
+    centre: &nalgebra::Point3<f64>,
+) -> Option<PoseErrors> {
+    use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_fn(|i, j| truth.r[i][j]));
+    let registered = view.camera.world_to_camera;
+    let rotation_deg = (registered.rotation.to_rotation_matrix().inverse() * rotation)
+        .angle()
+        .to_degrees();
+    let t_true = Vector3::from(truth.t);
+    let translation_rel =
+        (registered.translation.vector - t_true).norm() / t_true.norm().max(1e-12);
+    let light_true = Point3::from(truth.light_position_m);
+    let light_rel =
+        (view.light_position - light_true).norm() / (light_true - centre).norm().max(1e-12);
+    [rotation_deg, translation_rel, light_rel]
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(PoseErrors {
+            rotation_deg,
+            translation_rel,
+            light_rel,
+        })
+}
+
+/// The 95th percentile (nearest rank) of `values`; `None` when empty.
+fn percentile_95(mut values: Vec<f64>) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let rank = ((0.95 * values.len() as f64).ceil() as usize).clamp(1, values.len());
+    Some(values[rank - 1])
 }

@@ -65,6 +65,23 @@ pub struct CapturedView {
     pub silhouette: Option<String>,
     /// Whether registration found the camera's pose; unregistered views are not used.
     pub registered: bool,
+    /// Where the light position came from images (manual sessions with a ring flash and a
+    /// mirror-sphere bar), how well it was found; absent: from the axes' positions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub light_fix: Option<super::light_fix::LightFix>,
+    /// Simulated rigs only: where camera and lamp truly were, for report.json's `truth`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<ViewTruth>,
+}
+
+/// Where the simulator had camera and lamp during a view: the object-to-camera pose (OpenCV's
+/// convention, m) and the lamp in object coordinates (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ViewTruth {
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    pub t: [f64; 3],
+    pub light_position_m: [f64; 3],
 }
 
 impl CapturedView {

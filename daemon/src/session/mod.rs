@@ -9,6 +9,7 @@ pub mod estimate;
 mod finish;
 pub mod folder;
 pub mod journal;
+pub mod light_fix;
 pub mod options;
 mod place;
 pub mod service;
@@ -430,20 +431,54 @@ pub async fn run(
             .map_or(0.0, |r| r.seconds);
         timings.registration += registering;
         timings.capture -= registering;
-        let (light_position_m, light_intensity_w_sr) =
+        let (mut light_position_m, light_intensity_w_sr) =
             place::light_of(&rig, &workspace.kinematics, &record).map_err(|message| {
                 SessionError::Measuring {
                     view: index,
                     message,
                 }
             })?;
+        let registered = trusted(&silhouette);
+        let view_folder = format!("{}/{}", crate::storage::VIEWS_FOLDER, record.id);
+        let silhouette_folder = format!("{}/{}", folder::SILHOUETTES_FOLDER, silhouette.id);
+        let light_fix = match (&hands, rig.light_calibration(), registered) {
+            (Some(hands), Some(calibration), true) => {
+                let located = tokio::task::block_in_place(|| {
+                    light_fix::locate(
+                        (&folder.path.join(&silhouette_folder), &silhouette),
+                        &folder.path.join(&view_folder),
+                        (&hands.camera_intrinsics, hands.object()),
+                        &calibration.bar,
+                        (light_position_m, workspace.kinematics.centre),
+                    )
+                });
+                match located {
+                    Ok((position, fix)) => {
+                        light_position_m = position;
+                        Some(fix)
+                    }
+                    Err(e) => {
+                        tracing::warn!(
+                            view = index,
+                            "the lamp is taken where the operator was asked to put it: light calibration: {e}"
+                        );
+                        None
+                    }
+                }
+            }
+            _ => None,
+        };
         let captured = CapturedView {
             view: index,
-            folder: format!("{}/{}", crate::storage::VIEWS_FOLDER, record.id),
+            folder: view_folder,
             light_position_m,
             light_intensity_w_sr,
-            silhouette: Some(format!("{}/{}", folder::SILHOUETTES_FOLDER, silhouette.id)),
-            registered: trusted(&silhouette),
+            silhouette: Some(silhouette_folder),
+            registered,
+            light_fix,
+            truth: rig
+                .simulated_world()
+                .and_then(|world| view_truth(world, &rig, &camera)),
         };
         folder.journal.append(Entry::Captured(captured.clone()))?;
         folder.done.planned = None;
@@ -532,10 +567,19 @@ impl Shot<'_> {
         observer: &dyn Observer,
     ) -> Result<(CaptureRecord, CaptureRecord), SessionError> {
         let index = planned.view;
-        let beside = self.kinematics.nearest_reachable(&Directions {
-            camera: planned.camera_deg,
-            lamp: planned.camera_deg,
-        });
+        // A person moves the lamp once per view where a ring flash lights the silhouette.
+        let flash = self.hands.is_some() && self.rig.light_calibration().is_some();
+        let beside = if flash {
+            Directions {
+                camera: planned.camera_deg,
+                lamp: planned.lamp_deg,
+            }
+        } else {
+            self.kinematics.nearest_reachable(&Directions {
+                camera: planned.camera_deg,
+                lamp: planned.camera_deg,
+            })
+        };
         let silhouette_positions =
             self.kinematics
                 .inverse(&beside)
@@ -552,12 +596,13 @@ impl Shot<'_> {
         let first = (by_hand::HandStep::Silhouette, None);
         self.place(index, &silhouette_positions, first, timings, observer)
             .await?;
+        place::light(self.rig, index, flash).await?;
         observer.step(&Step::Capturing { view: index });
         let silhouette = self
             .capture(
                 index,
                 &self.folder.silhouettes,
-                silhouette_request(self.camera, self.options),
+                silhouette_request(self.camera, self.options, flash),
                 timings,
             )
             .await?;
@@ -569,6 +614,7 @@ impl Shot<'_> {
         let second = (by_hand::HandStep::View, Some(&silhouette_positions));
         self.place(index, &planned.positions, second, timings, observer)
             .await?;
+        place::light(self.rig, index, false).await?;
         observer.step(&Step::Capturing { view: index });
         let view = self
             .capture(
@@ -597,12 +643,13 @@ impl Shot<'_> {
         let placing = Instant::now();
         match self.hands {
             None => place::place(self.rig, index, positions).await?,
+            // Nothing to move: nothing to ask.
+            Some(_) if previous == Some(positions) => {}
             Some(hands) => {
                 let asked = (self.control, observer);
                 hands.place(index, step, positions, previous, asked).await?;
             }
         }
-        place::lamps_on(self.rig, index).await?;
         timings.placing += placing.elapsed().as_secs_f64();
         Ok(())
     }
@@ -709,11 +756,12 @@ fn view_request(camera: &str, options: &SessionOptions) -> CaptureRequest {
     }
 }
 
-/// A silhouette's capture: a coarser automatic bracket without darks, registered to the
-/// session's mesh.
-fn silhouette_request(camera: &str, options: &SessionOptions) -> CaptureRequest {
+/// A silhouette's capture: a coarser automatic bracket, registered to the session's mesh;
+/// without darks unless it is lit by the ring flash for light calibration (a hot pixel would
+/// pass for a highlight on the bar).
+fn silhouette_request(camera: &str, options: &SessionOptions, flash: bool) -> CaptureRequest {
     CaptureRequest {
-        darks: 0,
+        darks: if flash { options.darks.max(1) } else { 0 },
         ev_step: Some(SILHOUETTE_EV_STEP),
         register: Some(RegisterRequest {
             mesh: options.mesh.clone(),
@@ -722,6 +770,26 @@ fn silhouette_request(camera: &str, options: &SessionOptions) -> CaptureRequest 
         }),
         ..view_request(camera, options)
     }
+}
+
+/// Where the simulated world has camera `camera` and the lamp now, in the object's frame.
+fn view_truth(
+    world: &lumitexel_simulator::SharedWorld,
+    rig: &Rig,
+    camera: &str,
+) -> Option<journal::ViewTruth> {
+    let intrinsics = rig.registration().intrinsics(camera)?;
+    let world = lumitexel_simulator::world::lock(world);
+    let pose = world.object_camera(&intrinsics).world_to_camera;
+    let rotation = pose.rotation.to_rotation_matrix();
+    let lamp = world
+        .object_to_world()
+        .inverse_transform_point(&world.lamp_position());
+    Some(journal::ViewTruth {
+        r: std::array::from_fn(|i| std::array::from_fn(|j| rotation[(i, j)])),
+        t: pose.translation.vector.into(),
+        light_position_m: lamp.coords.into(),
+    })
 }
 
 /// A captured view as the reconstruction takes it (`None`: not registered, so unused).

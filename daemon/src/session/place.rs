@@ -79,17 +79,28 @@ pub async fn place(
     first.map_or(Ok(()), Err)
 }
 
-/// Switch every lamp on at full power.
-pub async fn lamps_on(rig: &Rig, view: u32) -> Result<(), SessionError> {
+/// Light the object for a capture: every lamp on at full power and the ring flash off
+/// (`flash: false`), or the ring flash alone (`flash: true`).
+pub async fn light(rig: &Rig, view: u32, flash: bool) -> Result<(), SessionError> {
+    let flash_id = rig.light_calibration().map(|c| c.flash.as_str());
     for lamp in rig
         .devices()
         .iter()
         .filter(|d| d.kind() == DeviceKind::Lamp)
     {
-        let on =
-            matches!(lamp.last_status(), Some(DeviceStatus::Lamp(s)) if s.on && s.intensity == 1.0);
-        if !on {
-            lamp.lamp_set(true, 1.0)
+        let wanted = (Some(lamp.id()) == flash_id) == flash;
+        let already = match lamp.last_status() {
+            Some(DeviceStatus::Lamp(s)) => {
+                if wanted {
+                    s.on && s.intensity == 1.0
+                } else {
+                    !s.on
+                }
+            }
+            _ => false,
+        };
+        if !already {
+            lamp.lamp_set(wanted, 1.0)
                 .await
                 .map_err(|e| SessionError::Lamp {
                     view,

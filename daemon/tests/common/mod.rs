@@ -96,3 +96,34 @@ pub fn small_rig(dir: &Path, width: u32, height: u32) -> String {
     std::fs::write(&path, text).unwrap();
     path.display().to_string()
 }
+
+/// The built-in rig with a `width`×`height` camera, the mirror-sphere bar beside the object and
+/// a ring flash on the lens for light calibration, written into `dir` for `--config`.
+pub fn flash_rig(dir: &Path, width: u32, height: u32) -> String {
+    let path = small_rig(dir, width, height);
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replacen(
+            "[simulation]\n",
+            "[simulation]\nprops = [\"mirror_spheres\"]\n",
+            1,
+        )
+        .replacen(
+            "intensity_w_sr = 20.0\n",
+            "intensity_w_sr = 20.0\nradius_m = 0.03\n",
+            1,
+        )
+        + r#"
+[devices.ring_flash]
+kind = "lamp"
+driver = "sim"
+mount = "camera"
+intensity_w_sr = 5.0
+radius_m = 0.04
+
+[light_calibration]
+flash = "ring_flash"
+"#;
+    std::fs::write(&path, text).unwrap();
+    path
+}
