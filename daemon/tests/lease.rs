@@ -5,35 +5,15 @@
 
 mod common;
 
-use std::io::{Read, Write};
-use std::net::TcpStream;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{get, post, request, serve_with, small_rig};
+use common::{get, post, request, request_with, serve_with, small_rig};
 use serde_json::Value;
 
 /// A POST carrying `lease` in `x-lumitexel-lease`: status and body.
 fn post_with_lease(address: &str, path: &str, body: &str, lease: &str) -> (u16, String) {
-    let mut stream = TcpStream::connect(address).unwrap();
-    write!(
-        stream,
-        "POST {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\nContent-Type: application/json\r\nx-lumitexel-lease: {lease}\r\nContent-Length: {}\r\n\r\n{body}",
-        body.len()
-    )
-    .unwrap();
-    let mut response = String::new();
-    stream.read_to_string(&mut response).unwrap();
-    let status = response
-        .split_whitespace()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
-    let body = response
-        .split_once("\r\n\r\n")
-        .map(|(_, b)| b.to_string())
-        .unwrap_or_default();
-    (status, body)
+    request_with(address, "POST", path, body, &[("x-lumitexel-lease", lease)])
 }
 
 #[test]

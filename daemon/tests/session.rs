@@ -294,3 +294,44 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
         heldout(&baseline)
     );
 }
+
+/// A write that fails in the middle of a session (here the views folder replaced by a file, as
+/// a full or failing disk refuses writes) pauses it with a message naming the folder and what
+/// to do; once the folder is back, `--resume` completes it with every view taken once.
+#[test]
+fn a_write_error_pauses_the_session_and_resume_completes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = small_rig(dir.path(), 320, 240);
+    let out = dir.path().join("session");
+    let mut child = acquire(&rig, &out, 6)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while !journal(&out).iter().any(|e| e["step"] == "captured") {
+        assert!(child.try_wait().unwrap().is_none(), "acquire ended early");
+        assert!(Instant::now() < deadline, "no view captured");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (views, moved) = (out.join("views"), dir.path().join("views-moved"));
+    std::fs::rename(&views, &moved).unwrap();
+    std::fs::write(&views, b"not a folder").unwrap();
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(stderr.contains("the session paused"), "{stderr}");
+    assert!(
+        stderr.contains("free space or fix the folder's permissions"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("views"),
+        "the message names the folder: {stderr}"
+    );
+    std::fs::remove_file(&views).unwrap();
+    std::fs::rename(&moved, &views).unwrap();
+    finished(resume(&out).output().unwrap());
+    check_views_once(&out);
+    assert_eq!(report(&out)["views_captured"], VIEWS);
+}

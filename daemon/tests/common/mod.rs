@@ -55,12 +55,27 @@ pub fn serve_with(data: &Path, extra: &[&str], stderr: Stdio) -> Served {
 
 /// A plain HTTP/1.1 request, returning status and body; status 0 when the connection broke.
 pub fn request(address: &str, method: &str, path: &str, body: &str) -> (u16, String) {
+    request_with(address, method, path, body, &[])
+}
+
+/// `request` with extra headers (name, value).
+pub fn request_with(
+    address: &str,
+    method: &str,
+    path: &str,
+    body: &str,
+    headers: &[(&str, &str)],
+) -> (u16, String) {
     let Ok(mut stream) = TcpStream::connect(address) else {
         return (0, String::new());
     };
+    let extra: String = headers
+        .iter()
+        .map(|(name, value)| format!("{name}: {value}\r\n"))
+        .collect();
     let sent = write!(
         stream,
-        "{method} {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        "{method} {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\nContent-Type: application/json\r\n{extra}Content-Length: {}\r\n\r\n{body}",
         body.len()
     );
     let mut response = String::new();
