@@ -235,6 +235,11 @@ fn the_dashboard_starts_a_session_and_shows_it_advance_to_done() {
         "the started session gets a row",
     );
     page.wait_for(
+        "(document.querySelector('#sessions tr .frames')?.innerText ?? '').startsWith('frame ')",
+        Duration::from_secs(120),
+        "the row shows the bracket's frames as they are stored",
+    );
+    page.wait_for(
         "document.querySelector('#sessions tr progress').value >= 1",
         Duration::from_secs(300),
         "the row's progress shows the first view",
@@ -247,9 +252,9 @@ fn the_dashboard_starts_a_session_and_shows_it_advance_to_done() {
         "the session reaches done",
     );
     page.wait_for(
-        "document.getElementById('uncertainty-picture').naturalWidth > 0 && document.getElementById('objective-picture').naturalWidth > 0",
+        "document.getElementById('uncertainty-picture').naturalWidth > 0 && document.getElementById('objective-picture').naturalWidth > 0 && document.getElementById('last-view-picture').naturalWidth > 0",
         Duration::from_secs(30),
-        "the uncertainty atlas and the objective plot are shown",
+        "the uncertainty atlas, the objective plot and the last view are shown",
     );
     let (status, body) = get(&served.address, "/api/v1/sessions");
     assert_eq!(status, 200);

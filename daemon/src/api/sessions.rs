@@ -82,7 +82,7 @@ pub async fn get_one(
 /// planner's objective against views); in manual sessions the open prompt's two previews.
 #[utoipa::path(get, path = "/api/v1/sessions/{id}/pictures/{name}", tag = "sessions",
     params(("id" = String, Path, description = "Session id"),
-        ("name" = String, Path, description = "`uncertainty.png`, `objective.png`, or the open placement prompt's previews `prompt_camera.png` and `prompt_light.png`")),
+        ("name" = String, Path, description = "`uncertainty.png`, `objective.png`, `last_view.png` (the last view's HDR tone-mapped), or the open placement prompt's previews `prompt_camera.png` and `prompt_light.png`")),
     responses((status = 200, description = "PNG", content_type = "image/png"),
         (status = 404, description = "No such session or picture, or none yet", body = ErrorBody)))]
 pub async fn picture(
@@ -92,7 +92,12 @@ pub async fn picture(
     use crate::session::by_hand::PREVIEWS;
     use crate::session::estimate::{PICTURES, PICTURES_FOLDER};
     let status = state.sessions.get(&id)?;
-    let names: Vec<&str> = PICTURES.iter().chain(&PREVIEWS).copied().collect();
+    let names: Vec<&str> = PICTURES
+        .iter()
+        .chain(&PREVIEWS)
+        .chain(&[crate::session::LAST_VIEW_PICTURE])
+        .copied()
+        .collect();
     let not_found = || {
         ApiError::new(
             StatusCode::NOT_FOUND,

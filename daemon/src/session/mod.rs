@@ -495,8 +495,12 @@ pub async fn run(
             estimate.state.rank_sum(),
         );
         timings.resampling += resampling.elapsed().as_secs_f64();
-        if let Err(e) = estimate.write_pictures(&folder.path.join(estimate::PICTURES_FOLDER)) {
+        let pictures = folder.path.join(estimate::PICTURES_FOLDER);
+        if let Err(e) = estimate.write_pictures(&pictures) {
             tracing::warn!("the session's pictures: {e}");
+        }
+        if let Err(e) = write_last_view(&folder.path.join(&captured.folder), &pictures) {
+            tracing::warn!("the last view's picture: {e}");
         }
         let coverage = estimate
             .coverage
@@ -770,6 +774,20 @@ fn silhouette_request(camera: &str, options: &SessionOptions, flash: bool) -> Ca
         }),
         ..view_request(camera, options)
     }
+}
+
+/// The last view's picture in the session folder's `plan/`, served with the others.
+pub const LAST_VIEW_PICTURE: &str = "last_view.png";
+
+/// The HDR of the view in `view_folder`, tone-mapped (automatic exposure), as `dir`'s
+/// `last_view.png`.
+fn write_last_view(view_folder: &std::path::Path, dir: &std::path::Path) -> Result<(), String> {
+    let hdr = lumitexel_core::linear_image::LinearImage::read_exr(&view_folder.join("hdr.exr"))
+        .map_err(|e| e.to_string())?;
+    let part = dir.join(format!(".part-{LAST_VIEW_PICTURE}"));
+    hdr.write_preview_png(&part, hdr.auto_exposure_scale(0.99))
+        .map_err(|e| e.to_string())?;
+    std::fs::rename(&part, dir.join(LAST_VIEW_PICTURE)).map_err(|e| e.to_string())
 }
 
 /// Where the simulated world has camera `camera` and the lamp now, in the object's frame.
