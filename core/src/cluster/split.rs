@@ -118,10 +118,41 @@ pub(crate) fn split_order(state: &State, set: &SampleSet) -> Vec<usize> {
     order
 }
 
-/// Split cluster `j`, recluster the halves, then all clusters; `None` when it does not split.
-pub(crate) fn split_cluster(state: &State, set: &SampleSet, j: usize) -> Option<State> {
-    let members = state.members(j);
-    let (mut a, mut b) = split_pair(&state.fits[j], set, &members)?;
+/// Fits of the darker and the brighter half of `members` (by mean reflectance per unit
+/// cosine, all channels), each from the linear start.
+fn brightness_pair(set: &SampleSet, members: &[usize]) -> Option<(BrdfFit, BrdfFit)> {
+    let brightness = |k: usize| {
+        let s = set.of_lumitexel(k);
+        let (r, lz) = s.iter().fold((0.0, 0.0), |(r, lz), x| {
+            (
+                r + f64::from(x.r[0] + x.r[1] + x.r[2]),
+                lz + 3.0 * f64::from(x.lz),
+            )
+        });
+        if lz > 0.0 { r / lz } else { 0.0 }
+    };
+    let mut order: Vec<(f64, usize)> = members.iter().map(|&k| (brightness(k), k)).collect();
+    order.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let half = order.len() / 2;
+    if half == 0 {
+        return None;
+    }
+    let ids = |part: &[(f64, usize)]| part.iter().map(|p| p.1).collect::<Vec<_>>();
+    let (dark, bright) = (ids(&order[..half]), ids(&order[half..]));
+    Some((
+        fit_brdf(&set.gather(&dark), None),
+        fit_brdf(&set.gather(&bright), None),
+    ))
+}
+
+/// Reassign `members` between `a` and `b` and refit both until stable (at most
+/// `RECLUSTER_ROUNDS`); `None` when one side ends empty.
+fn recluster_pair(
+    mut a: BrdfFit,
+    mut b: BrdfFit,
+    set: &SampleSet,
+    members: &[usize],
+) -> Option<(BrdfFit, BrdfFit, Vec<bool>)> {
     let mut side: Vec<bool> = Vec::new();
     for _ in 0..RECLUSTER_ROUNDS {
         let next: Vec<bool> = members
@@ -154,6 +185,41 @@ pub(crate) fn split_cluster(state: &State, set: &SampleSet, j: usize) -> Option<
     if side.iter().all(|&s| s) || side.iter().all(|&s| !s) || side.is_empty() {
         return None;
     }
+    Some((a, b, side))
+}
+
+/// χ² of `members` under the fit of their side.
+fn pair_chi2(
+    (a, b, side): &(BrdfFit, BrdfFit, Vec<bool>),
+    set: &SampleSet,
+    members: &[usize],
+) -> f64 {
+    members
+        .iter()
+        .zip(side)
+        .map(|(&k, &to_a)| {
+            let s = set.of_lumitexel(k);
+            lumitexel_error(if to_a { a } else { b }, s) * s.len() as f64
+        })
+        .sum()
+}
+
+/// Split cluster `j`, recluster the halves, then all clusters; `None` when it does not split.
+/// The halves start from the split direction of eq. 6.6 and, separately, from fits of the
+/// darker and the brighter half of its lumitexels; the pair with the lower χ² is kept. A fit at
+/// its bounds (a dead lobe with ρ_d = 0 and N at its floor, as one BRDF for five materials can
+/// end) has no direction to split along, and its lumitexels' brightness still tells materials
+/// apart.
+pub(crate) fn split_cluster(state: &State, set: &SampleSet, j: usize) -> Option<State> {
+    let members = state.members(j);
+    let by_direction = split_pair(&state.fits[j], set, &members)
+        .and_then(|(a, b)| recluster_pair(a, b, set, &members));
+    let by_brightness =
+        brightness_pair(set, &members).and_then(|(a, b)| recluster_pair(a, b, set, &members));
+    let (a, b, side) = [by_direction, by_brightness]
+        .into_iter()
+        .flatten()
+        .min_by(|x, y| pair_chi2(x, set, &members).total_cmp(&pair_chi2(y, set, &members)))?;
     let mut next = State {
         fits: state.fits.clone(),
         assignment: state.assignment.clone(),
@@ -168,4 +234,102 @@ pub(crate) fn split_cluster(state: &State, set: &SampleSet, j: usize) -> Option<
     }
     next.global_recluster(set);
     Some(next)
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    use rand_pcg::Pcg64;
+
+    use super::*;
+    use crate::brdf::{Lafortune, LafortuneChannel, Lobe};
+    use crate::lumitexel::{Lumitexels, RawSample};
+
+    /// 40 lumitexels of a dark and 40 of a bright glossy material (the same lobe), 12 noisy
+    /// samples each; the first 40 are the dark ones.
+    fn dark_and_bright() -> Lumitexels {
+        let material = |rho_d: f64| Lafortune {
+            channels: std::array::from_fn(|_| LafortuneChannel {
+                rho_d,
+                lobes: vec![Lobe {
+                    cxy: -1.0,
+                    cz: 1.0,
+                    n: 20.0,
+                }],
+            }),
+        };
+        let mut rng = Pcg64::seed_from_u64(3);
+        let direction = |rng: &mut Pcg64| {
+            let (phi, z) = (
+                rng.random_range(0.0f64..std::f64::consts::TAU),
+                rng.random_range(0.2f64..1.0),
+            );
+            let r = (1.0 - z * z).sqrt();
+            Vector3::new(r * phi.cos(), r * phi.sin(), z)
+        };
+        let mut lumitexels = Lumitexels::default();
+        for texel in 0..80u32 {
+            let brdf = material(if texel < 40 { 0.03 } else { 0.15 });
+            let samples: Vec<RawSample> = (0..12u16)
+                .map(|view| {
+                    let (l, v) = (direction(&mut rng), direction(&mut rng));
+                    let f = brdf.eval(&l, &v);
+                    let mut reflectance = [0.0f32; 3];
+                    let mut variance = [0.0f32; 3];
+                    for c in 0..3 {
+                        let truth = f[c] * l.z;
+                        let sigma = 0.02 * truth + 1e-4;
+                        let noise = Normal::new(0.0, sigma).unwrap().sample(&mut rng);
+                        reflectance[c] = (truth + noise) as f32;
+                        variance[c] = (sigma * sigma) as f32;
+                    }
+                    RawSample {
+                        view,
+                        to_light: l.cast::<f32>().into(),
+                        to_viewer: v.cast::<f32>().into(),
+                        reflectance,
+                        variance,
+                    }
+                })
+                .collect();
+            lumitexels.push(texel, Vector3::z(), &samples);
+        }
+        lumitexels
+    }
+
+    /// From a dead one-BRDF fit (ρ_d = 0, a broad lobe at the exponent's floor), the cluster
+    /// still splits into the two materials: the brightness halves give the pair.
+    #[test]
+    fn a_dead_fit_still_splits_by_brightness() {
+        let lumitexels = dark_and_bright();
+        let members: Vec<usize> = (0..80).collect();
+        let set = SampleSet::of(&lumitexels, &members);
+        let (dark, bright) = brightness_pair(&set, &members).unwrap();
+        let rho = |f: &BrdfFit| f.channels[1].params[0];
+        // A highlight makes some dark lumitexels look bright: the halves are not pure, but
+        // ordered, and reclustering sorts them out.
+        assert!(
+            rho(&dark) < 0.5 * rho(&bright),
+            "{} {}",
+            rho(&dark),
+            rho(&bright)
+        );
+
+        let mut dead = fit_brdf(&set.samples, None);
+        for c in 0..3 {
+            dead.channels[c].params = nalgebra::Vector4::new(0.0, -2.3, 0.24, 0.5);
+            dead.brdf.channels[c] = channel_from(&dead.channels[c].params);
+        }
+        let state = State {
+            fits: vec![dead],
+            assignment: vec![0; 80],
+        };
+        let split = split_cluster(&state, &set, 0).expect("the dead fit splits");
+        assert_eq!(split.fits.len(), 2);
+        let first = split.assignment[0];
+        let pure = (0..80).all(|k| (split.assignment[k] == first) == (k < 40));
+        assert!(pure, "{:?}", split.assignment);
+    }
 }
