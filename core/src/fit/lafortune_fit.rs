@@ -401,26 +401,28 @@ pub(crate) mod tests {
     /// relit held-out views 40 times too bright.
     #[test]
     fn a_start_no_sample_sees_is_kept_physical() {
-        let samples: Vec<FitSample> = (0..50)
+        // Dyadic values, exact in f32: the start already fits the data exactly (χ² = 0), so
+        // LM accepts no step and the start itself is the result.
+        let samples: Vec<FitSample> = (0..48)
             .map(|k| {
-                let lz = 0.2 + 0.015 * k as f32;
+                let lz = 0.25 + 0.0625 * (k % 8) as f32;
                 FitSample {
-                    a: 0.3,
-                    b: lz * 0.9,
+                    a: 0.375,
+                    b: lz * 0.875,
                     lz,
-                    r: [0.1 * lz; 3],
+                    r: [0.125 * lz; 3],
                     w: [1.0; 3],
                 }
             })
             .collect();
         // C_xy·a + C_z·b < 0 for every sample: the lobe is zero where there are data.
-        let start = Vector4::new(0.1, -85.0, 1.0, 2.87);
+        let start = Vector4::new(0.125, -85.0, 1.0, 2.87);
         let fit = refine(&samples, 0, start);
         let p = fit.params;
         let peak = p[1].abs().max(p[2].abs()).powf(p[3]);
         let bound = MAX_LOBE_ALBEDO * (p[3] + 2.0) / (2.0 * std::f64::consts::PI);
         assert!(peak <= bound * (1.0 + 1e-9), "{p:?}: peak {peak} > {bound}");
-        assert!((p[0] - 0.1).abs() < 1e-3, "ρ_d {}", p[0]);
+        assert!((p[0] - 0.125).abs() < 1e-3, "ρ_d {}", p[0]);
     }
 
     pub fn hemisphere(rng: &mut Pcg64) -> Vector3<f64> {

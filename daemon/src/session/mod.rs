@@ -499,7 +499,16 @@ pub async fn run(
         if let Err(e) = estimate.write_pictures(&pictures) {
             tracing::warn!("the session's pictures: {e}");
         }
-        if let Err(e) = write_last_view(&folder.path.join(&captured.folder), &pictures) {
+        // The measured view holds the HDR already; an unregistered one is read for its picture.
+        let written = match &view {
+            Some(measured) => write_last_view(&measured.radiance, &pictures),
+            None => lumitexel_core::linear_image::LinearImage::read_exr(
+                &folder.path.join(&captured.folder).join("hdr.exr"),
+            )
+            .map_err(|e| e.to_string())
+            .and_then(|hdr| write_last_view(&hdr, &pictures)),
+        };
+        if let Err(e) = written {
             tracing::warn!("the last view's picture: {e}");
         }
         let coverage = estimate
@@ -779,11 +788,11 @@ fn silhouette_request(camera: &str, options: &SessionOptions, flash: bool) -> Ca
 /// The last view's picture in the session folder's `plan/`, served with the others.
 pub const LAST_VIEW_PICTURE: &str = "last_view.png";
 
-/// The HDR of the view in `view_folder`, tone-mapped (automatic exposure), as `dir`'s
-/// `last_view.png`.
-fn write_last_view(view_folder: &std::path::Path, dir: &std::path::Path) -> Result<(), String> {
-    let hdr = lumitexel_core::linear_image::LinearImage::read_exr(&view_folder.join("hdr.exr"))
-        .map_err(|e| e.to_string())?;
+/// A view's HDR `hdr`, tone-mapped (automatic exposure), as `dir`'s `last_view.png`.
+fn write_last_view(
+    hdr: &lumitexel_core::linear_image::LinearImage,
+    dir: &std::path::Path,
+) -> Result<(), String> {
     let part = dir.join(format!(".part-{LAST_VIEW_PICTURE}"));
     hdr.write_preview_png(&part, hdr.auto_exposure_scale(0.99))
         .map_err(|e| e.to_string())?;
