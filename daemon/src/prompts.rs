@@ -27,6 +27,9 @@ struct Open {
 /// Every open prompt of the daemon, in the order they opened.
 pub struct PromptQueue {
     open: Mutex<Vec<Open>>,
+    /// Manual axes a session's placement prompt already had put in place, with where:
+    /// each answers the axis's own move there once, without a second prompt.
+    placed: Mutex<Vec<(String, f64)>>,
     events: broadcast::Sender<Event>,
 }
 
@@ -34,6 +37,7 @@ impl PromptQueue {
     pub fn new(events: broadcast::Sender<Event>) -> Self {
         Self {
             open: Mutex::new(Vec::new()),
+            placed: Mutex::new(Vec::new()),
             events,
         }
     }
@@ -102,6 +106,10 @@ impl PromptQueue {
         timeout: Duration,
     ) -> Result<OperatorAnswer, DeviceError> {
         let device = request.device.as_deref().unwrap_or("operator");
+        if self.answered_by_placement(request) {
+            tracing::debug!(device, "placed by the session's placement prompt");
+            return Ok(OperatorAnswer::Done { reported: None });
+        }
         let (reply, answer) = mpsc::channel();
         let prompt = Prompt {
             id: request.id.clone(),
@@ -153,6 +161,30 @@ impl PromptQueue {
                 ))
             }
         }
+    }
+
+    /// A person confirmed `device` at `target` (API units) in a placement prompt: its own
+    /// move there is answered once, at once; `forget_placed` drops what was not used.
+    pub fn already_placed(&self, device: &str, target: f64) {
+        let mut placed = lock(&self.placed);
+        placed.retain(|(d, _)| d != device);
+        placed.push((device.to_owned(), target));
+    }
+
+    /// Drop the placements `already_placed` left for `devices` that no move used.
+    pub fn forget_placed(&self, devices: &[&str]) {
+        lock(&self.placed).retain(|(d, _)| !devices.contains(&d.as_str()));
+    }
+
+    /// Whether `request` moves a device to where a placement prompt already put it (used up).
+    fn answered_by_placement(&self, request: &OperatorRequest) -> bool {
+        let (Some(device), Some(target)) = (request.device.as_deref(), request.target) else {
+            return false;
+        };
+        let mut placed = lock(&self.placed);
+        let before = placed.len();
+        placed.retain(|(d, t)| !(d == device && (t - target).abs() <= 1e-9));
+        placed.len() != before
     }
 
     /// Take back the open prompt `id`; its asker wakes with `Cancelled`.
@@ -259,6 +291,29 @@ mod tests {
             std::thread::yield_now();
         }
         asking
+    }
+
+    #[test]
+    fn a_placement_already_confirmed_answers_the_axis_once_and_only_there() {
+        let (queue, _events) = queue();
+        let quick = Duration::from_millis(50);
+        queue.already_placed("t", 0.7);
+        let other = OperatorRequest {
+            target: Some(0.8),
+            ..request("t-0")
+        };
+        // Another target is asked (and, unanswered, times out).
+        assert!(queue.ask(None, &other, quick).is_err());
+        assert_eq!(
+            queue.ask(None, &request("t-1"), quick).unwrap(),
+            OperatorAnswer::Done { reported: None }
+        );
+        assert!(queue.pending(None).is_empty());
+        // Used up: the same move again is a prompt.
+        assert!(queue.ask(None, &request("t-2"), quick).is_err());
+        queue.already_placed("t", 0.7);
+        queue.forget_placed(&["t"]);
+        assert!(queue.ask(None, &request("t-3"), quick).is_err());
     }
 
     #[test]

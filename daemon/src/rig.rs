@@ -330,6 +330,17 @@ impl Rig {
         &self.authority
     }
 
+    /// The axes a person moves (`driver = "manual"`).
+    pub fn manual_axes(&self) -> Vec<&str> {
+        self.devices
+            .iter()
+            .filter(|d| {
+                d.kind() == DeviceKind::Axis && d.driver() == lumitexel_drivers::manual::DRIVER_NAME
+            })
+            .map(|d| d.id())
+            .collect()
+    }
+
     /// The device with that id, or an error listing the ids there are.
     pub fn device(&self, id: &str) -> Result<&Arc<DeviceHandle>, RigError> {
         self.devices

@@ -17,6 +17,11 @@ use serde_json::Value;
 const VIEWS: usize = 4;
 
 fn acquire(rig: &str, out: &Path, seed: u64) -> Command {
+    acquire_judged_on(rig, out, seed, 1)
+}
+
+/// `acquire` with `heldout` views to judge the model on.
+fn acquire_judged_on(rig: &str, out: &Path, seed: u64, heldout: u32) -> Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_lumitexel"));
     command.args(["acquire", "--config", rig, "--object", "figurine"]);
     command.args(["--views", &VIEWS.to_string(), "--seed", &seed.to_string()]);
@@ -26,7 +31,7 @@ fn acquire(rig: &str, out: &Path, seed: u64) -> Command {
         "--model-atlas",
         "64",
         "--heldout",
-        "1",
+        &heldout.to_string(),
     ]);
     command.arg("--out").arg(out);
     command
@@ -290,6 +295,61 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
     assert!(
         heldout(&report) <= 1.5 * heldout(&baseline),
         "held-out error {} manual against {} automated",
+        heldout(&report),
+        heldout(&baseline)
+    );
+}
+
+/// A mixed rig: a person turns the turntable (a `manual` axis; the simulated person turns it
+/// up to ±5° off) while the rig moves camera and lamp. One prompt per turn with its previews
+/// answers the axis too (the axis's own prompt would time out in 20 s and pause the session);
+/// registration finds the real turn, the lamp is turned with it, and the model stays within
+/// 1.5× an automated session's held-out error.
+#[test]
+fn a_mixed_rig_asks_for_its_manual_turntable_and_plans_on_from_the_registered_turn() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = small_rig(dir.path(), 640, 480);
+    let automated = dir.path().join("automated");
+    // Three held-out views: one alone judges a 4-view model too noisily to compare two runs.
+    finished(acquire_judged_on(&rig, &automated, 5, 3).output().unwrap());
+    let text = std::fs::read_to_string(&rig).unwrap();
+    let start = text.find("[devices.turntable]").unwrap();
+    let end = start + text[start..].find("\n\n").unwrap();
+    let manual_turntable = "[devices.turntable]\nkind = \"axis\"\ndriver = \"manual\"\nmin_deg = -360.0\nmax_deg = 360.0\nlabel = \"the turntable\"\nprompt_timeout_s = 20\n";
+    let mixed_rig = dir.path().join("mixed.toml");
+    std::fs::write(
+        &mixed_rig,
+        format!("{}{manual_turntable}{}", &text[..start], &text[end..]),
+    )
+    .unwrap();
+    let mixed = dir.path().join("mixed");
+    finished(
+        acquire_judged_on(mixed_rig.to_str().unwrap(), &mixed, 5, 3)
+            .output()
+            .unwrap(),
+    );
+    let (report, baseline) = (report(&mixed), report(&automated));
+    assert_eq!(report["views_registered"], VIEWS, "{report:#}");
+    assert!(mixed.join("plan/prompt_camera.png").is_file());
+    let turns: BTreeSet<String> = journal(&mixed)
+        .iter()
+        .filter(|e| e["step"] == "planned")
+        .filter_map(|e| Some(format!("{:.6}", e["positions"]["turntable"].as_f64()?)))
+        .collect();
+    assert!(
+        turns.len() > 1,
+        "the turntable was asked to turn: {turns:?}"
+    );
+    let truth = &report["truth"];
+    let light = truth["light_position_error_rel_p95"].as_f64().unwrap();
+    // Uncorrected, a 5° turn error puts the lamp up to ~8 % of its distance off.
+    assert!(light < 0.02, "lamp {light} of its distance off: {truth}");
+    let rotation = truth["rotation_error_deg_p95"].as_f64().unwrap();
+    assert!(rotation < 1.0, "registration {rotation}° off: {truth}");
+    let heldout = |r: &Value| r["heldout"]["relative_rms"].as_f64().unwrap();
+    assert!(
+        heldout(&report) <= 1.5 * heldout(&baseline),
+        "held-out error {} mixed against {} automated",
         heldout(&report),
         heldout(&baseline)
     );

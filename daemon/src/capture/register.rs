@@ -59,7 +59,7 @@ struct SimulatedRig {
     object: Option<String>,
     camera_distance_m: f64,
     lamp_distance_m: f64,
-    /// The `sim` axis moving each joint.
+    /// The axis moving each joint (`sim`, or `manual` through `[kinematics]`).
     axes: Vec<(Joint, String)>,
     /// The object's mesh, built on first use.
     mesh: OnceLock<Option<Arc<Mesh>>>,
@@ -89,7 +89,7 @@ impl RigRegistration {
         self.simulated.as_ref()?.object.as_deref()
     }
 
-    /// The simulated rig's joints and the `sim` axis moving each.
+    /// The simulated rig's joints and the axis moving each (`sim`, or `manual` by `[kinematics]`).
     pub fn simulated_joints(&self) -> &[(Joint, String)] {
         self.simulated.as_ref().map_or(&[], |s| s.axes.as_slice())
     }
@@ -163,18 +163,7 @@ impl RigRegistration {
                 object: sim.object,
                 camera_distance_m: sim.camera_distance_m,
                 lamp_distance_m: sim.lamp_distance_m,
-                axes: config
-                    .devices
-                    .iter()
-                    .filter(|d| {
-                        d.spec.kind == DeviceKind::Axis
-                            && d.spec.driver == lumitexel_simulator::DRIVER_NAME
-                    })
-                    .filter_map(|d| {
-                        let joint = d.spec.options.get("joint")?.as_str()?.parse().ok()?;
-                        Some((joint, d.spec.id.clone()))
-                    })
-                    .collect(),
+                axes: simulated_axes(config),
                 mesh: OnceLock::new(),
             });
         Self {
@@ -183,6 +172,43 @@ impl RigRegistration {
             kinematics: config.kinematics.clone(),
         }
     }
+}
+
+/// The axis moving each joint of a simulated rig: `sim` axes by their `joint` option, axes a
+/// person moves (`manual`) by the joint `[kinematics]` gives them.
+fn simulated_axes(config: &RigConfig) -> Vec<(Joint, String)> {
+    let axes = config
+        .devices
+        .iter()
+        .filter(|d| d.spec.kind == DeviceKind::Axis);
+    let mut joints: Vec<(Joint, String)> = axes
+        .clone()
+        .filter(|d| d.spec.driver == lumitexel_simulator::DRIVER_NAME)
+        .filter_map(|d| {
+            let joint = d.spec.options.get("joint")?.as_str()?.parse().ok()?;
+            Some((joint, d.spec.id.clone()))
+        })
+        .collect();
+    let k = &config.kinematics;
+    let by_joint = [
+        (Joint::Turntable, &k.turntable),
+        (Joint::CameraElevation, &k.camera_elevation),
+        (Joint::LampAzimuth, &k.lamp_azimuth),
+        (Joint::LampElevation, &k.lamp_elevation),
+    ];
+    for (joint, id) in by_joint {
+        let manual = |id: &String| {
+            axes.clone().any(|d| {
+                &d.spec.id == id && d.spec.driver == lumitexel_drivers::manual::DRIVER_NAME
+            })
+        };
+        if let Some(id) = id.as_ref().filter(|id| manual(id))
+            && !joints.iter().any(|(j, _)| *j == joint)
+        {
+            joints.push((joint, id.clone()));
+        }
+    }
+    joints
 }
 
 /// A registration checked before the capture: its inputs, and how its start is found.

@@ -135,15 +135,25 @@ fn create(args: &Args) -> anyhow::Result<(SessionFolder, RigConfig)> {
         darks: args.darks,
         heldout: args.heldout,
         manual: args.manual,
-        simulated_operator: args.manual,
+        // On the simulated rig a simulated person answers what a person would be asked.
+        simulated_operator: args.manual || !config.manual_axes().is_empty(),
         ..SessionOptions::default()
     };
-    if args.manual && !config.uses_simulator() {
-        bail!(
-            "--manual: on a real rig a person confirms each placement on the dashboard: start the session there (`lumitexel serve`, POST /api/v1/sessions with \"manual\": true)"
-        );
+    if !config.uses_simulator() {
+        if args.manual {
+            bail!(
+                "--manual: on a real rig a person confirms each placement on the dashboard: start the session there (`lumitexel serve`, POST /api/v1/sessions with \"manual\": true)"
+            );
+        }
+        if let Some(axis) = config.manual_axes().first() {
+            bail!(
+                "axis `{axis}` is placed by hand: a person confirms its placements on the dashboard; start the session there (`lumitexel serve`, POST /api/v1/sessions)"
+            );
+        }
     }
+    let manual_axes = !config.manual_axes().is_empty();
     lumitexel_daemon::session::options::check(&options)
+        .and_then(|()| lumitexel_daemon::session::options::check_operator(&options, manual_axes))
         .map_err(|(field, message)| anyhow::anyhow!("--{}: {message}", field.replace('_', "-")))?;
     let text = match &args.config {
         Some(path) => {

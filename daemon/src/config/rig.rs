@@ -124,6 +124,18 @@ impl RigConfig {
     pub fn uses_simulator(&self) -> bool {
         self.devices.iter().any(|d| d.spec.driver == "sim")
     }
+
+    /// The axes a person moves (`driver = "manual"`).
+    pub fn manual_axes(&self) -> Vec<&str> {
+        self.devices
+            .iter()
+            .filter(|d| {
+                d.spec.kind == DeviceKind::Axis
+                    && d.spec.driver == lumitexel_drivers::manual::DRIVER_NAME
+            })
+            .map(|d| d.spec.id.as_str())
+            .collect()
+    }
 }
 
 /// Check the raw file: kinds known, drivers named, timeouts positive, kinematics naming axes.

@@ -18,7 +18,7 @@ use lumitexel_core::kinematics::Kinematics;
 use lumitexel_core::render::renderer::{RenderOptions, render};
 use lumitexel_core::render::scene::{Background, PointLight, Scene, SceneObject};
 use lumitexel_drivers::{OperatorAnswer, OperatorRequest};
-use lumitexel_protocol::{PromptPlacement, Spherical};
+use lumitexel_protocol::{DeviceStatus, PromptPlacement, Spherical};
 use lumitexel_simulator::{HandErrors, HandPlacement, SimHands};
 use nalgebra::{Isometry3, Point3, Vector3};
 
@@ -59,6 +59,11 @@ pub struct ByHand<'a> {
     pub session: String,
     pub folder: PathBuf,
     pub kinematics: &'a Kinematics,
+    /// The axes a person moves: every one in a manual session, else the rig's `manual` ones
+    /// (a mixed rig); the rig moves the others first.
+    pub by_hand: Vec<String>,
+    /// A manual session: the person places camera and lamp freely, distances too.
+    pub free: bool,
     /// The camera's intrinsics, as light calibration takes them.
     pub camera_intrinsics: Intrinsics,
     /// The previews' (the camera's, shrunk).
@@ -70,29 +75,25 @@ pub struct ByHand<'a> {
 }
 
 impl<'a> ByHand<'a> {
-    /// Ready to ask for `mesh`'s views on `rig`; a simulated person answers where
-    /// `simulated_operator` (and the rig is simulated, else an options error).
+    /// Ready to ask for `mesh`'s views on `rig`: every placement in a `manual` session, the
+    /// `manual` axes' on a mixed rig, `None` where nobody need be asked. A simulated person
+    /// answers where `simulated_operator` (and the rig is simulated, else an options error).
     pub fn new(
         rig: &'a Rig,
         folder: &Path,
         kinematics: &'a Kinematics,
         camera: &str,
         mesh: &Mesh,
-        (simulated_operator, seed): (bool, u64),
-    ) -> Result<Self, SessionError> {
+        (manual, simulated_operator, seed): (bool, bool, u64),
+    ) -> Result<Option<Self>, SessionError> {
         let options_error = |field, message: String| SessionError::Options { field, message };
-        if let Some(device) = kinematics_axes(kinematics)
-            .iter()
-            .filter_map(|id| rig.device(id).ok())
-            .find(|d| d.driver() == lumitexel_drivers::manual::DRIVER_NAME)
-        {
-            return Err(options_error(
-                "manual",
-                format!(
-                    "axis `{}` is a `manual` device, which prompts for itself: run the session without `manual`, or give the axis its rig driver",
-                    device.id()
-                ),
-            ));
+        let manual_axes = rig.manual_axes();
+        let by_hand: Vec<String> = kinematics_axes(kinematics)
+            .into_iter()
+            .filter(|id| manual || manual_axes.contains(&id.as_str()))
+            .collect();
+        if !manual && by_hand.is_empty() {
+            return Ok(None);
         }
         let simulated = match (simulated_operator, rig.simulated_world()) {
             (false, _) => None,
@@ -118,16 +119,18 @@ impl<'a> ByHand<'a> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        Ok(Self {
+        Ok(Some(Self {
             rig,
             session: folder_name,
             folder: folder.to_owned(),
             kinematics,
+            by_hand,
+            free: manual,
             camera_intrinsics: intrinsics,
             intrinsics: scaled(&intrinsics, PREVIEW_WIDTH),
             scene: preview_scene(mesh),
             simulated,
-        })
+        }))
     }
 
     /// The session's mesh in its own frame, for ray casts.
@@ -140,15 +143,85 @@ impl<'a> ByHand<'a> {
             .caster
     }
 
-    /// Ask for `view`'s `step` at the axes' `positions` (`previous`: where the last placement
-    /// put them; axes left there are not asked to move) and wait for Confirm. `Interrupted`
-    /// where `control` asked to pause or abort meanwhile.
+    /// Put the axes at `positions` for `view`'s `step`: the rig moves its own axes first, then
+    /// a person is asked for the rest and the session waits for Confirm (`previous`: where the
+    /// last placement put them; in a manual session axes left there are not asked to move).
+    /// `Interrupted` where `control` asked to pause or abort meanwhile.
     pub async fn place(
         &self,
         view: u32,
         step: HandStep,
         positions: &BTreeMap<String, f64>,
         previous: Option<&BTreeMap<String, f64>>,
+        (control, observer): (&Control, &dyn Observer),
+    ) -> Result<(), SessionError> {
+        let (asked, motorised): (BTreeMap<String, f64>, BTreeMap<String, f64>) = positions
+            .iter()
+            .map(|(id, p)| (id.clone(), *p))
+            .partition(|(id, _)| self.by_hand.contains(id));
+        if !motorised.is_empty() {
+            super::place::place(self.rig, view, &motorised).await?;
+        }
+        let asked: BTreeMap<String, f64> = asked
+            .into_iter()
+            .filter(|(id, p)| !self.already_there(id, *p, previous))
+            .collect();
+        if asked.is_empty() {
+            return Ok(());
+        }
+        self.ask(view, step, positions, &asked, (control, observer))
+            .await?;
+        self.record(view, &asked).await
+    }
+
+    /// Whether axis `id` stands at `target` already: as the last placement left it in a manual
+    /// session, as its device reports on a mixed rig.
+    fn already_there(
+        &self,
+        id: &str,
+        target: f64,
+        previous: Option<&BTreeMap<String, f64>>,
+    ) -> bool {
+        if self.free {
+            return previous.and_then(|q| q.get(id)) == Some(&target);
+        }
+        let reported = self
+            .rig
+            .device(id)
+            .ok()
+            .and_then(|d| match d.last_status() {
+                Some(DeviceStatus::Axis(s)) => Some(s.position),
+                _ => None,
+            });
+        reported.is_some_and(|p| (p - target).abs() <= 1e-9)
+    }
+
+    /// The `manual` devices among `asked` take the confirmed positions as their own, so that
+    /// the captures record them; their moves are answered by the confirmed prompt.
+    async fn record(&self, view: u32, asked: &BTreeMap<String, f64>) -> Result<(), SessionError> {
+        let manual_axes = self.rig.manual_axes();
+        let manual: BTreeMap<String, f64> = asked
+            .iter()
+            .filter(|(id, _)| manual_axes.contains(&id.as_str()))
+            .map(|(id, p)| (id.clone(), *p))
+            .collect();
+        for (id, target) in &manual {
+            self.rig.prompts().already_placed(id, *target);
+        }
+        let moved = super::place::place(self.rig, view, &manual).await;
+        let ids: Vec<&str> = manual.keys().map(String::as_str).collect();
+        self.rig.prompts().forget_placed(&ids);
+        moved
+    }
+
+    /// Ask a person to put the axes of `asked` where `positions` wants them, with the view's
+    /// previews, and wait for Confirm.
+    async fn ask(
+        &self,
+        view: u32,
+        step: HandStep,
+        positions: &BTreeMap<String, f64>,
+        asked: &BTreeMap<String, f64>,
         (control, observer): (&Control, &dyn Observer),
     ) -> Result<(), SessionError> {
         let measuring = |message: String| SessionError::Measuring { view, message };
@@ -167,9 +240,10 @@ impl<'a> ByHand<'a> {
             elevation_deg,
             distance_m,
         };
-        let camera = (step == HandStep::Silhouette)
-            .then(|| spherical(directions.camera, self.kinematics.camera.distance_m));
-        let lamp = spherical(directions.lamp, self.kinematics.lamp.distance_m);
+        let (moves_camera, moves_lamp) = self.moves(step, asked);
+        let camera =
+            moves_camera.then(|| spherical(directions.camera, self.kinematics.camera.distance_m));
+        let lamp = moves_lamp.then(|| spherical(directions.lamp, self.kinematics.lamp.distance_m));
         let id = format!("{}-view{view}-{}", self.session, step.as_str());
         let preview = |name: &str| {
             format!(
@@ -181,8 +255,8 @@ impl<'a> ByHand<'a> {
             view,
             step: step.as_str().to_owned(),
             camera,
-            lamp: Some(lamp),
-            axes: positions.clone(),
+            lamp,
+            axes: asked.clone(),
             camera_preview: preview(PREVIEWS[0]),
             light_preview: preview(PREVIEWS[1]),
         };
@@ -193,11 +267,10 @@ impl<'a> ByHand<'a> {
             target: None,
         };
         if let Some(hands) = &self.simulated {
-            let moved: Vec<_> = positions
+            let joints = self.rig.registration().simulated_joints();
+            let moved = asked
                 .iter()
-                .filter(|(axis, p)| previous.and_then(|q| q.get(*axis)) != Some(p))
                 .filter_map(|(axis, p)| {
-                    let joints = self.rig.registration().simulated_joints();
                     let joint = joints.iter().find(|(_, a)| a == axis)?.0;
                     Some((joint, *p))
                 })
@@ -205,8 +278,8 @@ impl<'a> ByHand<'a> {
             let placing = HandPlacement {
                 key: u64::from(view) * 2 + u64::from(step == HandStep::View),
                 joints: moved,
-                camera_moved: step == HandStep::Silhouette,
-                lamp_moved: true,
+                camera_moved: self.free && step == HandStep::Silhouette,
+                lamp_moved: self.free,
             };
             answer_when_open(self.rig.prompts().clone(), hands.clone(), &id, placing);
         }
@@ -245,6 +318,45 @@ impl<'a> ByHand<'a> {
             }),
         }
     }
+
+    /// A mixed rig whose turntable a person turns while the rig moves camera and lamp: the
+    /// registered camera then shows the turn's error for the lamp too.
+    pub fn turns_object_alone(&self) -> bool {
+        let by_hand = |id: &String| self.by_hand.contains(id);
+        !self.free
+            && self
+                .kinematics
+                .turntable
+                .as_ref()
+                .is_some_and(|t| by_hand(&t.id))
+            && !mount_axes(&self.kinematics.camera).iter().any(by_hand)
+            && !mount_axes(&self.kinematics.lamp).iter().any(by_hand)
+    }
+
+    /// Whether the person moves the camera and the lamp for `step` with the axes of `asked`:
+    /// both freely in a manual session (the camera for the silhouette only); on a mixed rig,
+    /// what those axes carry (a turntable turns the object under both).
+    fn moves(&self, step: HandStep, asked: &BTreeMap<String, f64>) -> (bool, bool) {
+        if self.free {
+            return (step == HandStep::Silhouette, true);
+        }
+        let turns = |id: &String| {
+            self.kinematics
+                .turntable
+                .as_ref()
+                .is_some_and(|t| &t.id == id)
+        };
+        let on = |mount: &lumitexel_core::kinematics::Mount, id: &String| {
+            mount_axes(mount).iter().any(|a| a == id)
+        };
+        let camera = asked
+            .keys()
+            .any(|id| turns(id) || on(&self.kinematics.camera, id));
+        let lamp = asked
+            .keys()
+            .any(|id| turns(id) || on(&self.kinematics.lamp, id));
+        (camera, lamp)
+    }
 }
 
 /// The prompt's sentence: where to put what, units named.
@@ -272,8 +384,12 @@ fn message(placement: &PromptPlacement) -> String {
             "put the camera at {}, and the lamp beside it ({lamp})",
             at(camera)
         ),
-        (Some(camera), _) => format!("put the camera at {}, and the lamp at {lamp}", at(camera)),
-        (None, _) => format!("leave the camera; put the lamp at {lamp}"),
+        (Some(camera), Some(_)) => {
+            format!("put the camera at {}, and the lamp at {lamp}", at(camera))
+        }
+        (Some(camera), None) => format!("put the camera at {}; leave the lamp", at(camera)),
+        (None, Some(_)) => format!("leave the camera; put the lamp at {lamp}"),
+        (None, None) => "leave camera and lamp".to_owned(),
     };
     format!(
         "View {} ({}): {what}; axes {}; then confirm.",
@@ -310,16 +426,22 @@ fn answer_when_open(
 
 /// The axes the kinematics moves.
 fn kinematics_axes(kinematics: &Kinematics) -> Vec<String> {
-    use lumitexel_core::kinematics::Angle;
     let mut axes: Vec<String> = kinematics.turntable.iter().map(|t| t.id.clone()).collect();
-    for mount in [&kinematics.camera, &kinematics.lamp] {
-        for angle in [&mount.azimuth, &mount.elevation] {
-            if let Angle::Axis { id, .. } = angle {
-                axes.push(id.clone());
-            }
-        }
-    }
+    axes.extend(mount_axes(&kinematics.camera));
+    axes.extend(mount_axes(&kinematics.lamp));
     axes
+}
+
+/// The axes that turn `mount`.
+fn mount_axes(mount: &lumitexel_core::kinematics::Mount) -> Vec<String> {
+    use lumitexel_core::kinematics::Angle;
+    [&mount.azimuth, &mount.elevation]
+        .into_iter()
+        .filter_map(|angle| match angle {
+            Angle::Axis { id, .. } => Some(id.clone()),
+            _ => None,
+        })
+        .collect()
 }
 
 /// `intrinsics` shrunk to `width` pixels across, the same field of view.

@@ -332,18 +332,14 @@ pub async fn run(
         kinematics,
         min_separation_deg: options.min_separation_deg,
     };
-    let hands = if options.manual {
-        Some(by_hand::ByHand::new(
-            &rig,
-            &folder.path,
-            &workspace.kinematics,
-            &camera,
-            &mesh,
-            (options.simulated_operator, options.seed),
-        )?)
-    } else {
-        None
-    };
+    let hands = by_hand::ByHand::new(
+        &rig,
+        &folder.path,
+        &workspace.kinematics,
+        &camera,
+        &mesh,
+        (options.manual, options.simulated_operator, options.seed),
+    )?;
     let mut timings = Timings::default();
     let mut estimate = Estimate::new(
         &mesh,
@@ -466,6 +462,16 @@ pub async fn run(
                     }
                 }
             }
+            (Some(hands), _, true) if hands.turns_object_alone() => {
+                if let Some(turned) = place::turned_as_registered(
+                    &workspace.kinematics,
+                    &silhouette,
+                    light_position_m,
+                ) {
+                    light_position_m = turned;
+                }
+                None
+            }
             _ => None,
         };
         let captured = CapturedView {
@@ -564,7 +570,7 @@ struct Shot<'a> {
     kinematics: &'a lumitexel_core::kinematics::Kinematics,
     camera: &'a str,
     options: &'a SessionOptions,
-    /// Manual sessions: the person who places camera and lamp.
+    /// Manual sessions and mixed rigs: the person who places camera, lamp or axes.
     hands: Option<&'a by_hand::ByHand<'a>>,
     control: &'a Control,
 }
@@ -656,8 +662,6 @@ impl Shot<'_> {
         let placing = Instant::now();
         match self.hands {
             None => place::place(self.rig, index, positions).await?,
-            // Nothing to move: nothing to ask.
-            Some(_) if previous == Some(positions) => {}
             Some(hands) => {
                 let asked = (self.control, observer);
                 hands.place(index, step, positions, previous, asked).await?;

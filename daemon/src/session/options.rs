@@ -70,10 +70,19 @@ pub fn check(options: &SessionOptions) -> Result<(), (&'static str, String)> {
             "",
         )?;
     }
-    if options.simulated_operator && !options.manual {
+    Ok(())
+}
+
+/// A simulated person needs prompts to answer: a manual session's, or those of a rig whose
+/// axes include `manual` ones (`rig_has_manual_axes`).
+pub fn check_operator(
+    options: &SessionOptions,
+    rig_has_manual_axes: bool,
+) -> Result<(), (&'static str, String)> {
+    if options.simulated_operator && !options.manual && !rig_has_manual_axes {
         return Err((
             "simulated_operator",
-            "a simulated person answers a manual session's prompts: set `manual` too".into(),
+            "a simulated person answers the prompts of a manual session or of the rig's `manual` axes: set `manual` too".into(),
         ));
     }
     Ok(())

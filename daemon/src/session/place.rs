@@ -119,16 +119,8 @@ pub fn light_of(
     kinematics: &Kinematics,
     record: &CaptureRecord,
 ) -> Result<([f64; 3], [f64; 3]), String> {
-    let positions: BTreeMap<String, f64> = record
-        .rig
-        .iter()
-        .filter_map(|s| match &s.status {
-            DeviceStatus::Axis(a) => Some((s.device.clone(), a.position)),
-            _ => None,
-        })
-        .collect();
     let placement = kinematics
-        .forward(&positions)
+        .forward(&axis_positions(record))
         .map_err(|e| format!("where the lamp stood: {e}"))?;
     let lit = record.rig.iter().find_map(|s| match &s.status {
         DeviceStatus::Lamp(l) if l.on && l.intensity > 0.0 => {
@@ -149,4 +141,36 @@ pub fn light_of(
         ));
     };
     Ok((placement.lamp.coords.into(), rated.map(|i| i * power)))
+}
+
+/// The axes' positions `record` was taken at (API units).
+fn axis_positions(record: &CaptureRecord) -> BTreeMap<String, f64> {
+    record
+        .rig
+        .iter()
+        .filter_map(|s| match &s.status {
+            DeviceStatus::Axis(a) => Some((s.device.clone(), a.position)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// `lamp` (object frame, m) turned about the turntable's axis by as much as the registered
+/// `silhouette` shows the object stood off its recorded turn: for a turntable a person turns,
+/// whose error moves the lamp with the camera. `None` where the silhouette is not registered.
+pub fn turned_as_registered(
+    kinematics: &Kinematics,
+    silhouette: &CaptureRecord,
+    lamp: [f64; 3],
+) -> Option<[f64; 3]> {
+    let pose = silhouette.registration.as_ref()?.result.as_ref()?;
+    let r = nalgebra::Matrix3::from_fn(|i, j| pose.r[i][j]);
+    let registered = -(r.transpose() * nalgebra::Vector3::from(pose.t));
+    let expected = kinematics.forward(&axis_positions(silhouette)).ok()?.camera;
+    let centre = kinematics.centre;
+    let azimuth = |x: f64, y: f64| (y - centre.y).atan2(x - centre.x);
+    let turn = azimuth(registered.x, registered.y) - azimuth(expected.x, expected.y);
+    let rotation = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), turn);
+    let turned = centre + rotation * (nalgebra::Point3::from(lamp) - centre);
+    Some(turned.coords.into())
 }

@@ -89,7 +89,9 @@ impl Sessions {
         mut options: SessionOptions,
     ) -> Result<SessionStatus, SessionsError> {
         let invalid = |field, message: String| SessionsError::Invalid { field, message };
-        super::options::check(&options).map_err(|(field, message)| invalid(field, message))?;
+        super::options::check(&options)
+            .and_then(|()| super::options::check_operator(&options, !rig.manual_axes().is_empty()))
+            .map_err(|(field, message)| invalid(field, message))?;
         let simulated = rig.registration().simulated_object();
         match (&options.object, &options.mesh, simulated) {
             (Some(asked), None, Some(there)) if asked != there => {
