@@ -291,6 +291,7 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
         "light calibration {light} of the distance off: {truth}"
     );
     assert!(rotation < 1.0, "registration {rotation}° off: {truth}");
+    assert_unit_normal(&light_z_scores(&manual), "the lamp from the mirror spheres");
     let heldout = |r: &Value| r["heldout"]["relative_rms"].as_f64().unwrap();
     assert!(
         heldout(&report) <= 1.5 * heldout(&baseline),
@@ -346,12 +347,47 @@ fn a_mixed_rig_asks_for_its_manual_turntable_and_plans_on_from_the_registered_tu
     assert!(light < 0.02, "lamp {light} of its distance off: {truth}");
     let rotation = truth["rotation_error_deg_p95"].as_f64().unwrap();
     assert!(rotation < 1.0, "registration {rotation}° off: {truth}");
+    assert_unit_normal(
+        &light_z_scores(&mixed),
+        "the lamp turned with the registered turn",
+    );
+    assert_unit_normal(
+        &light_z_scores(&automated),
+        "the lamp where the axes put it",
+    );
     let heldout = |r: &Value| r["heldout"]["relative_rms"].as_f64().unwrap();
     assert!(
         heldout(&report) <= 1.5 * heldout(&baseline),
         "held-out error {} mixed against {} automated",
         heldout(&report),
         heldout(&baseline)
+    );
+}
+
+/// Each view's lamp error along x, y, z over its journalled σ (`light_sigma_m`), against the
+/// simulator's truth.
+fn light_z_scores(out: &Path) -> Vec<f64> {
+    let mut z = Vec::new();
+    for view in journal(out).iter().filter(|e| e["step"] == "captured") {
+        let at = |v: &Value, k: usize| v[k].as_f64().unwrap();
+        let (found, truth) = (
+            &view["light_position_m"],
+            &view["truth"]["light_position_m"],
+        );
+        let sigma = &view["light_sigma_m"];
+        z.extend((0..3).map(|k| (at(found, k) - at(truth, k)) / at(sigma, k)));
+    }
+    z
+}
+
+/// Errors over σ behave like a unit normal: their RMS near 1 (a few views' worth), none wild.
+fn assert_unit_normal(z: &[f64], what: &str) {
+    assert!(!z.is_empty(), "{what}: no views");
+    let rms = (z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64).sqrt();
+    let worst = z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(
+        (0.35..2.0).contains(&rms) && worst < 4.5,
+        "{what}: error/σ RMS {rms:.2}, worst {worst:.2}: {z:.2?}"
     );
 }
 

@@ -88,7 +88,7 @@ impl<'a> ByHand<'a> {
     ) -> Result<Option<Self>, SessionError> {
         let options_error = |field, message: String| SessionError::Options { field, message };
         let manual_axes = rig.manual_axes();
-        let by_hand: Vec<String> = kinematics_axes(kinematics)
+        let by_hand: Vec<String> = super::place::kinematics_axes(kinematics)
             .into_iter()
             .filter(|id| manual || manual_axes.contains(&id.as_str()))
             .collect();
@@ -329,8 +329,12 @@ impl<'a> ByHand<'a> {
                 .turntable
                 .as_ref()
                 .is_some_and(|t| by_hand(&t.id))
-            && !mount_axes(&self.kinematics.camera).iter().any(by_hand)
-            && !mount_axes(&self.kinematics.lamp).iter().any(by_hand)
+            && !super::place::mount_axes(&self.kinematics.camera)
+                .iter()
+                .any(by_hand)
+            && !super::place::mount_axes(&self.kinematics.lamp)
+                .iter()
+                .any(by_hand)
     }
 
     /// Whether the person moves the camera and the lamp for `step` with the axes of `asked`:
@@ -347,7 +351,7 @@ impl<'a> ByHand<'a> {
                 .is_some_and(|t| &t.id == id)
         };
         let on = |mount: &lumitexel_core::kinematics::Mount, id: &String| {
-            mount_axes(mount).iter().any(|a| a == id)
+            super::place::mount_axes(mount).iter().any(|a| a == id)
         };
         let camera = asked
             .keys()
@@ -422,26 +426,6 @@ fn answer_when_open(
             tracing::warn!(prompt = %id, "the simulated person's answer: {e}");
         }
     });
-}
-
-/// The axes the kinematics moves.
-fn kinematics_axes(kinematics: &Kinematics) -> Vec<String> {
-    let mut axes: Vec<String> = kinematics.turntable.iter().map(|t| t.id.clone()).collect();
-    axes.extend(mount_axes(&kinematics.camera));
-    axes.extend(mount_axes(&kinematics.lamp));
-    axes
-}
-
-/// The axes that turn `mount`.
-fn mount_axes(mount: &lumitexel_core::kinematics::Mount) -> Vec<String> {
-    use lumitexel_core::kinematics::Angle;
-    [&mount.azimuth, &mount.elevation]
-        .into_iter()
-        .filter_map(|angle| match angle {
-            Angle::Axis { id, .. } => Some(id.clone()),
-            _ => None,
-        })
-        .collect()
 }
 
 /// `intrinsics` shrunk to `width` pixels across, the same field of view.

@@ -69,6 +69,10 @@ pub struct CapturedView {
     /// mirror-sphere bar), how well it was found; absent: from the axes' positions.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub light_fix: Option<super::light_fix::LightFix>,
+    /// σ of `light_position_m` along the object's x, y, z, m: the light fit's, else where a
+    /// person was asked to put the lamp, else the axes' repeatability.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub light_sigma_m: Option<[f64; 3]>,
     /// Simulated rigs only: where camera and lamp truly were, for report.json's `truth`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<ViewTruth>,

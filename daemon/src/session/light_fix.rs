@@ -27,6 +27,22 @@ pub const MIN_CONFIDENCE: f64 = 0.1;
 /// the object's centre (±5° on each of three joints, ±10 % of the distance, uniform).
 pub const HAND_SIGMA: f64 = 0.08;
 
+/// σ of the silhouette registration's rotation about the object, degrees (its p95 error on
+/// the simulated rigs is 0.08–0.28°, BENCHMARKS.md): it turns the lamp found in the camera's
+/// frame about the object with the camera.
+pub const REGISTRATION_SIGMA_DEG: f64 = 0.1;
+
+/// Covariance of a point at `offset` from a centre that turns about it by σ `sigma_rad` in
+/// any direction: (|offset|·σ)² across the offset, nothing along it.
+pub fn angular_covariance(offset: &Vector3<f64>, sigma_rad: f64) -> Matrix3<f64> {
+    let distance = offset.norm();
+    if distance == 0.0 {
+        return Matrix3::zeros();
+    }
+    let u = offset / distance;
+    (distance * sigma_rad).powi(2) * (Matrix3::identity() - u * u.transpose())
+}
+
 /// How well the lamp was found, as the journal records it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LightFix {
@@ -36,8 +52,8 @@ pub struct LightFix {
     pub reprojection_rms_px: f64,
     /// 0..1 (near 1: bar and lamp agree with the highlights).
     pub confidence: f64,
-    /// σ of the light position used along the object's x, y, z, m (the fit fused with where the
-    /// person was asked to put the lamp).
+    /// σ of the light position used along the object's x, y, z, m (the fit, with the
+    /// registration's rotation, fused with where the person was asked to put the lamp).
     pub sigma_m: [f64; 3],
 }
 
@@ -92,7 +108,8 @@ pub fn locate(
         .unwrap_or_else(|| object_to_camera.inverse_transform_point(&fit.lamp.position_camera));
     let to_object = object_to_camera.rotation.to_rotation_matrix().inverse();
     let measured_covariance =
-        to_object.matrix() * fit.lamp.covariance_camera * to_object.matrix().transpose();
+        to_object.matrix() * fit.lamp.covariance_camera * to_object.matrix().transpose()
+            + angular_covariance(&(measured - centre), REGISTRATION_SIGMA_DEG.to_radians());
     let asked = Point3::from(asked);
     let hand = HAND_SIGMA * (asked - centre).norm();
     let (position, covariance) = fuse(

@@ -437,6 +437,7 @@ pub async fn run(
         let registered = trusted(&silhouette);
         let view_folder = format!("{}/{}", crate::storage::VIEWS_FOLDER, record.id);
         let silhouette_folder = format!("{}/{}", folder::SILHOUETTES_FOLDER, silhouette.id);
+        let mut turn_registered = false;
         let light_fix = match (&hands, rig.light_calibration(), registered) {
             (Some(hands), Some(calibration), true) => {
                 let located = tokio::task::block_in_place(|| {
@@ -469,10 +470,24 @@ pub async fn run(
                     light_position_m,
                 ) {
                     light_position_m = turned;
+                    turn_registered = true;
                 }
                 None
             }
             _ => None,
+        };
+        let light_sigma_m = match (&light_fix, &hands) {
+            (Some(fix), _) => fix.sigma_m,
+            (None, Some(hands)) if hands.free => {
+                let offset = nalgebra::Point3::from(light_position_m) - workspace.kinematics.centre;
+                [light_fix::HAND_SIGMA * offset.norm(); 3]
+            }
+            _ => place::light_sigma(
+                &rig,
+                &workspace.kinematics,
+                light_position_m,
+                turn_registered,
+            ),
         };
         let captured = CapturedView {
             view: index,
@@ -482,6 +497,7 @@ pub async fn run(
             silhouette: Some(silhouette_folder),
             registered,
             light_fix,
+            light_sigma_m: Some(light_sigma_m),
             truth: rig
                 .simulated_world()
                 .and_then(|world| view_truth(world, &rig, &camera)),

@@ -174,3 +174,53 @@ pub fn turned_as_registered(
     let turned = centre + rotation * (nalgebra::Point3::from(lamp) - centre);
     Some(turned.coords.into())
 }
+
+/// The axes the kinematics moves.
+pub fn kinematics_axes(kinematics: &Kinematics) -> Vec<String> {
+    let mut axes: Vec<String> = kinematics.turntable.iter().map(|t| t.id.clone()).collect();
+    axes.extend(mount_axes(&kinematics.camera));
+    axes.extend(mount_axes(&kinematics.lamp));
+    axes
+}
+
+/// The axes that turn `mount`.
+pub fn mount_axes(mount: &lumitexel_core::kinematics::Mount) -> Vec<String> {
+    use lumitexel_core::kinematics::Angle;
+    [&mount.azimuth, &mount.elevation]
+        .into_iter()
+        .filter_map(|angle| match angle {
+            Angle::Axis { id, .. } => Some(id.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// σ of `lamp` (object frame, m) along the object's x, y, z where the axes put it: the
+/// repeatability of the turntable and the lamp's axes as an angle about the centre
+/// (`turn_registered`: the turntable's error was read off the registered camera instead,
+/// leaving the registration's own).
+pub fn light_sigma(
+    rig: &Rig,
+    kinematics: &Kinematics,
+    lamp: [f64; 3],
+    turn_registered: bool,
+) -> [f64; 3] {
+    let repeatability = |id: &String| match rig.device(id).map(|d| d.capabilities()) {
+        Ok(Capabilities::Axis(a)) => a.repeatability,
+        _ => 0.0,
+    };
+    let mut variance: f64 = mount_axes(&kinematics.lamp)
+        .iter()
+        .map(|id| repeatability(id).powi(2))
+        .sum();
+    variance += match (&kinematics.turntable, turn_registered) {
+        (_, true) => super::light_fix::REGISTRATION_SIGMA_DEG
+            .to_radians()
+            .powi(2),
+        (Some(turntable), false) => repeatability(&turntable.id).powi(2),
+        (None, false) => 0.0,
+    };
+    let offset = nalgebra::Point3::from(lamp) - kinematics.centre;
+    let covariance = super::light_fix::angular_covariance(&offset, variance.sqrt());
+    std::array::from_fn(|k| covariance[(k, k)].max(0.0).sqrt())
+}
