@@ -2,7 +2,8 @@
 //! DevTools protocol loads `/`, starts a session with the form, and sees its row advance view
 //! by view to `done` from the WebSocket's events, with the session's uncertainty atlas and
 //! objective plot; and a manual session's placement prompt with its two previews, confirmed
-//! with a click. Without Chromium the tests fail with how to install it (under CI=true) or say
+//! with a click; and a capture with an automatic bracket and registration, whose row links its
+//! files. Without Chromium the tests fail with how to install it (under CI=true) or say
 //! they did not run.
 
 mod common;
@@ -317,4 +318,54 @@ fn the_dashboard_shows_a_manual_prompt_with_previews_and_confirm_advances_the_se
     let id = sessions[0]["id"].as_str().unwrap().to_owned();
     let (status, body) = get(&served.address, &format!("/api/v1/sessions/{id}/prompt"));
     assert_eq!(status, 200, "{body}");
+}
+
+/// The capture form with an automatic bracket and registration: the new capture's row links
+/// its HDR and frames (each downloads), and shows how well it registered.
+#[test]
+fn the_dashboard_captures_an_automatic_registered_bracket_and_links_its_files() {
+    let Some(binary) = chromium_or_skip() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (served, _browser, mut page) = dashboard(&binary, dir.path());
+    let lamp_row =
+        "[...document.querySelectorAll('#devices tr')].find(r => r.cells[0].innerText === 'lamp')";
+    page.eval(&format!("{lamp_row}.querySelector('button').click(); true"));
+    page.wait_for(
+        &format!("{lamp_row}.cells[4].innerText.startsWith('on ')"),
+        Duration::from_secs(30),
+        "the lamp is switched on from its row",
+    );
+    page.eval("document.getElementById('auto-bracket').checked = true; document.getElementById('register').checked = true; true");
+    page.eval("document.querySelector('#capture button').click(); true");
+    page.wait_for(
+        "document.querySelector('#captures tr')?.cells[4].querySelector('a') != null",
+        Duration::from_secs(180),
+        "the capture's row links its HDR",
+    );
+    let registration = page.eval("document.querySelector('#captures tr').cells[5].innerText");
+    let registration = registration.as_str().unwrap_or_default().to_owned();
+    assert!(registration.starts_with("confidence "), "{registration}");
+    let fetched = page.eval(
+        "Promise.all([...document.querySelectorAll('#captures tr:first-child a')].map(a => fetch(a.href).then(r => r.ok && r.status === 200))).then(all => all.length >= 3 && all.every(Boolean))",
+    );
+    assert_eq!(fetched, json!(true), "every link of the row downloads");
+    // A page opened afterwards shows what happened before it opened.
+    page.eval("location.reload(); true");
+    page.wait_for(
+        "document.readyState === 'complete' && document.getElementById('events').innerText.includes('capture_done')",
+        Duration::from_secs(30),
+        "a reloaded page lists the capture's events",
+    );
+    let (status, body) = get(&served.address, "/api/v1/captures");
+    assert_eq!(status, 200);
+    let captures: Value = serde_json::from_str(&body).unwrap();
+    let capture = &captures[0];
+    assert!(
+        capture["bracket"].is_object(),
+        "an automatic bracket: {capture}"
+    );
+    let confidence = capture["registration"]["result"]["confidence"].as_f64();
+    assert!(confidence.is_some_and(|c| c > 0.5), "{capture}");
 }

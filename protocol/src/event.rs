@@ -5,6 +5,14 @@ use utoipa::ToSchema;
 
 use crate::{DeviceState, DeviceStatus, Prompt, PromptClosed};
 
+/// An event the daemon sent lately, with when (`GET /api/v1/events/recent`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RecentEvent {
+    /// Milliseconds since the Unix epoch when it was sent.
+    pub unix_ms: u64,
+    pub event: Event,
+}
+
 /// One event; `type` names the variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]

@@ -48,11 +48,14 @@ pub struct AppState {
     pub jobs: Arc<crate::jobs::Jobs>,
     /// Acquisition sessions under `DATA/sessions/`.
     pub sessions: Arc<crate::session::service::Sessions>,
+    /// The last events sent, for pages that open later.
+    pub recent_events: Arc<events::RecentEvents>,
 }
 
 impl AppState {
     pub fn new(rig: Arc<Rig>, storage: Arc<Storage>, token: Option<String>) -> Self {
         let events = rig.events().clone();
+        let recent_events = events::RecentEvents::follow(&events);
         let sessions = Arc::new(crate::session::service::Sessions::new(
             storage.root().join("sessions"),
             String::new(),
@@ -64,6 +67,7 @@ impl AppState {
             token: token.map(Arc::from),
             jobs: Arc::default(),
             sessions,
+            recent_events,
         }
     }
 }
@@ -101,6 +105,7 @@ pub fn router(state: AppState) -> Router {
         .routes(routes!(lease::take, lease::current))
         .routes(routes!(lease::renew, lease::release))
         .routes(routes!(events::events))
+        .routes(routes!(events::recent))
         .split_for_parts();
     let mut document = document;
     openapi::add_shared_statuses(&mut document);

@@ -60,10 +60,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Some(path) => std::fs::read_to_string(path).unwrap_or_default(),
             None => lumitexel_daemon::DEFAULT_RIG_TOML.to_owned(),
         };
+        let recent_events = lumitexel_daemon::api::events::RecentEvents::follow(rig.events());
         let sessions = Arc::new(Sessions::new(storage.root().join("sessions"), config_text));
         sessions.resume_unfinished(&rig);
         let state = AppState {
             sessions,
+            recent_events,
             ..AppState::new(rig.clone(), storage, token)
         };
         println!("listening on http://{local}");
