@@ -6,7 +6,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use lumitexel_drivers::DeviceError;
-use lumitexel_protocol::{AxisCapabilities, AxisMotion, AxisStatus, Capabilities, Event};
+use lumitexel_protocol::{
+    AxisCapabilities, AxisMotion, AxisStatus, Capabilities, ErrorCode, Event,
+};
 use tokio::task::JoinHandle;
 use tokio::time::{Instant, MissedTickBehavior};
 
@@ -68,18 +70,18 @@ pub enum MotionError {
 
 impl MotionError {
     /// Stable code of the error, as in API error bodies and events.
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> ErrorCode {
         match self {
-            MotionError::OutOfRange { .. } => "out_of_range",
-            MotionError::NotAnAxis { .. } => "wrong_kind",
-            MotionError::Busy { .. } => "busy",
-            MotionError::Estopped { .. } => "estopped",
-            MotionError::Stuck { .. } => "timeout",
+            MotionError::OutOfRange { .. } => ErrorCode::OutOfRange,
+            MotionError::NotAnAxis { .. } => ErrorCode::WrongKind,
+            MotionError::Busy { .. } => ErrorCode::Busy,
+            MotionError::Estopped { .. } => ErrorCode::Estopped,
+            MotionError::Stuck { .. } => ErrorCode::Timeout,
             MotionError::Interrupted { .. } | MotionError::HomingInterrupted { .. } => {
-                "interrupted"
+                ErrorCode::Interrupted
             }
-            MotionError::Internal(_) => "internal",
-            MotionError::Device(e) => e.kind.code(),
+            MotionError::Internal(_) => ErrorCode::Internal,
+            MotionError::Device(e) => e.kind.error_code(),
         }
     }
 }
@@ -265,7 +267,7 @@ fn spawn_settle(
         {
             let _ = device.events().send(Event::DeviceError {
                 device: device.id().to_string(),
-                code: e.code().to_string(),
+                code: e.code(),
                 message: e.to_string(),
             });
         }
@@ -444,7 +446,7 @@ mod tests {
             "axis `arm` stopped at 0.5 rad (28.65°) short of its target 1 rad (57.30°); it was stopped or blocked"
         );
         let announced = std::iter::from_fn(|| events.try_recv().ok()).any(|e| {
-            matches!(e, Event::DeviceError { ref device, ref code, .. } if device == "arm" && code == "interrupted")
+            matches!(e, Event::DeviceError { ref device, ref code, .. } if device == "arm" && *code == ErrorCode::Interrupted)
         });
         assert!(announced, "the interruption goes out as an event");
         assert!(arm.try_claim().is_some(), "the axis is free again");

@@ -431,7 +431,7 @@ impl Rig {
                 Ok(()) => response.stopped.push(id),
                 Err(e) => response.errors.push(DeviceFailure {
                     device: id,
-                    code: e.kind.code().to_string(),
+                    code: e.kind.error_code(),
                     message: e.to_string(),
                 }),
             }
@@ -521,7 +521,10 @@ mod tests {
         assert_eq!(response.stopped, ["lamp", "turntable"]);
         assert_eq!(response.errors.len(), 1);
         assert_eq!(response.errors[0].device, "arm");
-        assert_eq!(response.errors[0].code, "timeout");
+        assert_eq!(
+            response.errors[0].code,
+            lumitexel_protocol::ErrorCode::Timeout
+        );
         let lamp = rig.device("lamp").unwrap().lamp_status().await.unwrap();
         assert_eq!(
             lamp,

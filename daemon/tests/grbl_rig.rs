@@ -183,7 +183,11 @@ async fn a_port_missing_at_start_and_one_that_vanishes_come_back_without_a_resta
     let fault = described.fault.expect("the reason is shown");
     assert!(fault.contains("ttyGRBL"), "{fault}");
     let err = motion::move_to(&slide, 0.1, true).await.unwrap_err();
-    assert_eq!(err.code(), "disconnected", "{err}");
+    assert_eq!(
+        err.code(),
+        lumitexel_protocol::ErrorCode::Disconnected,
+        "{err}"
+    );
 
     let reconnector = lumitexel_daemon::reconnector::spawn(rig.clone());
     let (emu, pts) = emulator();

@@ -128,6 +128,25 @@ mod tests {
     use super::ErrorCode;
 
     #[test]
+    fn events_and_rig_answers_carry_only_known_codes() {
+        let event = |code: &str| {
+            serde_json::from_str::<crate::Event>(&format!(
+                r#"{{"type":"device_error","device":"arm","code":"{code}","message":"m"}}"#
+            ))
+        };
+        assert!(matches!(
+            event("timeout").unwrap(),
+            crate::Event::DeviceError {
+                code: ErrorCode::Timeout,
+                ..
+            }
+        ));
+        assert!(event("made_up").is_err());
+        let failure = r#"{"device":"arm","code":"made_up","message":"m"}"#;
+        assert!(serde_json::from_str::<crate::DeviceFailure>(failure).is_err());
+    }
+
+    #[test]
     fn codes_read_as_they_serialise() {
         for code in [
             ErrorCode::BadRequest,

@@ -17,7 +17,7 @@ pub struct EstopResponse {
 pub struct DeviceFailure {
     pub device: String,
     /// Stable code, as in error bodies (`timeout`, `disconnected`, ...).
-    pub code: String,
+    pub code: crate::ErrorCode,
     pub message: String,
 }
 

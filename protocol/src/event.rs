@@ -29,7 +29,7 @@ pub enum Event {
     /// A command to a device failed.
     DeviceError {
         device: String,
-        code: String,
+        code: crate::ErrorCode,
         message: String,
     },
     /// A capture began.

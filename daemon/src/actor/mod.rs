@@ -430,7 +430,7 @@ impl DeviceHandle {
         }
         let _ = self.events.send(Event::DeviceError {
             device: self.info.id.clone(),
-            code: error.kind.code().to_string(),
+            code: error.kind.error_code(),
             message: error.message.clone(),
         });
         if let Some(state) = state {
@@ -607,7 +607,9 @@ mod tests {
         assert_eq!(axis.state(), DeviceState::Faulted);
         assert!(axis.describe().fault.unwrap().contains("within 0.1 s"));
         let events = drain(&mut rx);
-        assert!(matches!(&events[0], Event::DeviceError { code, .. } if code == "timeout"));
+        assert!(
+            matches!(&events[0], Event::DeviceError { code, .. } if *code == lumitexel_protocol::ErrorCode::Timeout)
+        );
         assert!(matches!(
             &events[1],
             Event::DeviceState {
