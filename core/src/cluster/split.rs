@@ -10,7 +10,7 @@ use nalgebra::{SMatrix, SVector, SymmetricEigen};
 use rayon::prelude::*;
 
 use crate::cluster::{SampleSet, State, lumitexel_error};
-use crate::fit::lafortune_fit::channel_from;
+use crate::fit::lafortune_fit::{MIN_EXPONENT, channel_from};
 use crate::fit::{BrdfFit, FitSample, fit_brdf};
 
 type Vector12 = SVector<f64, 12>;
@@ -204,18 +204,27 @@ fn pair_chi2(
         .sum()
 }
 
+/// Whether `fit` ended at its bounds in some channel: a dead lobe (N at its floor, or ρ_d at 0
+/// beside a lobe standing in for it), as one BRDF for several materials can end.
+fn dead(fit: &BrdfFit) -> bool {
+    fit.channels
+        .iter()
+        .any(|c| c.params[3] <= MIN_EXPONENT * (1.0 + 1e-6) || c.params[0] <= 0.0)
+}
+
 /// Split cluster `j`, recluster the halves, then all clusters; `None` when it does not split.
-/// The halves start from the split direction of eq. 6.6 and, separately, from fits of the
-/// darker and the brighter half of its lumitexels; the pair with the lower χ² is kept. A fit at
-/// its bounds (a dead lobe with ρ_d = 0 and N at its floor, as one BRDF for five materials can
-/// end) has no direction to split along, and its lumitexels' brightness still tells materials
-/// apart.
+/// The halves start from the split direction of eq. 6.6; where the cluster's fit is dead
+/// (`dead`) that direction has nothing to split along, so they also start from fits of the
+/// darker and the brighter half of its lumitexels, whose brightness still tells materials
+/// apart, and the pair with the lower χ² is kept.
 pub(crate) fn split_cluster(state: &State, set: &SampleSet, j: usize) -> Option<State> {
     let members = state.members(j);
     let by_direction = split_pair(&state.fits[j], set, &members)
         .and_then(|(a, b)| recluster_pair(a, b, set, &members));
-    let by_brightness =
-        brightness_pair(set, &members).and_then(|(a, b)| recluster_pair(a, b, set, &members));
+    let by_brightness = dead(&state.fits[j])
+        .then(|| brightness_pair(set, &members))
+        .flatten()
+        .and_then(|(a, b)| recluster_pair(a, b, set, &members));
     let (a, b, side) = [by_direction, by_brightness]
         .into_iter()
         .flatten()

@@ -49,7 +49,7 @@ const START_EXPONENTS: [f64; 12] = [
     1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 48.0, 64.0, 96.0, 128.0, 256.0, 512.0,
 ];
 /// Bounds kept during the iteration.
-const MIN_EXPONENT: f64 = 0.5;
+pub(crate) const MIN_EXPONENT: f64 = 0.5;
 const MAX_EXPONENT: f64 = 5000.0;
 /// Largest albedo of a lobe, loose: 1 conserves energy for a Phong lobe.
 const MAX_LOBE_ALBEDO: f64 = 4.0;
