@@ -352,9 +352,9 @@ fn the_dashboard_captures_an_automatic_registered_bracket_and_links_its_files() 
     );
     assert_eq!(fetched, json!(true), "every link of the row downloads");
     // A page opened afterwards shows what happened before it opened.
-    page.eval("location.reload(); true");
+    page.eval("window.beforeReload = true; location.reload(); true");
     page.wait_for(
-        "document.readyState === 'complete' && document.getElementById('events').innerText.includes('capture_done')",
+        "!window.beforeReload && document.readyState === 'complete' && document.getElementById('events').innerText.includes('capture_done')",
         Duration::from_secs(30),
         "a reloaded page lists the capture's events",
     );

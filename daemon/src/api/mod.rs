@@ -54,16 +54,28 @@ pub struct AppState {
 
 impl AppState {
     pub fn new(rig: Arc<Rig>, storage: Arc<Storage>, token: Option<String>) -> Self {
-        let events = rig.events().clone();
-        let recent_events = events::RecentEvents::follow(&events);
+        let recent_events = events::RecentEvents::follow(rig.events());
         let sessions = Arc::new(crate::session::service::Sessions::new(
             storage.root().join("sessions"),
             String::new(),
         ));
+        Self::with_sessions(rig, storage, token, (sessions, recent_events))
+    }
+
+    /// The state with `sessions` and the `recent_events` kept since the rig opened.
+    pub fn with_sessions(
+        rig: Arc<Rig>,
+        storage: Arc<Storage>,
+        token: Option<String>,
+        (sessions, recent_events): (
+            Arc<crate::session::service::Sessions>,
+            Arc<events::RecentEvents>,
+        ),
+    ) -> Self {
         Self {
+            events: rig.events().clone(),
             rig,
             storage,
-            events,
             token: token.map(Arc::from),
             jobs: Arc::default(),
             sessions,

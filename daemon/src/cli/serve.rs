@@ -63,11 +63,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let recent_events = lumitexel_daemon::api::events::RecentEvents::follow(rig.events());
         let sessions = Arc::new(Sessions::new(storage.root().join("sessions"), config_text));
         sessions.resume_unfinished(&rig);
-        let state = AppState {
-            sessions,
-            recent_events,
-            ..AppState::new(rig.clone(), storage, token)
-        };
+        let state =
+            AppState::with_sessions(rig.clone(), storage, token, (sessions, recent_events));
         println!("listening on http://{local}");
         use std::io::Write;
         std::io::stdout().flush()?;

@@ -339,26 +339,16 @@ impl<'a> ByHand<'a> {
 
     /// Whether the person moves the camera and the lamp for `step` with the axes of `asked`:
     /// both freely in a manual session (the camera for the silhouette only); on a mixed rig,
-    /// what those axes carry (a turntable turns the object under both).
+    /// only those whose arm's axes are asked (a turntable alone leaves both to the rig).
     fn moves(&self, step: HandStep, asked: &BTreeMap<String, f64>) -> (bool, bool) {
         if self.free {
             return (step == HandStep::Silhouette, true);
         }
-        let turns = |id: &String| {
-            self.kinematics
-                .turntable
-                .as_ref()
-                .is_some_and(|t| &t.id == id)
-        };
         let on = |mount: &lumitexel_core::kinematics::Mount, id: &String| {
             super::place::mount_axes(mount).iter().any(|a| a == id)
         };
-        let camera = asked
-            .keys()
-            .any(|id| turns(id) || on(&self.kinematics.camera, id));
-        let lamp = asked
-            .keys()
-            .any(|id| turns(id) || on(&self.kinematics.lamp, id));
+        let camera = asked.keys().any(|id| on(&self.kinematics.camera, id));
+        let lamp = asked.keys().any(|id| on(&self.kinematics.lamp, id));
         (camera, lamp)
     }
 }
@@ -393,7 +383,7 @@ fn message(placement: &PromptPlacement) -> String {
         }
         (Some(camera), None) => format!("put the camera at {}; leave the lamp", at(camera)),
         (None, Some(_)) => format!("leave the camera; put the lamp at {lamp}"),
-        (None, None) => "leave camera and lamp".to_owned(),
+        (None, None) => "camera and lamp are in place (the rig moved them)".to_owned(),
     };
     format!(
         "View {} ({}): {what}; axes {}; then confirm.",
@@ -537,6 +527,19 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("lamp_azimuth 40.0°"), "{text}");
+        // A mixed rig's turntable alone: camera and lamp are the rig's.
+        let turn = PromptPlacement {
+            camera: None,
+            lamp: None,
+            axes: BTreeMap::from([("turntable".to_string(), 90f64.to_radians())]),
+            ..placement
+        };
+        let text = message(&turn);
+        assert!(
+            text.starts_with("View 3 (view): camera and lamp are in place")
+                && text.contains("turntable 90.0°"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -63,14 +63,14 @@ const MASK_MARGIN: f64 = 0.01;
 
 /// The lamp of the view in `view_folder` in the object's frame (m), from the flash-lit
 /// silhouette in `silhouette_folder` and its registration `silhouette`, fused with `asked`
-/// (where the person was asked to put it; object frame, m, about `centre`); `object` is the
-/// session's mesh in its own frame.
+/// (where the lamp was asked to go; object frame, m) of σ `asked_sigma_m` (m, each axis);
+/// `object` is the session's mesh in its own frame, `centre` the point it turns about.
 pub fn locate(
     (silhouette_folder, silhouette): (&Path, &CaptureRecord),
     view_folder: &Path,
     (intrinsics, object): (&Intrinsics, &RayCaster),
     bar: &BarSpec,
-    (asked, centre): ([f64; 3], Point3<f64>),
+    (asked, asked_sigma_m, centre): ([f64; 3], f64, Point3<f64>),
 ) -> Result<([f64; 3], LightFix), String> {
     let result = silhouette
         .registration
@@ -111,7 +111,7 @@ pub fn locate(
         to_object.matrix() * fit.lamp.covariance_camera * to_object.matrix().transpose()
             + angular_covariance(&(measured - centre), REGISTRATION_SIGMA_DEG.to_radians());
     let asked = Point3::from(asked);
-    let hand = HAND_SIGMA * (asked - centre).norm();
+    let hand = asked_sigma_m;
     let (position, covariance) = fuse(
         (&measured, &measured_covariance),
         (&asked, &Matrix3::from_diagonal_element(hand * hand)),

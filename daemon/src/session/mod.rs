@@ -440,13 +440,26 @@ pub async fn run(
         let mut turn_registered = false;
         let light_fix = match (&hands, rig.light_calibration(), registered) {
             (Some(hands), Some(calibration), true) => {
+                // A lamp placed freely is 8 % of its distance off; one on an arm, as its axes
+                // (a turntable turned by hand included) put it.
+                let centre = workspace.kinematics.centre;
+                let asked_sigma_m = if hands.free {
+                    light_fix::HAND_SIGMA
+                        * (nalgebra::Point3::from(light_position_m) - centre).norm()
+                } else {
+                    let sigma =
+                        place::light_sigma(&rig, &workspace.kinematics, light_position_m, false);
+                    (sigma.iter().map(|s| s * s).sum::<f64>() / 3.0)
+                        .sqrt()
+                        .max(1e-4)
+                };
                 let located = tokio::task::block_in_place(|| {
                     light_fix::locate(
                         (&folder.path.join(&silhouette_folder), &silhouette),
                         &folder.path.join(&view_folder),
                         (&hands.camera_intrinsics, hands.object()),
                         &calibration.bar,
-                        (light_position_m, workspace.kinematics.centre),
+                        (light_position_m, asked_sigma_m, centre),
                     )
                 });
                 match located {
@@ -463,19 +476,19 @@ pub async fn run(
                     }
                 }
             }
-            (Some(hands), _, true) if hands.turns_object_alone() => {
-                if let Some(turned) = place::turned_as_registered(
-                    &workspace.kinematics,
-                    &silhouette,
-                    light_position_m,
-                ) {
-                    light_position_m = turned;
-                    turn_registered = true;
-                }
-                None
-            }
             _ => None,
         };
+        // A turntable a person turned: the registered camera shows the turn's error, and the
+        // lamp (not found from images) turns with it.
+        if light_fix.is_none()
+            && registered
+            && hands.as_ref().is_some_and(|h| h.turns_object_alone())
+            && let Some(turned) =
+                place::turned_as_registered(&workspace.kinematics, &silhouette, light_position_m)
+        {
+            light_position_m = turned;
+            turn_registered = true;
+        }
         let light_sigma_m = match (&light_fix, &hands) {
             (Some(fix), _) => fix.sigma_m,
             (None, Some(hands)) if hands.free => {

@@ -168,6 +168,12 @@ pub fn turned_as_registered(
     let registered = -(r.transpose() * nalgebra::Vector3::from(pose.t));
     let expected = kinematics.forward(&axis_positions(silhouette)).ok()?.camera;
     let centre = kinematics.centre;
+    // Seen from near the turntable's axis the camera's azimuth says nothing about the turn.
+    let horizontal = |x: f64, y: f64| (x - centre.x).hypot(y - centre.y);
+    let nearest = horizontal(expected.x, expected.y).min(horizontal(registered.x, registered.y));
+    if nearest < 0.05 * (expected - centre).norm() {
+        return None;
+    }
     let azimuth = |x: f64, y: f64| (y - centre.y).atan2(x - centre.x);
     let turn = azimuth(registered.x, registered.y) - azimuth(expected.x, expected.y);
     let rotation = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), turn);
