@@ -440,19 +440,14 @@ pub async fn run(
         let mut turn_registered = false;
         let light_fix = match (&hands, rig.light_calibration(), registered) {
             (Some(hands), Some(calibration), true) => {
-                // A lamp placed freely is 8 % of its distance off; one on an arm, as its axes
-                // (a turntable turned by hand included) put it.
+                // Where it was placed (a turntable turned by hand included), as one σ per axis.
                 let centre = workspace.kinematics.centre;
-                let asked_sigma_m = if hands.free {
-                    light_fix::HAND_SIGMA
-                        * (nalgebra::Point3::from(light_position_m) - centre).norm()
-                } else {
-                    let sigma =
-                        place::light_sigma(&rig, &workspace.kinematics, light_position_m, false);
-                    (sigma.iter().map(|s| s * s).sum::<f64>() / 3.0)
-                        .sqrt()
-                        .max(1e-4)
-                };
+                let placed = (hands.free, false);
+                let sigma =
+                    place::light_sigma(&rig, &workspace.kinematics, light_position_m, placed);
+                let asked_sigma_m = (sigma.iter().map(|s| s * s).sum::<f64>() / 3.0)
+                    .sqrt()
+                    .max(1e-4);
                 let located = tokio::task::block_in_place(|| {
                     light_fix::locate(
                         (&folder.path.join(&silhouette_folder), &silhouette),
@@ -489,18 +484,13 @@ pub async fn run(
             light_position_m = turned;
             turn_registered = true;
         }
-        let light_sigma_m = match (&light_fix, &hands) {
-            (Some(fix), _) => fix.sigma_m,
-            (None, Some(hands)) if hands.free => {
-                let offset = nalgebra::Point3::from(light_position_m) - workspace.kinematics.centre;
-                [light_fix::HAND_SIGMA * offset.norm(); 3]
+        let light_sigma_m = match &light_fix {
+            Some(fix) => fix.sigma_m,
+            None => {
+                let free = hands.as_ref().is_some_and(|h| h.free);
+                let placed = (free, turn_registered);
+                place::light_sigma(&rig, &workspace.kinematics, light_position_m, placed)
             }
-            _ => place::light_sigma(
-                &rig,
-                &workspace.kinematics,
-                light_position_m,
-                turn_registered,
-            ),
         };
         let captured = CapturedView {
             view: index,

@@ -201,16 +201,20 @@ pub fn mount_axes(mount: &lumitexel_core::kinematics::Mount) -> Vec<String> {
         .collect()
 }
 
-/// σ of `lamp` (object frame, m) along the object's x, y, z where the axes put it: the
-/// repeatability of the turntable and the lamp's axes as an angle about the centre
-/// (`turn_registered`: the turntable's error was read off the registered camera instead,
-/// leaving the registration's own).
+/// σ of `lamp` (object frame, m) along the object's x, y, z where it was placed: 8 % of its
+/// distance where a person put it freely (`free`), else the repeatability of the turntable and
+/// the lamp's axes as an angle about the centre (`turn_registered`: the turntable's error was
+/// read off the registered camera instead, leaving the registration's own).
 pub fn light_sigma(
     rig: &Rig,
     kinematics: &Kinematics,
     lamp: [f64; 3],
-    turn_registered: bool,
+    (free, turn_registered): (bool, bool),
 ) -> [f64; 3] {
+    let offset = nalgebra::Point3::from(lamp) - kinematics.centre;
+    if free {
+        return [super::light_fix::HAND_SIGMA * offset.norm(); 3];
+    }
     let repeatability = |id: &String| match rig.device(id).map(|d| d.capabilities()) {
         Ok(Capabilities::Axis(a)) => a.repeatability,
         _ => 0.0,
@@ -226,7 +230,6 @@ pub fn light_sigma(
         (Some(turntable), false) => repeatability(&turntable.id).powi(2),
         (None, false) => 0.0,
     };
-    let offset = nalgebra::Point3::from(lamp) - kinematics.centre;
     let covariance = super::light_fix::angular_covariance(&offset, variance.sqrt());
     std::array::from_fn(|k| covariance[(k, k)].max(0.0).sqrt())
 }
