@@ -24,3 +24,31 @@ fn architecture_names_every_core_module() {
         "ARCHITECTURE.md does not name core modules {missing:?}"
     );
 }
+
+/// `.ci/run` reruns with `--all-features` only the daemon tests that open feature-built drivers;
+/// that is sound while no daemon or simulator source switches on a cargo feature.
+#[test]
+fn daemon_and_simulator_sources_switch_on_no_feature() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut switched = Vec::new();
+    for dir in ["daemon/src", "simulator/src"] {
+        let mut stack = vec![root.join(dir)];
+        while let Some(path) = stack.pop() {
+            if path.is_dir() {
+                for entry in std::fs::read_dir(&path).expect("source folder") {
+                    stack.push(entry.expect("entry").path());
+                }
+            } else if path.extension().is_some_and(|ext| ext == "rs") {
+                let text = std::fs::read_to_string(&path).expect("source file");
+                if text.contains("feature =") || text.contains("feature=") {
+                    switched.push(path.display().to_string());
+                }
+            }
+        }
+    }
+    assert!(
+        switched.is_empty(),
+        "these sources switch on a cargo feature; run all their tests in .ci/run's \
+         --all-features pass: {switched:?}"
+    );
+}
