@@ -3,9 +3,10 @@
 use nalgebra::{Isometry3, Point2, Point3};
 
 use crate::camera::Intrinsics;
+use crate::light::lamp::{MIN_LAMP_SPHERES, locate_lamp_from};
 use crate::light::{
     BarFit, BarSpec, Highlight, LampFit, LightError, PixelRect, Shot, bar_highlights,
-    highlights_in_discs, locate_lamp, triangulate_bar,
+    highlight_per_disc, triangulate_bar,
 };
 use crate::linear_image::LinearImage;
 
@@ -25,11 +26,15 @@ pub struct CalibrationOptions {
 pub struct LightCalibration {
     pub bar: BarFit,
     pub flash_highlights: Vec<Highlight>,
-    pub lamp_highlights: Vec<Highlight>,
+    /// Per sphere, the lamp's highlight; None where the sphere showed none or two alike (the
+    /// object shadows or hides it, or the highlight sits on its rim): `lamp_missing` says why.
+    pub lamp_highlights: Vec<Option<Highlight>>,
+    pub lamp_missing: Vec<LightError>,
     pub lamp: LampFit,
 }
 
-/// Find the bar in the flash image, then the lamp's highlights on its spheres, then the lamp.
+/// Find the bar in the flash image, then the lamp's highlights on its spheres, then the lamp
+/// from the spheres that show one (at least `MIN_LAMP_SPHERES`).
 pub fn calibrate(
     flash: &LinearImage,
     lamp: &LinearImage,
@@ -57,17 +62,35 @@ pub fn calibrate(
         bar,
         &options.flash_position,
     )?;
-    let lamp_highlights = highlights_in_discs(lamp, Shot::Lamp, &fit.outlines(intrinsics))?;
-    let lamp_fit = locate_lamp(
-        intrinsics,
-        &fit,
-        &pixels(&lamp_highlights),
-        options.world_to_camera.as_ref(),
-    )?;
+    let per_sphere = highlight_per_disc(lamp, Shot::Lamp, &fit.outlines(intrinsics));
+    let seen: Vec<(usize, Point2<f64>)> = per_sphere
+        .iter()
+        .enumerate()
+        .filter_map(|(k, h)| h.as_ref().ok().map(|h| (k, h.pixel)))
+        .collect();
+    let (lamp_highlights, lamp_missing): (Vec<Option<Highlight>>, Vec<LightError>) = {
+        let mut missing = Vec::new();
+        let found = per_sphere
+            .into_iter()
+            .map(|h| h.map_err(|e| missing.push(e)).ok())
+            .collect();
+        (found, missing)
+    };
+    if seen.len() < MIN_LAMP_SPHERES {
+        return Err(lamp_missing
+            .into_iter()
+            .next()
+            .unwrap_or(LightError::TooFewHighlights {
+                shot: Shot::Lamp,
+                found: seen.len(),
+            }));
+    }
+    let lamp_fit = locate_lamp_from(intrinsics, &fit, &seen, options.world_to_camera.as_ref())?;
     Ok(LightCalibration {
         bar: fit,
         flash_highlights,
         lamp_highlights,
+        lamp_missing,
         lamp: lamp_fit,
     })
 }
@@ -205,20 +228,42 @@ mod tests {
         );
     }
 
-    /// No bar in the flash image, a sphere without its highlight in the lamp image, images of the
-    /// wrong size: each is its own error.
+    /// A sphere without its highlight in the lamp image (hidden or shadowed by the object) is
+    /// left out and the lamp found from the others, less surely; with fewer than three left,
+    /// no bar in the flash image, images of the wrong size: each is its own error.
     #[test]
     fn missing_spheres_and_highlights_are_errors() {
         let (mut s, mut rng) = view(7);
         let lamp = s.random_lamp(&mut rng);
         let flash = s.render(&s.flash(), 1);
+        let all = calibrate_view(&s, &flash, &s.render(&s.lamp(lamp), 2), &s.options()).unwrap();
+        let props = s.scene.props.clone();
         s.scene.props.remove(3);
+        let lit = s.render(&s.lamp(lamp), 2);
+        let five = calibrate_view(&s, &flash, &lit, &s.options()).unwrap();
+        check_lamp(&five, &s, &lamp);
+        assert!(five.lamp_highlights[3].is_none() && five.lamp_highlights[2].is_some());
+        assert_eq!(
+            five.lamp_missing,
+            vec![LightError::MissingHighlight {
+                shot: Shot::Lamp,
+                sphere: 3
+            }]
+        );
+        let spread = |fit: &LightCalibration| fit.lamp.covariance_camera.trace();
+        assert!(
+            spread(&five) > spread(&all),
+            "five spheres {:e} m², six {:e} m²",
+            spread(&five),
+            spread(&all)
+        );
+        s.scene.props = props[4..].to_vec();
         let lit = s.render(&s.lamp(lamp), 2);
         assert_eq!(
             calibrate_view(&s, &flash, &lit, &s.options()).unwrap_err(),
             LightError::MissingHighlight {
                 shot: Shot::Lamp,
-                sphere: 3
+                sphere: 0
             }
         );
         s.scene.props.clear();

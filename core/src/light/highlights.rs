@@ -82,6 +82,16 @@ pub fn highlights_in_discs(
     shot: Shot,
     discs: &[Disc],
 ) -> Result<Vec<Highlight>, LightError> {
+    highlight_per_disc(image, shot, discs).into_iter().collect()
+}
+
+/// Each disc's highlight as `highlights_in_discs` finds it, or why that disc has none (no blob,
+/// or a second of similar strength); one disc's failure leaves the others' results.
+pub fn highlight_per_disc(
+    image: &LinearImage,
+    shot: Shot,
+    discs: &[Disc],
+) -> Vec<Result<Highlight, LightError>> {
     let within = |disc: &Disc, p: Vector2<f64>| (p - disc.centre.coords).norm() <= disc.radius;
     let inside = |x: u32, y: u32| {
         let p = Vector2::new(f64::from(x), f64::from(y));

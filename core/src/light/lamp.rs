@@ -21,7 +21,7 @@ pub struct LampFit {
     pub position_camera: Point3<f64>,
     /// In world coordinates, where the camera's pose was given.
     pub position_world: Option<Point3<f64>>,
-    /// Root mean square distance of the six reflected rays from the position, m.
+    /// Root mean square distance of the reflected rays from the position, m.
     pub residual_m: f64,
     /// Root mean square distance of the predicted highlights from the measured ones, px.
     pub reprojection_rms_px: f64,
@@ -37,26 +37,51 @@ pub struct LampFit {
 /// Smallest standard deviation assumed of a highlight's centroid, px (sampling, blur).
 pub const MIN_HIGHLIGHT_SIGMA_PX: f64 = 0.01;
 
-/// Locate the lamp from its highlights on the spheres of `bar` (in the bar's order).
+/// Fewest spheres whose highlights locate the lamp: three rays leave three degrees of freedom
+/// to check them by.
+pub const MIN_LAMP_SPHERES: usize = 3;
+
+/// Locate the lamp from its highlights on the six spheres of `bar` (in the bar's order).
 pub fn locate_lamp(
     intrinsics: &Intrinsics,
     bar: &BarFit,
     highlights: &[Point2<f64>],
     world_to_camera: Option<&Isometry3<f64>>,
 ) -> Result<LampFit, LightError> {
-    let centres = bar.centres();
     if highlights.len() != BAR_SPHERES {
         return Err(LightError::TooFewHighlights {
             shot: Shot::Lamp,
             found: highlights.len(),
         });
     }
+    let seen: Vec<(usize, Point2<f64>)> = highlights.iter().copied().enumerate().collect();
+    locate_lamp_from(intrinsics, bar, &seen, world_to_camera)
+}
+
+/// Locate the lamp from the highlights of some of `bar`'s spheres, `(sphere, pixel)`: at least
+/// `MIN_LAMP_SPHERES` of them (a sphere the object shadows or hides, or whose highlight sits
+/// on its rim, is left out); the covariance grows as spheres are left out.
+pub fn locate_lamp_from(
+    intrinsics: &Intrinsics,
+    bar: &BarFit,
+    seen: &[(usize, Point2<f64>)],
+    world_to_camera: Option<&Isometry3<f64>>,
+) -> Result<LampFit, LightError> {
+    let all_centres = bar.centres();
+    if seen.len() < MIN_LAMP_SPHERES || seen.iter().any(|(k, _)| *k >= all_centres.len()) {
+        return Err(LightError::TooFewHighlights {
+            shot: Shot::Lamp,
+            found: seen.len(),
+        });
+    }
+    let centres: Vec<Point3<f64>> = seen.iter().map(|(k, _)| all_centres[*k]).collect();
+    let highlights: Vec<Point2<f64>> = seen.iter().map(|(_, p)| *p).collect();
+    let count = highlights.len();
     let origin = Point3::origin();
-    let rays = highlights
+    let rays = seen
         .iter()
         .zip(&centres)
-        .enumerate()
-        .map(|(sphere, (pixel, centre))| {
+        .map(|((sphere, pixel), centre)| {
             reflect(
                 &Ray::new(origin, intrinsics.unproject(pixel)),
                 centre,
@@ -65,7 +90,7 @@ pub fn locate_lamp(
             .map(|r| Ray::new(r.point, r.direction))
             .ok_or(LightError::OffSphere {
                 shot: Shot::Lamp,
-                sphere,
+                sphere: *sphere,
                 u: pixel.x,
                 v: pixel.y,
             })
@@ -74,7 +99,7 @@ pub fn locate_lamp(
     let closest = nearest_to_rays(&rays)?;
     let residuals = |p: &DVector<f64>| {
         let lamp = Point3::new(p[0], p[1], p[2]);
-        let mut r = DVector::zeros(2 * BAR_SPHERES);
+        let mut r = DVector::zeros(2 * count);
         for (i, (measured, centre)) in highlights.iter().zip(&centres).enumerate() {
             let predicted =
                 intrinsics.project(&specular_point(centre, bar.radius, &origin, &lamp)?)?;
@@ -95,10 +120,13 @@ pub fn locate_lamp(
         reason: "the reflected rays meet inside a sphere",
     })?;
     let position = Point3::new(fit.parameters[0], fit.parameters[1], fit.parameters[2]);
-    let reprojection_rms_px = (fit.residuals.norm_squared() / BAR_SPHERES as f64).sqrt();
+    let reprojection_rms_px = (fit.residuals.norm_squared() / count as f64).sqrt();
     let worse = bar.reprojection_rms_px.max(reprojection_rms_px);
-    let dof = (2 * BAR_SPHERES - 3) as f64;
-    let sigma2 = (fit.residuals.norm_squared() / dof).max(MIN_HIGHLIGHT_SIGMA_PX.powi(2));
+    // The highlights' scatter from the residuals over dof − 2, not dof: its inverse is then
+    // unbiased, so errors measured in the covariance average χ² 3 even from three spheres
+    // (dof 3), where dividing by dof would average 9.
+    let dof = (2 * count - 3) as f64;
+    let sigma2 = (fit.residuals.norm_squared() / (dof - 2.0)).max(MIN_HIGHLIGHT_SIGMA_PX.powi(2));
     let covariance_camera =
         difference_jacobian(&fit.parameters, &fit.residuals, &scale, &residuals)
             .and_then(|j| {
@@ -249,6 +277,43 @@ mod tests {
         assert!((2.2..4.0).contains(&mean), "mean χ² {mean}, expected 3");
         let spread = along_over_across.iter().fold(0.0f64, |a, &b| a.max(b));
         assert!(spread > 3.0, "σ along the rays / across: {spread}");
+    }
+
+    /// Three of the six spheres (0.2 px noise): the covariance still predicts the errors (mean
+    /// χ² near 3) and is wider than six spheres'; fewer than three are refused.
+    #[test]
+    fn three_spheres_locate_the_lamp_less_surely() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (intrinsics, bar) = camera_and_bar();
+        let noise = Normal::new(0.0, 0.2).unwrap();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        let lamp = Point3::new(0.9, -0.6, 0.2);
+        let exact = highlights(&intrinsics, &bar, &lamp);
+        let all = locate_lamp(&intrinsics, &bar, &exact, None).unwrap();
+        let mut chi2 = Vec::new();
+        for _ in 0..300 {
+            let seen: Vec<(usize, Point2<f64>)> = [0, 2, 5]
+                .iter()
+                .map(|&k| {
+                    let jitter = Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+                    (k, exact[k] + jitter)
+                })
+                .collect();
+            let fit = locate_lamp_from(&intrinsics, &bar, &seen, None).unwrap();
+            let error = fit.position_camera - lamp;
+            chi2.push(
+                (error.transpose() * fit.covariance_camera.try_inverse().unwrap() * error)[0],
+            );
+            assert!(fit.covariance_camera.trace() > all.covariance_camera.trace());
+        }
+        let mean = chi2.iter().sum::<f64>() / chi2.len() as f64;
+        assert!((2.0..4.5).contains(&mean), "mean χ² {mean}, expected 3");
+        let two = [(1, exact[1]), (4, exact[4])];
+        assert!(matches!(
+            locate_lamp_from(&intrinsics, &bar, &two, None).unwrap_err(),
+            LightError::TooFewHighlights { found: 2, .. }
+        ));
     }
 
     #[test]

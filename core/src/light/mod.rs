@@ -12,8 +12,10 @@ mod solve;
 
 pub use bar::{BarFit, triangulate_bar};
 pub use calibrate::{CalibrationOptions, LightCalibration, calibrate};
-pub use highlights::{Disc, Highlight, PixelRect, bar_highlights, highlights_in_discs};
-pub use lamp::{LampFit, locate_lamp};
+pub use highlights::{
+    Disc, Highlight, PixelRect, bar_highlights, highlight_per_disc, highlights_in_discs,
+};
+pub use lamp::{LampFit, MIN_LAMP_SPHERES, locate_lamp, locate_lamp_from};
 
 /// Spheres on the bar.
 pub const BAR_SPHERES: usize = 6;

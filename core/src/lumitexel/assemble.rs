@@ -25,6 +25,12 @@ pub struct AssembleOptions {
     /// Relative σ assumed for views without a variance layer (plus a floor of 10⁻³ of the
     /// view's median radiance).
     pub assumed_relative_sigma: f64,
+    /// σ of the correspondence between a pixel and its texel (registration, lamp position,
+    /// occluders the mesh does not hold), as a share of the median reflectance of all samples:
+    /// added to every sample's variance, so a black pixel (the calibration bar in front of the
+    /// object), which the camera's noise alone would weigh 10⁷ times a lit one, cannot pull the
+    /// whole fit to black.
+    pub correspondence_sigma: f64,
 }
 
 impl Default for AssembleOptions {
@@ -35,6 +41,7 @@ impl Default for AssembleOptions {
             edge_tolerance: 2e-3,
             shadow_map_size: 1024,
             assumed_relative_sigma: 0.01,
+            correspondence_sigma: 0.01,
         }
     }
 }
@@ -185,7 +192,7 @@ pub fn assemble(
         .collect();
     let cos_min = options.max_angle.cos();
     progress.stage("lumitexels", atlas.texels.len() as u64);
-    let per_texel: Vec<Vec<RawSample>> = atlas
+    let mut per_texel: Vec<Vec<RawSample>> = atlas
         .texels
         .par_iter()
         .map(|texel| {
@@ -252,6 +259,7 @@ pub fn assemble(
             samples
         })
         .collect();
+    add_correspondence_variance(&mut per_texel, options.correspondence_sigma);
     let mut lumitexels = Lumitexels::default();
     lumitexels.start.push(0);
     for (i, samples) in per_texel.iter().enumerate() {
@@ -260,6 +268,28 @@ pub fn assemble(
         }
     }
     lumitexels
+}
+
+/// Adds (σ·m)² to every channel's variance of every sample, m the median over all samples of
+/// their reflectance (mean of the channels): one scale for the whole object, so a lumitexel
+/// that only hidden views saw (all its samples black) weighs no more than any other.
+fn add_correspondence_variance(per_texel: &mut [Vec<RawSample>], sigma: f64) {
+    let mut levels: Vec<f32> = per_texel
+        .iter()
+        .flatten()
+        .map(|s| (s.reflectance[0] + s.reflectance[1] + s.reflectance[2]) / 3.0)
+        .collect();
+    if levels.is_empty() || sigma <= 0.0 {
+        return;
+    }
+    let middle = levels.len() / 2;
+    let median = f64::from(*levels.select_nth_unstable_by(middle, f32::total_cmp).1);
+    let floor = (sigma * median.max(0.0)).powi(2) as f32;
+    for s in per_texel.iter_mut().flatten() {
+        for v in &mut s.variance {
+            *v += floor;
+        }
+    }
 }
 
 #[cfg(test)]

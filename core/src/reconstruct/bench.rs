@@ -508,6 +508,58 @@ mod tests {
             .report
     }
 
+    /// Something the mesh does not hold (a calibration bar, a clamp) hides a fifth of the object
+    /// in two of the views: black pixels whose noise alone (variance 10⁻¹²) would weigh each ten
+    /// million times a lit one and pull the fit to black. With the correspondence σ the texels'
+    /// diffuse albedo stays within 2 % of the truth.
+    #[test]
+    fn an_occluder_the_mesh_does_not_hold_does_not_black_out_the_model() {
+        let object = builtin("sphere5").unwrap();
+        let setup = SimulatedViews {
+            views: 12,
+            width: 480,
+            height: 360,
+            noise: 0.01,
+            placement: Placement::AllAround,
+            seed: 4,
+        };
+        let mut views: Vec<View> = setup.render(&object).into_iter().map(|v| v.view).collect();
+        for view in views.iter_mut().take(2) {
+            let lit: Vec<usize> = (0..view.radiance.pixels.len())
+                .filter(|&i| view.radiance.pixels[i][1] > 0.0)
+                .collect();
+            let (first, last) = (lit[0] / 480, lit[lit.len() - 1] / 480);
+            let band = first + (last - first) * 2 / 5..first + (last - first) * 3 / 5;
+            for &i in lit.iter().filter(|&&i| band.contains(&(i / 480))) {
+                view.radiance.pixels[i] = [0.0; 3];
+                view.variance.as_mut().unwrap().pixels[i] = [1e-12; 3];
+            }
+        }
+        let options = ReconstructOptions {
+            atlas_size: 96,
+            seed: 4,
+            ..ReconstructOptions::default()
+        };
+        let atlas = build(&object.mesh, options.atlas_size, &AtlasOptions::default()).unwrap();
+        let (reconstruction, lumitexels, figures) =
+            reconstruct(atlas, &views, &options, &NoProgress).unwrap();
+        let mut report = report(
+            object.name,
+            views.len(),
+            &reconstruction,
+            &lumitexels,
+            &figures,
+        );
+        add_truth(&mut report, &reconstruction, &lumitexels, &figures, &object);
+        let truth = report.truth.unwrap();
+        // Without it: the one-BRDF fit of all lumitexels predicted black (RMS 1.0), and the
+        // clusters' diffuse albedo was 0 (error 1.0). The hidden texels seen only while hidden
+        // still make a black cluster, and their outliers cost a split or two.
+        assert!(report.rms.single < 0.95, "{:?}", report.rms);
+        assert!(truth.kd_rel_error_median < 0.5, "{truth:?}");
+        assert!(truth.texel_kd_rel_error_median < 0.02, "{truth:?}");
+    }
+
     /// The seed's five-material sphere: five pure clusters, parameters close to the truth, and
     /// the RMS falling at every stage.
     #[test]

@@ -48,7 +48,9 @@ pub struct Report {
     pub confidence: f64,
     pub reprojection_rms_px: Reprojection,
     pub flash_highlights: Vec<[f64; 2]>,
-    pub lamp_highlights: Vec<[f64; 2]>,
+    /// Per sphere; null where the sphere showed no single highlight (`lamp_missing` says why).
+    pub lamp_highlights: Vec<Option<[f64; 2]>>,
+    pub lamp_missing: Vec<String>,
 }
 
 /// RMS distance of predicted from measured highlights, pixels.
@@ -93,7 +95,12 @@ pub fn calibrate_files(args: &Args) -> anyhow::Result<Report> {
             lamp: fit.lamp.reprojection_rms_px,
         },
         flash_highlights: pixels(&fit.flash_highlights),
-        lamp_highlights: pixels(&fit.lamp_highlights),
+        lamp_highlights: fit
+            .lamp_highlights
+            .iter()
+            .map(|h| h.map(|h| [h.pixel.x, h.pixel.y]))
+            .collect(),
+        lamp_missing: fit.lamp_missing.iter().map(|e| e.to_string()).collect(),
     })
 }
 

@@ -6,13 +6,17 @@
 
 pub mod by_hand;
 pub mod estimate;
+mod fault;
 mod finish;
 pub mod folder;
 pub mod journal;
+mod lamp;
 pub mod light_fix;
 pub mod options;
 mod place;
 pub mod service;
+mod shot;
+mod step;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,14 +26,15 @@ use lumitexel_core::geometry::Mesh;
 use lumitexel_core::kinematics::Directions;
 use lumitexel_core::planner::search::{propose, should_stop};
 use lumitexel_core::planner::{Planner, SearchOptions, Workspace};
-use lumitexel_core::reconstruct::{Progress, ReconstructOptions};
-use lumitexel_protocol::{CaptureRecord, CaptureRequest, DarkLibraryMode, RegisterRequest};
+use lumitexel_core::reconstruct::ReconstructOptions;
+use lumitexel_protocol::CaptureRecord;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
 pub use finish::SessionReport;
 pub use folder::{FolderError, Manifest, SessionFolder};
 pub use options::SessionOptions;
+pub use step::{Observer, Step, describe};
 
 use crate::capture::CaptureError;
 use crate::motion::MotionError;
@@ -70,94 +75,6 @@ pub enum SessionError {
     Interrupted,
 }
 
-/// A step of the session, as it begins; for progress bars and events.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Step {
-    Calibrating,
-    /// Views measured so far, before each is re-read on resume.
-    Resuming {
-        views: usize,
-    },
-    Planning {
-        view: u32,
-        budget: usize,
-    },
-    Placing {
-        view: u32,
-        camera_deg: (f64, f64),
-        lamp_deg: (f64, f64),
-    },
-    /// Waiting for a person to place camera or lamp (manual sessions).
-    Asking {
-        view: u32,
-        message: String,
-    },
-    Capturing {
-        view: u32,
-    },
-    /// The view failed on a device and is tried again.
-    Retrying {
-        view: u32,
-        attempt: u32,
-        error: String,
-    },
-    /// View measured: the objective and coverage after it.
-    Measured {
-        view: u32,
-        objective: f64,
-        full_rank_fraction: f64,
-        registered: bool,
-    },
-    Stopped {
-        views: u32,
-        reason: String,
-    },
-    Reconstructing,
-    Done,
-}
-
-/// A step in words, for a person.
-pub fn describe(step: &Step) -> String {
-    match step {
-        Step::Calibrating => "calibrating: homing the axes".to_owned(),
-        Step::Resuming { views } => format!("resuming after {views} views"),
-        Step::Planning { view, .. } => format!("view {view}: planning"),
-        Step::Placing {
-            view,
-            camera_deg,
-            lamp_deg,
-        } => format!(
-            "view {view}: camera to azimuth {:.0}°, elevation {:.0}°; lamp to {:.0}°, {:.0}°",
-            camera_deg.0, camera_deg.1, lamp_deg.0, lamp_deg.1
-        ),
-        Step::Asking { message, .. } => format!("waiting for the operator: {message}"),
-        Step::Capturing { view } => format!("view {view}: capturing"),
-        Step::Retrying { view, attempt, .. } => {
-            format!("view {view}: trying again ({attempt} of {RETRIES})")
-        }
-        Step::Measured {
-            view,
-            full_rank_fraction,
-            registered,
-            ..
-        } => format!(
-            "view {view}: {}{:.0} % of the surface fully measured",
-            if *registered { "" } else { "not registered; " },
-            100.0 * full_rank_fraction
-        ),
-        Step::Stopped { views, reason } => format!("stopped after {views} views: {reason}"),
-        Step::Reconstructing => "reconstructing the model".to_owned(),
-        Step::Done => "done".to_owned(),
-    }
-}
-
-/// Receives the session's steps and the reconstruction's progress.
-pub trait Observer: Sync {
-    fn step(&self, step: &Step);
-    /// Where the reconstruction's long stages report.
-    fn progress(&self) -> &dyn Progress;
-}
-
 /// Retries of a view whose placing or capture failed on a device, after waits of 1, 2, 4 s.
 pub const RETRIES: u32 = 3;
 const FIRST_BACKOFF: std::time::Duration = std::time::Duration::from_secs(1);
@@ -191,67 +108,6 @@ pub enum Outcome {
     Paused { fault: Option<String> },
     /// Aborted; the journal says so and no later run goes on.
     Aborted,
-}
-
-/// What a failure calls for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum FaultKind {
-    /// The e-stop is latched: pause until it is released.
-    Estop,
-    /// A device failed: try the view again, then pause.
-    Retry,
-    /// Writing failed (disk full, permissions): pause at once.
-    Pause,
-    /// A person did not confirm: pause; resuming asks again.
-    Operator,
-    /// Nothing a retry or a resume mends.
-    Fatal,
-}
-
-impl SessionError {
-    fn kind(&self, rig: &Rig) -> FaultKind {
-        if rig.latch().is_latched() {
-            return FaultKind::Estop;
-        }
-        match self {
-            SessionError::Placing { error, .. } | SessionError::Calibrating(error) => match error {
-                MotionError::Estopped { .. } => FaultKind::Estop,
-                MotionError::OutOfRange { .. } | MotionError::NotAnAxis { .. } => FaultKind::Fatal,
-                _ => FaultKind::Retry,
-            },
-            SessionError::Capture { error, .. } => match error {
-                CaptureError::Estopped { .. } | CaptureError::Aborted { .. } => FaultKind::Estop,
-                CaptureError::Storage(_) => FaultKind::Pause,
-                CaptureError::Invalid { .. }
-                | CaptureError::UnknownDevice(_)
-                | CaptureError::NotACamera { .. } => FaultKind::Fatal,
-                _ => FaultKind::Retry,
-            },
-            SessionError::Lamp { .. } => FaultKind::Retry,
-            SessionError::Operator { .. } | SessionError::Interrupted => FaultKind::Operator,
-            SessionError::Folder(_) | SessionError::Journal(_) => FaultKind::Pause,
-            _ => FaultKind::Fatal,
-        }
-    }
-}
-
-/// The pause a failure ends in, or the failure itself where no resume mends it.
-fn halt(error: SessionError, rig: &Rig) -> Result<Outcome, SessionError> {
-    let fault = match error.kind(rig) {
-        FaultKind::Estop => format!(
-            "{error}; the e-stop is latched: release it (POST /api/v1/estop/reset) and resume"
-        ),
-        FaultKind::Retry => {
-            format!("{error}; {RETRIES} retries did not help: check the device and resume")
-        }
-        FaultKind::Pause => {
-            format!("{error}; free space or fix the folder's permissions and resume")
-        }
-        FaultKind::Operator => format!("{error}; resume to be asked again"),
-        FaultKind::Fatal => return Err(error),
-    };
-    tracing::warn!("session paused: {fault}");
-    Ok(Outcome::Paused { fault: Some(fault) })
 }
 
 /// Mean outline distance (px) above which a registration is taken for a wrong pose, not
@@ -314,7 +170,7 @@ pub async fn run(
     observer.step(&Step::Calibrating);
     let homed = match place::calibrate(&rig).await {
         Ok(homed) => homed,
-        Err(e) => return halt(e, &rig),
+        Err(e) => return fault::halt(e, &rig),
     };
     if !folder.done.calibrated {
         folder.journal.append(Entry::Calibrated { homed })?;
@@ -392,7 +248,7 @@ pub async fn run(
         timings.planning += planning.elapsed().as_secs_f64();
         let mut attempt = 0;
         let record = loop {
-            let shot = Shot {
+            let shot = shot::Shot {
                 rig: &rig,
                 folder: &folder,
                 kinematics: &workspace.kinematics,
@@ -405,7 +261,7 @@ pub async fn run(
                 Ok(records) => break records,
                 // The loop's head pauses or aborts.
                 Err(SessionError::Interrupted) => continue 'views,
-                Err(e) if e.kind(&rig) == FaultKind::Retry && attempt < RETRIES => {
+                Err(e) if e.kind(&rig) == fault::FaultKind::Retry && attempt < RETRIES => {
                     let wait = FIRST_BACKOFF * 2u32.pow(attempt);
                     attempt += 1;
                     tracing::warn!(view = index, attempt, "{e}; trying again in {wait:?}");
@@ -416,7 +272,7 @@ pub async fn run(
                     });
                     tokio::time::sleep(wait).await;
                 }
-                Err(e) => return halt(e, &rig),
+                Err(e) => return fault::halt(e, &rig),
             }
         };
         let (silhouette, record) = record;
@@ -427,80 +283,24 @@ pub async fn run(
             .map_or(0.0, |r| r.seconds);
         timings.registration += registering;
         timings.capture -= registering;
-        let (mut light_position_m, light_intensity_w_sr) =
-            place::light_of(&rig, &workspace.kinematics, &record).map_err(|message| {
-                SessionError::Measuring {
-                    view: index,
-                    message,
-                }
-            })?;
         let registered = trusted(&silhouette);
         let view_folder = format!("{}/{}", crate::storage::VIEWS_FOLDER, record.id);
         let silhouette_folder = format!("{}/{}", folder::SILHOUETTES_FOLDER, silhouette.id);
-        let mut turn_registered = false;
-        let light_fix = match (&hands, rig.light_calibration(), registered) {
-            (Some(hands), Some(calibration), true) => {
-                // Where it was placed (a turntable turned by hand included), as one σ per axis.
-                let centre = workspace.kinematics.centre;
-                let placed = (hands.free, false);
-                let sigma =
-                    place::light_sigma(&rig, &workspace.kinematics, light_position_m, placed);
-                let asked_sigma_m = (sigma.iter().map(|s| s * s).sum::<f64>() / 3.0)
-                    .sqrt()
-                    .max(1e-4);
-                let located = tokio::task::block_in_place(|| {
-                    light_fix::locate(
-                        (&folder.path.join(&silhouette_folder), &silhouette),
-                        &folder.path.join(&view_folder),
-                        (&hands.camera_intrinsics, hands.object()),
-                        &calibration.bar,
-                        (light_position_m, asked_sigma_m, centre),
-                    )
-                });
-                match located {
-                    Ok((position, fix)) => {
-                        light_position_m = position;
-                        Some(fix)
-                    }
-                    Err(e) => {
-                        tracing::warn!(
-                            view = index,
-                            "the lamp is taken where the operator was asked to put it: light calibration: {e}"
-                        );
-                        None
-                    }
-                }
-            }
-            _ => None,
-        };
-        // A turntable a person turned: the registered camera shows the turn's error, and the
-        // lamp (not found from images) turns with it.
-        if light_fix.is_none()
-            && registered
-            && hands.as_ref().is_some_and(|h| h.turns_object_alone())
-            && let Some(turned) =
-                place::turned_as_registered(&workspace.kinematics, &silhouette, light_position_m)
-        {
-            light_position_m = turned;
-            turn_registered = true;
-        }
-        let light_sigma_m = match &light_fix {
-            Some(fix) => fix.sigma_m,
-            None => {
-                let free = hands.as_ref().is_some_and(|h| h.free);
-                let placed = (free, turn_registered);
-                place::light_sigma(&rig, &workspace.kinematics, light_position_m, placed)
-            }
-        };
+        let lamp = lamp::of_view(
+            (&rig, &workspace.kinematics, hands.as_ref()),
+            &folder,
+            (index, &silhouette, &record),
+            (&silhouette_folder, &view_folder),
+        )?;
         let captured = CapturedView {
             view: index,
             folder: view_folder,
-            light_position_m,
-            light_intensity_w_sr,
+            light_position_m: lamp.position_m,
+            light_intensity_w_sr: lamp.intensity_w_sr,
             silhouette: Some(silhouette_folder),
             registered,
-            light_fix,
-            light_sigma_m: Some(light_sigma_m),
+            light_fix: lamp.fix,
+            light_sigma_m: Some(lamp.sigma_m),
             truth: rig
                 .simulated_world()
                 .and_then(|world| view_truth(world, &rig, &camera)),
@@ -582,130 +382,6 @@ pub async fn run(
     Ok(Outcome::Done(Box::new(report)))
 }
 
-/// What taking a view needs.
-struct Shot<'a> {
-    rig: &'a Arc<Rig>,
-    folder: &'a SessionFolder,
-    kinematics: &'a lumitexel_core::kinematics::Kinematics,
-    camera: &'a str,
-    options: &'a SessionOptions,
-    /// Manual sessions and mixed rigs: the person who places camera, lamp or axes.
-    hands: Option<&'a by_hand::ByHand<'a>>,
-    control: &'a Control,
-}
-
-impl Shot<'_> {
-    /// Take view `planned`: first the silhouette (the camera in place, the lamp beside it so
-    /// the whole visible object is lit; registered), then the lamp to its planned place and
-    /// the view's HDR bracket. Captures a crash left behind are removed first.
-    async fn take(
-        &self,
-        planned: &PlannedView,
-        timings: &mut Timings,
-        observer: &dyn Observer,
-    ) -> Result<(CaptureRecord, CaptureRecord), SessionError> {
-        let index = planned.view;
-        // A person moves the lamp once per view where a ring flash lights the silhouette.
-        let flash = self.hands.is_some() && self.rig.light_calibration().is_some();
-        let beside = if flash {
-            Directions {
-                camera: planned.camera_deg,
-                lamp: planned.lamp_deg,
-            }
-        } else {
-            self.kinematics.nearest_reachable(&Directions {
-                camera: planned.camera_deg,
-                lamp: planned.camera_deg,
-            })
-        };
-        let silhouette_positions =
-            self.kinematics
-                .inverse(&beside)
-                .map_err(|e| SessionError::Measuring {
-                    view: index,
-                    message: format!("the lamp cannot stand beside the camera: {e}"),
-                })?;
-        self.folder.remove_unjournalled_views()?;
-        observer.step(&Step::Placing {
-            view: index,
-            camera_deg: planned.camera_deg,
-            lamp_deg: beside.lamp,
-        });
-        let first = (by_hand::HandStep::Silhouette, None);
-        self.place(index, &silhouette_positions, first, timings, observer)
-            .await?;
-        place::light(self.rig, index, flash).await?;
-        observer.step(&Step::Capturing { view: index });
-        let silhouette = self
-            .capture(
-                index,
-                &self.folder.silhouettes,
-                silhouette_request(self.camera, self.options, flash),
-                timings,
-            )
-            .await?;
-        observer.step(&Step::Placing {
-            view: index,
-            camera_deg: planned.camera_deg,
-            lamp_deg: planned.lamp_deg,
-        });
-        let second = (by_hand::HandStep::View, Some(&silhouette_positions));
-        self.place(index, &planned.positions, second, timings, observer)
-            .await?;
-        place::light(self.rig, index, false).await?;
-        observer.step(&Step::Capturing { view: index });
-        let view = self
-            .capture(
-                index,
-                &self.folder.storage,
-                view_request(self.camera, self.options),
-                timings,
-            )
-            .await?;
-        Ok((silhouette, view))
-    }
-
-    /// Put the axes at `positions`: moved by the rig, or by a person asked to (`step`, and where
-    /// the last placement put them).
-    async fn place(
-        &self,
-        index: u32,
-        positions: &std::collections::BTreeMap<String, f64>,
-        (step, previous): (
-            by_hand::HandStep,
-            Option<&std::collections::BTreeMap<String, f64>>,
-        ),
-        timings: &mut Timings,
-        observer: &dyn Observer,
-    ) -> Result<(), SessionError> {
-        let placing = Instant::now();
-        match self.hands {
-            None => place::place(self.rig, index, positions).await?,
-            Some(hands) => {
-                let asked = (self.control, observer);
-                hands.place(index, step, positions, previous, asked).await?;
-            }
-        }
-        timings.placing += placing.elapsed().as_secs_f64();
-        Ok(())
-    }
-
-    async fn capture(
-        &self,
-        index: u32,
-        storage: &Arc<crate::storage::Storage>,
-        request: CaptureRequest,
-        timings: &mut Timings,
-    ) -> Result<CaptureRecord, SessionError> {
-        let capturing = Instant::now();
-        let record = crate::capture::run(self.rig.clone(), storage.clone(), request)
-            .await
-            .map_err(|error| SessionError::Capture { view: index, error })?;
-        timings.capture += capturing.elapsed().as_secs_f64();
-        Ok(record)
-    }
-}
-
 /// The object's mesh: the options' file, else the built-in object.
 fn session_mesh(options: &SessionOptions) -> Result<Mesh, SessionError> {
     let error = |field, message: String| SessionError::Options { field, message };
@@ -770,42 +446,6 @@ fn plan(
         positions,
         predicted_gain,
     })
-}
-
-/// Stops between the exposures of a silhouette's bracket: enough range to segment the
-/// object against the background, fewer frames than a view's (2 stops).
-const SILHOUETTE_EV_STEP: f64 = 3.0;
-
-/// A view's capture: an automatic HDR bracket with darks from the session's library.
-fn view_request(camera: &str, options: &SessionOptions) -> CaptureRequest {
-    CaptureRequest {
-        camera: camera.to_owned(),
-        exposures_s: Vec::new(),
-        auto_bracket: true,
-        iso: None,
-        darks: options.darks,
-        dark_library: DarkLibraryMode::Reuse,
-        hdr: true,
-        format: None,
-        ev_step: None,
-        register: None,
-    }
-}
-
-/// A silhouette's capture: a coarser automatic bracket, registered to the session's mesh;
-/// without darks unless it is lit by the ring flash for light calibration (a hot pixel would
-/// pass for a highlight on the bar).
-fn silhouette_request(camera: &str, options: &SessionOptions, flash: bool) -> CaptureRequest {
-    CaptureRequest {
-        darks: if flash { options.darks.max(1) } else { 0 },
-        ev_step: Some(SILHOUETTE_EV_STEP),
-        register: Some(RegisterRequest {
-            mesh: options.mesh.clone(),
-            intrinsics: None,
-            start: None,
-        }),
-        ..view_request(camera, options)
-    }
 }
 
 /// The last view's picture in the session folder's `plan/`, served with the others.

@@ -1,0 +1,95 @@
+//! Where the lamp of a captured view was, and how well that is known: the axes' recorded
+//! positions, replaced by the light calibration's fit where a person placed it and the bar saw
+//! it, or turned with the registered turn where a person turned the object alone.
+
+use lumitexel_core::kinematics::Kinematics;
+use lumitexel_protocol::CaptureRecord;
+
+use super::by_hand::ByHand;
+use super::light_fix::{self, LightFix};
+use super::{SessionError, SessionFolder, place, trusted};
+use crate::rig::Rig;
+
+/// The lamp of one view, in the object's frame.
+pub struct ViewLamp {
+    pub position_m: [f64; 3],
+    /// Radiant intensity per colour channel, W/sr.
+    pub intensity_w_sr: [f64; 3],
+    /// The light calibration's fit, where it was used.
+    pub fix: Option<LightFix>,
+    /// σ of `position_m` along x, y, z, m.
+    pub sigma_m: [f64; 3],
+}
+
+/// The lamp of view `index` (its registered `silhouette` and its `view`, in the session folder's
+/// `folders`, relative): placed by the rig, or by `hands`.
+pub fn of_view(
+    (rig, kinematics, hands): (&Rig, &Kinematics, Option<&ByHand<'_>>),
+    folder: &SessionFolder,
+    (index, silhouette, view): (u32, &CaptureRecord, &CaptureRecord),
+    (silhouette_folder, view_folder): (&str, &str),
+) -> Result<ViewLamp, SessionError> {
+    let (mut position_m, intensity_w_sr) =
+        place::light_of(rig, kinematics, view).map_err(|message| SessionError::Measuring {
+            view: index,
+            message,
+        })?;
+    let registered = trusted(silhouette);
+    let fix = match (hands, rig.light_calibration(), registered) {
+        (Some(hands), Some(calibration), true) => {
+            // Where it was placed (a turntable turned by hand included), as one σ per axis.
+            let placed = (hands.free, false);
+            let sigma = place::light_sigma(rig, kinematics, position_m, placed);
+            let asked_sigma_m = (sigma.iter().map(|s| s * s).sum::<f64>() / 3.0)
+                .sqrt()
+                .max(1e-4);
+            let located = tokio::task::block_in_place(|| {
+                light_fix::locate(
+                    (&folder.path.join(silhouette_folder), silhouette),
+                    &folder.path.join(view_folder),
+                    (&hands.camera_intrinsics, hands.object()),
+                    &calibration.bar,
+                    (position_m, asked_sigma_m, kinematics.centre),
+                )
+            });
+            match located {
+                Ok((position, fix)) => {
+                    position_m = position;
+                    Some(fix)
+                }
+                Err(e) => {
+                    tracing::warn!(
+                        view = index,
+                        "the lamp is taken where the operator was asked to put it: light calibration: {e}"
+                    );
+                    None
+                }
+            }
+        }
+        _ => None,
+    };
+    // A turntable a person turned: the registered camera shows the turn's error, and the lamp
+    // (not found from images) turns with it.
+    let mut turn_registered = false;
+    if fix.is_none()
+        && registered
+        && hands.is_some_and(|h| h.turns_object_alone())
+        && let Some(turned) = place::turned_as_registered(kinematics, silhouette, position_m)
+    {
+        position_m = turned;
+        turn_registered = true;
+    }
+    let sigma_m = match &fix {
+        Some(fix) => fix.sigma_m,
+        None => {
+            let placed = (hands.is_some_and(|h| h.free), turn_registered);
+            place::light_sigma(rig, kinematics, position_m, placed)
+        }
+    };
+    Ok(ViewLamp {
+        position_m,
+        intensity_w_sr,
+        fix,
+        sigma_m,
+    })
+}
