@@ -161,8 +161,8 @@ pub async fn move_to(
     let claim = claim(device)?;
     // The budget counts from the start of this move, not from the wait behind another.
     let turn = device.planner_turn().await;
-    let start = device.axis_status().await?;
-    start_or_stop(device, device.start_move(position).await).await?;
+    let start = device.axis()?.axis_status().await?;
+    start_or_stop(device, device.axis()?.start_move(position).await).await?;
     let budget = match device.operator_wait() {
         Some(person) => person + MARGIN,
         None => travel_time(&limits, (position - start.position).abs()) * 2 + MARGIN,
@@ -189,7 +189,11 @@ async fn start_or_stop(
 /// Stop an axis whose move failed, so nothing goes on moving unwatched; a stop that fails too
 /// is logged, the first failure is what the caller hears of.
 async fn stop_after_failure(device: &DeviceHandle) {
-    if let Err(e) = device.stop_axis().await {
+    let stopped = match device.axis() {
+        Ok(axis) => axis.stop_axis().await,
+        Err(e) => Err(e),
+    };
+    if let Err(e) = stopped {
         tracing::warn!(device = %device.id(), "stop after a failed move: {e}");
     }
 }
@@ -199,7 +203,7 @@ pub async fn home(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, 
     let limits = axis_limits(device)?;
     let claim = claim(device)?;
     let turn = device.planner_turn().await;
-    start_or_stop(device, device.start_home().await).await?;
+    start_or_stop(device, device.axis()?.start_home().await).await?;
     let budget = travel_time(&limits, limits.max - limits.min) * 2 + MARGIN;
     let held = [Some(claim), turn].into_iter().flatten().collect();
     let settling = spawn_settle(device, held, budget, Goal::Homed);
@@ -209,7 +213,7 @@ pub async fn home(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, 
 /// Stop the axis where it is, whoever moves it; with `wait`, answer once it stands still.
 pub async fn stop(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, MotionError> {
     let limits = axis_limits(device)?;
-    device.stop_axis().await?;
+    device.axis()?.stop_axis().await?;
     let braking = travel_time(&limits, 0.0) * 2 + MARGIN;
     // A move being stopped holds the axis, and its task watches it already.
     let claim = device.try_claim();
@@ -245,7 +249,7 @@ async fn answer(
             .await
             .map_err(|e| MotionError::Internal(format!("settling task: {e}")))?
     } else {
-        Ok(device.axis_status().await?)
+        Ok(device.axis()?.axis_status().await?)
     }
 }
 
@@ -287,7 +291,7 @@ async fn settle(
     ticks.set_missed_tick_behavior(MissedTickBehavior::Delay);
     loop {
         ticks.tick().await;
-        let status = match device.axis_status().await {
+        let status = match device.axis()?.axis_status().await {
             Ok(status) => status,
             Err(e) => {
                 stop_after_failure(device).await;
@@ -298,7 +302,7 @@ async fn settle(
             return reached(device.id(), &limits, goal, status);
         }
         if started.elapsed() > budget {
-            device.stop_axis().await?;
+            device.axis()?.stop_axis().await?;
             return Err(MotionError::Stuck {
                 device: device.id().to_string(),
                 waited_s: started.elapsed().as_secs_f64(),

@@ -14,7 +14,7 @@ use lumitexel_simulator::{SharedWorld, SimFactory};
 use tokio::sync::broadcast;
 use tokio::task::JoinSet;
 
-use crate::actor::{DeviceHandle, Opener, Planners};
+use crate::actor::{Commands, DeviceHandle, Opener, Planners};
 use crate::capture::register::RigRegistration;
 use crate::config::{Kinematics, RigConfig};
 use crate::darks::DarkPolicy;
@@ -373,10 +373,10 @@ impl Rig {
         for (order, device) in self.devices.iter().enumerate() {
             let device = device.clone();
             tasks.spawn(async move {
-                let status = match device.kind() {
-                    DeviceKind::Axis => device.axis_status().await.ok().map(DeviceStatus::Axis),
-                    DeviceKind::Lamp => device.lamp_status().await.ok().map(DeviceStatus::Lamp),
-                    DeviceKind::Camera => None,
+                let status = match device.commands() {
+                    Commands::Axis(axis) => axis.axis_status().await.ok().map(DeviceStatus::Axis),
+                    Commands::Lamp(lamp) => lamp.lamp_status().await.ok().map(DeviceStatus::Lamp),
+                    Commands::Camera(_) => None,
                 };
                 (
                     order,
@@ -415,9 +415,10 @@ impl Rig {
             let device = device.clone();
             tasks.spawn(async move {
                 let timeout = ESTOP_TIMEOUT.min(device.timeout());
-                let result = match device.kind() {
-                    DeviceKind::Axis => device.stop_axis_now(timeout).await.map(|_| ()),
-                    _ => device.lamp_off_now(timeout).await.map(|_| ()),
+                let result = match device.commands() {
+                    Commands::Axis(axis) => axis.stop_axis_now(timeout).await.map(|_| ()),
+                    Commands::Lamp(lamp) => lamp.lamp_off_now(timeout).await.map(|_| ()),
+                    Commands::Camera(_) => Ok(()),
                 };
                 (device.id().to_string(), result)
             });
@@ -510,11 +511,13 @@ mod tests {
         let rig = &state.rig;
         rig.device("lamp")
             .unwrap()
+            .lamp()
+            .unwrap()
             .lamp_set(true, 0.8)
             .await
             .unwrap();
         let turntable = rig.device("turntable").unwrap();
-        turntable.start_move(2.0).await.unwrap();
+        turntable.axis().unwrap().start_move(2.0).await.unwrap();
         world.stall("arm");
         let response = rig.emergency_stop("test").await;
         world.release("arm");
@@ -525,7 +528,14 @@ mod tests {
             response.errors[0].code,
             lumitexel_protocol::ErrorCode::Timeout
         );
-        let lamp = rig.device("lamp").unwrap().lamp_status().await.unwrap();
+        let lamp = rig
+            .device("lamp")
+            .unwrap()
+            .lamp()
+            .unwrap()
+            .lamp_status()
+            .await
+            .unwrap();
         assert_eq!(
             lamp,
             LampStatus {
@@ -534,7 +544,7 @@ mod tests {
             },
             "off at the intensity it had, so switching on again restores it"
         );
-        let status = turntable.axis_status().await.unwrap();
+        let status = turntable.axis().unwrap().axis_status().await.unwrap();
         assert!(!status.moving);
         assert!(
             status.position < 2.0,

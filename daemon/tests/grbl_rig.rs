@@ -122,6 +122,8 @@ async fn a_controller_alarm_is_the_devices_fault_until_cleared() {
     motion::home(slide, true).await.expect("homes");
     emu.push_alarm(1);
     let status = slide
+        .axis()
+        .unwrap()
         .axis_status()
         .await
         .expect("a status while GRBL is silent");
@@ -205,7 +207,7 @@ async fn a_port_missing_at_start_and_one_that_vanishes_come_back_without_a_resta
     // The controller goes away (unplugged): the axis fails `disconnected`, then comes back
     // on the controller that answers on the port again, unhomed (its position is unknown).
     drop(emu);
-    let err = slide.axis_status().await.unwrap_err();
+    let err = slide.axis().unwrap().axis_status().await.unwrap_err();
     assert_eq!(err.kind, DeviceErrorKind::Disconnected, "{err}");
     std::fs::remove_file(&port).unwrap();
     let (emu, pts) = emulator();
@@ -214,7 +216,12 @@ async fn a_port_missing_at_start_and_one_that_vanishes_come_back_without_a_resta
         d.state() != DeviceState::Disconnected && d.not_open().is_none()
     })
     .await;
-    let status = slide.axis_status().await.expect("answers again");
+    let status = slide
+        .axis()
+        .unwrap()
+        .axis_status()
+        .await
+        .expect("answers again");
     assert!(
         !status.homed,
         "a controller that restarted has lost its position"

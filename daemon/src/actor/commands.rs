@@ -1,5 +1,6 @@
-//! The fixed set of commands a device handle offers; nothing outside the actor runs a closure
-//! on a device. Starting a move, homing, switching a lamp on and exposing check the rig's
+//! The fixed set of commands a device handle offers, by kind (`CameraCommands`, `AxisCommands`,
+//! `LampCommands`: a move of a camera does not compile); nothing outside the actor runs a
+//! closure on a device. Starting a move, homing, switching a lamp on and exposing check the rig's
 //! e-stop latch on the device thread, so an e-stop sent before the command reached the device
 //! always wins, and no caller (API, capture, conform, session) can forget the check.
 
@@ -8,7 +9,7 @@ use std::time::Duration;
 
 use lumitexel_drivers::{Axis, DeviceError, DeviceErrorKind, ExposureSettings, Frame};
 use lumitexel_protocol::{
-    AxisStatus, DeviceState, DeviceStatus, FaultRequest, FrameSettings, LampStatus,
+    AxisStatus, DeviceKind, DeviceState, DeviceStatus, FaultRequest, FrameSettings, LampStatus,
 };
 
 use super::{DeviceHandle, on_axis, on_lamp};
@@ -40,64 +41,6 @@ pub enum Exposure {
 }
 
 impl DeviceHandle {
-    /// Start a move to `target` unless the e-stop is latched.
-    pub async fn start_move(&self, target: f64) -> Result<(), CommandError> {
-        self.start_axis("start_move", move |axis| axis.start_move(target))
-            .await
-    }
-
-    /// Start homing unless the e-stop is latched.
-    pub async fn start_home(&self) -> Result<(), CommandError> {
-        self.start_axis("home", |axis| axis.home()).await
-    }
-
-    /// Tell the axis to stop (always allowed).
-    pub async fn stop_axis(&self) -> Result<(), DeviceError> {
-        self.with_axis("stop", |axis| axis.stop()).await
-    }
-
-    /// Set the camera's exposure and read back what it took.
-    pub async fn configure(
-        &self,
-        settings: ExposureSettings,
-    ) -> Result<FrameSettings, DeviceError> {
-        self.with_camera("configure", self.timeout, move |camera| {
-            camera.configure(&settings)
-        })
-        .await
-    }
-
-    /// Take one frame within `timeout` unless the e-stop is latched (checked on the device
-    /// thread); a frame whose exposure an e-stop interrupted is discarded and refused too.
-    pub async fn expose(
-        &self,
-        exposure: Exposure,
-        timeout: Duration,
-    ) -> Result<Frame, CommandError> {
-        let latch = self.latch.clone();
-        let command = match exposure {
-            Exposure::Light => "capture",
-            Exposure::Dark => "capture_dark",
-        };
-        let frame = self
-            .with_camera(command, timeout, move |camera| {
-                // The count first: a trip between the two reads is then seen afterwards.
-                let trips = latch.trips();
-                if latch.is_latched() {
-                    return Ok(None);
-                }
-                let frame = match exposure {
-                    Exposure::Light => camera.capture()?,
-                    Exposure::Dark => camera.capture_dark()?,
-                };
-                Ok((latch.trips() == trips).then_some(frame))
-            })
-            .await?;
-        frame.ok_or_else(|| CommandError::Estopped {
-            device: self.info.id.clone(),
-        })
-    }
-
     /// Ask the device whether it answers.
     pub async fn ping(&self) -> Result<(), DeviceError> {
         self.call("ping", self.timeout, |d| d.ping()).await
@@ -144,6 +87,138 @@ impl DeviceHandle {
         cleared
     }
 
+    /// This device's camera commands; `Unsupported` when it is not a camera.
+    pub fn camera(&self) -> Result<CameraCommands<'_>, DeviceError> {
+        self.of_kind(DeviceKind::Camera).map(CameraCommands)
+    }
+
+    /// This device's axis commands; `Unsupported` when it is not an axis.
+    pub fn axis(&self) -> Result<AxisCommands<'_>, DeviceError> {
+        self.of_kind(DeviceKind::Axis).map(AxisCommands)
+    }
+
+    /// This device's lamp commands; `Unsupported` when it is not a lamp.
+    pub fn lamp(&self) -> Result<LampCommands<'_>, DeviceError> {
+        self.of_kind(DeviceKind::Lamp).map(LampCommands)
+    }
+
+    /// This device's commands, by its kind.
+    pub fn commands(&self) -> Commands<'_> {
+        match self.info.kind {
+            DeviceKind::Camera => Commands::Camera(CameraCommands(self)),
+            DeviceKind::Axis => Commands::Axis(AxisCommands(self)),
+            DeviceKind::Lamp => Commands::Lamp(LampCommands(self)),
+        }
+    }
+
+    fn of_kind(&self, kind: DeviceKind) -> Result<&Self, DeviceError> {
+        if self.info.kind == kind {
+            Ok(self)
+        } else {
+            Err(DeviceError::unsupported(
+                &self.info.id,
+                format!("this is {}, not {}", article(self.info.kind), article(kind)),
+            ))
+        }
+    }
+}
+
+fn article(kind: DeviceKind) -> &'static str {
+    match kind {
+        DeviceKind::Camera => "a camera",
+        DeviceKind::Axis => "an axis",
+        DeviceKind::Lamp => "a lamp",
+    }
+}
+
+/// A device's commands by its kind.
+pub enum Commands<'a> {
+    Camera(CameraCommands<'a>),
+    Axis(AxisCommands<'a>),
+    Lamp(LampCommands<'a>),
+}
+
+/// A camera's commands: exposing checks the e-stop latch on the device thread.
+#[derive(Clone, Copy)]
+pub struct CameraCommands<'a>(&'a DeviceHandle);
+
+/// An axis's commands: starting a move or homing checks the e-stop latch on the device thread.
+/// Only an axis has them; a handle of unknown kind moves nothing:
+///
+/// ```compile_fail
+/// async fn nudge(device: &lumitexel_daemon::actor::DeviceHandle) {
+///     let _ = device.start_move(1.0).await;
+/// }
+/// ```
+///
+/// ```no_run
+/// async fn nudge(device: &lumitexel_daemon::actor::DeviceHandle) {
+///     if let Ok(axis) = device.axis() {
+///         let _ = axis.start_move(1.0).await;
+///     }
+/// }
+/// ```
+#[derive(Clone, Copy)]
+pub struct AxisCommands<'a>(&'a DeviceHandle);
+
+/// A lamp's commands: switching on checks the e-stop latch on the device thread.
+#[derive(Clone, Copy)]
+pub struct LampCommands<'a>(&'a DeviceHandle);
+
+macro_rules! derefs_to_the_handle {
+    ($($ty:ident),*) => {$(
+        impl std::ops::Deref for $ty<'_> {
+            type Target = DeviceHandle;
+            fn deref(&self) -> &DeviceHandle {
+                self.0
+            }
+        }
+    )*};
+}
+derefs_to_the_handle!(CameraCommands, AxisCommands, LampCommands);
+
+impl AxisCommands<'_> {
+    /// Start a move to `target` unless the e-stop is latched.
+    pub async fn start_move(&self, target: f64) -> Result<(), CommandError> {
+        self.start_axis("start_move", move |axis| axis.start_move(target))
+            .await
+    }
+
+    /// Start homing unless the e-stop is latched.
+    pub async fn start_home(&self) -> Result<(), CommandError> {
+        self.start_axis("home", |axis| axis.home()).await
+    }
+
+    /// Tell the axis to stop (always allowed).
+    pub async fn stop_axis(&self) -> Result<(), DeviceError> {
+        self.with_axis("stop", |axis| axis.stop()).await
+    }
+
+    /// Poll the axis and record what it reports (moving or idle).
+    pub async fn axis_status(&self) -> Result<AxisStatus, DeviceError> {
+        let status = self.with_axis("status", |axis| axis.status()).await?;
+        self.observe_axis(&status);
+        Ok(status)
+    }
+
+    /// Stop the axis within `timeout`, even if the command reaches a hung device late, and
+    /// read where it is; for the e-stop.
+    pub async fn stop_axis_now(&self, timeout: Duration) -> Result<AxisStatus, DeviceError> {
+        let command = "stop";
+        let status = self
+            .call_even_late(
+                command,
+                timeout,
+                on_axis(&self.info.id, command, |axis| {
+                    axis.stop()?;
+                    axis.status()
+                }),
+            )
+            .await?;
+        self.observe_axis(&status);
+        Ok(status)
+    }
+
     /// Start a move or homing (`f`) unless the e-stop is latched, checked on the device thread;
     /// an e-stop that trips while the driver call runs stops the axis again before answering.
     async fn start_axis(
@@ -174,32 +249,53 @@ impl DeviceHandle {
             })
         }
     }
+}
 
-    /// Poll the axis and record what it reports (moving or idle).
-    pub async fn axis_status(&self) -> Result<AxisStatus, DeviceError> {
-        let status = self.with_axis("status", |axis| axis.status()).await?;
-        self.observe_axis(&status);
-        Ok(status)
+impl CameraCommands<'_> {
+    /// Set the camera's exposure and read back what it took.
+    pub async fn configure(
+        &self,
+        settings: ExposureSettings,
+    ) -> Result<FrameSettings, DeviceError> {
+        self.with_camera("configure", self.timeout, move |camera| {
+            camera.configure(&settings)
+        })
+        .await
     }
 
-    /// Stop the axis within `timeout`, even if the command reaches a hung device late, and
-    /// read where it is; for the e-stop.
-    pub async fn stop_axis_now(&self, timeout: Duration) -> Result<AxisStatus, DeviceError> {
-        let command = "stop";
-        let status = self
-            .call_even_late(
-                command,
-                timeout,
-                on_axis(&self.info.id, command, |axis| {
-                    axis.stop()?;
-                    axis.status()
-                }),
-            )
+    /// Take one frame within `timeout` unless the e-stop is latched (checked on the device
+    /// thread); a frame whose exposure an e-stop interrupted is discarded and refused too.
+    pub async fn expose(
+        &self,
+        exposure: Exposure,
+        timeout: Duration,
+    ) -> Result<Frame, CommandError> {
+        let latch = self.latch.clone();
+        let command = match exposure {
+            Exposure::Light => "capture",
+            Exposure::Dark => "capture_dark",
+        };
+        let frame = self
+            .with_camera(command, timeout, move |camera| {
+                // The count first: a trip between the two reads is then seen afterwards.
+                let trips = latch.trips();
+                if latch.is_latched() {
+                    return Ok(None);
+                }
+                let frame = match exposure {
+                    Exposure::Light => camera.capture()?,
+                    Exposure::Dark => camera.capture_dark()?,
+                };
+                Ok((latch.trips() == trips).then_some(frame))
+            })
             .await?;
-        self.observe_axis(&status);
-        Ok(status)
+        frame.ok_or_else(|| CommandError::Estopped {
+            device: self.info.id.clone(),
+        })
     }
+}
 
+impl LampCommands<'_> {
     /// Poll the lamp and record what it reports.
     pub async fn lamp_status(&self) -> Result<LampStatus, DeviceError> {
         let status = self.with_lamp("status", |lamp| lamp.status()).await?;
@@ -270,6 +366,8 @@ mod tests {
         let (lamp, axis, _rx) = lamp_and_axis(&world);
         axis.latch().trip();
         let refused = axis
+            .axis()
+            .unwrap()
             .start_axis("start_move", |a| a.start_move(0.5))
             .await
             .unwrap_err();
@@ -282,20 +380,22 @@ mod tests {
             "device `arm`: emergency stop is latched; POST /api/v1/estop/reset to release"
         );
         assert!(matches!(
-            lamp.lamp_set(true, 1.0).await,
+            lamp.lamp().unwrap().lamp_set(true, 1.0).await,
             Err(CommandError::Estopped { .. })
         ));
         assert!(
-            !lamp.lamp_set(false, 1.0).await.unwrap().on,
+            !lamp.lamp().unwrap().lamp_set(false, 1.0).await.unwrap().on,
             "off is always allowed"
         );
         assert!(world.knobs().moves_started.is_empty());
         assert_eq!(axis.state(), DeviceState::Idle, "a refusal is no fault");
         axis.latch().reset();
-        axis.start_axis("start_move", |a| a.start_move(0.5))
+        axis.axis()
+            .unwrap()
+            .start_axis("start_move", |a| a.start_move(0.5))
             .await
             .unwrap();
-        assert!(lamp.lamp_set(true, 1.0).await.unwrap().on);
+        assert!(lamp.lamp().unwrap().lamp_set(true, 1.0).await.unwrap().on);
     }
 
     #[tokio::test]
@@ -305,7 +405,12 @@ mod tests {
         world.stall("arm");
         let starting = tokio::spawn({
             let axis = axis.clone();
-            async move { axis.start_axis("start_move", |a| a.start_move(0.75)).await }
+            async move {
+                axis.axis()
+                    .unwrap()
+                    .start_axis("start_move", |a| a.start_move(0.75))
+                    .await
+            }
         });
         // The job passed the latch check and is inside the driver's start_move.
         while world.blocked("arm") == 0 {
@@ -317,7 +422,7 @@ mod tests {
             starting.await.unwrap(),
             Err(CommandError::Estopped { .. })
         ));
-        let status = axis.axis_status().await.unwrap();
+        let status = axis.axis().unwrap().axis_status().await.unwrap();
         assert_eq!(status.target, Some(status.position), "stopped again");
         assert!(!status.moving);
     }
@@ -329,17 +434,19 @@ mod tests {
         axis.with_axis("start_move", |a| a.start_move(1.0))
             .await
             .unwrap();
-        axis.axis_status().await.unwrap();
+        axis.axis().unwrap().axis_status().await.unwrap();
         world.stall("arm");
         // A poll hangs on the device thread; the stop queues behind it and its caller gives up.
-        assert!(axis.axis_status().await.is_err());
+        assert!(axis.axis().unwrap().axis_status().await.is_err());
         let err = axis
+            .axis()
+            .unwrap()
             .stop_axis_now(Duration::from_millis(100))
             .await
             .unwrap_err();
         assert_eq!(err.kind, DeviceErrorKind::Timeout);
         world.release("arm");
-        let status = axis.axis_status().await.unwrap();
+        let status = axis.axis().unwrap().axis_status().await.unwrap();
         assert!(
             !status.moving && status.position < 1.0,
             "the stop ran once the device answered: {status:?}"
@@ -363,7 +470,7 @@ mod tests {
         // The fake axis only records the injection; a stall stands in for its effect.
         world.stall("arm");
         assert_eq!(
-            axis.axis_status().await.unwrap_err().kind,
+            axis.axis().unwrap().axis_status().await.unwrap_err().kind,
             DeviceErrorKind::Timeout
         );
         world.release("arm");
@@ -377,7 +484,7 @@ mod tests {
         assert!(!lines.iter().any(|l| l.starts_with("WARN")), "{lines:#?}");
         axis.clear_faults().await.unwrap();
         world.stall("arm");
-        assert!(axis.axis_status().await.is_err());
+        assert!(axis.axis().unwrap().axis_status().await.is_err());
         world.release("arm");
         assert!(
             log.lines()

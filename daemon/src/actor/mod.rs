@@ -19,7 +19,7 @@ use tokio::sync::{OwnedMutexGuard, broadcast, oneshot};
 mod commands;
 mod reconnect;
 
-pub use commands::{CommandError, Exposure};
+pub use commands::{AxisCommands, CameraCommands, CommandError, Commands, Exposure, LampCommands};
 pub use reconnect::Opener;
 use reconnect::{Opened, with_noise};
 
@@ -601,7 +601,7 @@ mod tests {
         let world = FakeWorld::new();
         let (axis, mut rx) = handle(&world, Duration::from_millis(100));
         world.stall("arm");
-        let err = axis.axis_status().await.unwrap_err();
+        let err = axis.axis().unwrap().axis_status().await.unwrap_err();
         assert_eq!(err.kind, DeviceErrorKind::Timeout);
         assert!(err.message.contains("`status`"), "{}", err.message);
         assert_eq!(axis.state(), DeviceState::Faulted);
@@ -619,7 +619,7 @@ mod tests {
         ));
 
         world.release("arm");
-        let status = axis.axis_status().await.unwrap();
+        let status = axis.axis().unwrap().axis_status().await.unwrap();
         assert_eq!(status.position, 0.0);
         assert_eq!(axis.state(), DeviceState::Idle);
         assert!(axis.describe().fault.is_none());
@@ -637,7 +637,7 @@ mod tests {
         let world = FakeWorld::new();
         let (axis, _rx) = handle(&world, Duration::from_secs(5));
         world.panic_next("arm");
-        let err = axis.axis_status().await.unwrap_err();
+        let err = axis.axis().unwrap().axis_status().await.unwrap_err();
         assert_eq!(err.kind, DeviceErrorKind::Other);
         assert!(
             err.message
@@ -646,7 +646,7 @@ mod tests {
             err.message
         );
         assert_eq!(axis.state(), DeviceState::Faulted);
-        assert!(axis.axis_status().await.is_ok());
+        assert!(axis.axis().unwrap().axis_status().await.is_ok());
         assert_eq!(axis.state(), DeviceState::Idle);
     }
 
@@ -660,8 +660,11 @@ mod tests {
             .unwrap_err();
         assert_eq!(err.kind, DeviceErrorKind::OutOfRange);
         assert_eq!(axis.state(), DeviceState::Idle);
-        let err = axis.lamp_status().await.unwrap_err();
+        let Err(err) = axis.lamp() else {
+            panic!("an axis has no lamp commands");
+        };
         assert_eq!(err.kind, DeviceErrorKind::Unsupported);
+        assert_eq!(axis.state(), DeviceState::Idle);
     }
 
     #[tokio::test]
@@ -672,7 +675,7 @@ mod tests {
             .await
             .unwrap();
         let mut polls = 0;
-        while axis.axis_status().await.unwrap().moving {
+        while axis.axis().unwrap().axis_status().await.unwrap().moving {
             assert_eq!(axis.state(), DeviceState::Moving);
             polls += 1;
         }
@@ -692,9 +695,9 @@ mod tests {
     async fn lamp_switches_are_announced_though_the_state_stays_idle() {
         let world = FakeWorld::new();
         let (lamp, _axis, mut rx) = lamp_and_axis(&world);
-        lamp.lamp_set(true, 0.5).await.unwrap();
-        lamp.lamp_status().await.unwrap();
-        lamp.lamp_set(false, 0.5).await.unwrap();
+        lamp.lamp().unwrap().lamp_set(true, 0.5).await.unwrap();
+        lamp.lamp().unwrap().lamp_status().await.unwrap();
+        lamp.lamp().unwrap().lamp_set(false, 0.5).await.unwrap();
         let lamp_status = |on| Some(DeviceStatus::Lamp(LampStatus { on, intensity: 0.5 }));
         assert_eq!(
             states(drain(&mut rx)),

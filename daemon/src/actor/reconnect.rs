@@ -163,6 +163,8 @@ mod tests {
         turntable.reconnect().await.expect("reopens once free");
         assert_eq!(turntable.state(), DeviceState::Idle);
         turntable
+            .axis()
+            .unwrap()
             .axis_status()
             .await
             .expect("answers after reopening");

@@ -36,10 +36,10 @@ pub async fn get_one(
     let device = state.rig.device(&id)?;
     match device.kind() {
         DeviceKind::Axis => {
-            device.axis_status().await?;
+            device.axis()?.axis_status().await?;
         }
         DeviceKind::Lamp => {
-            device.lamp_status().await?;
+            device.lamp()?.lamp_status().await?;
         }
         DeviceKind::Camera => {}
     }
@@ -125,7 +125,7 @@ pub async fn reconnect(
     detached(async move {
         device.reconnect().await?;
         if device.kind() == DeviceKind::Axis {
-            device.axis_status().await?;
+            device.axis()?.axis_status().await?;
         }
         Ok::<_, ApiError>(device.describe())
     })
@@ -166,7 +166,7 @@ pub async fn lamp(
     let intensity = match (request.intensity, device.last_status()) {
         (Some(i), _) => i,
         (None, Some(DeviceStatus::Lamp(s))) => s.intensity,
-        (None, _) => device.lamp_status().await?.intensity,
+        (None, _) => device.lamp()?.lamp_status().await?.intensity,
     };
     // Switching off is always allowed, like stop; switching on waits for no capture.
     let _claim = if request.on {
@@ -181,7 +181,7 @@ pub async fn lamp(
     } else {
         None
     };
-    Ok(Json(device.lamp_set(request.on, intensity).await?))
+    Ok(Json(device.lamp()?.lamp_set(request.on, intensity).await?))
 }
 
 /// Inject a fault into a device that supports it (simulated devices, emulators).

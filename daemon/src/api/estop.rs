@@ -68,6 +68,8 @@ mod tests {
                 .rig
                 .device("lamp")
                 .unwrap()
+                .lamp()
+                .unwrap()
                 .lamp_status()
                 .await
                 .unwrap()

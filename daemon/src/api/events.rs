@@ -156,6 +156,8 @@ mod tests {
             .rig
             .device("lamp")
             .unwrap()
+            .lamp()
+            .unwrap()
             .lamp_set(true, 0.5)
             .await
             .unwrap();

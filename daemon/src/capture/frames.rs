@@ -317,7 +317,12 @@ async fn take_once(
         iso: plan.iso,
         format: plan.format,
     };
-    let read_back = camera.configure(asked).await.map_err(device_attempt)?;
+    let read_back = camera
+        .camera()
+        .map_err(device_attempt)?
+        .configure(asked)
+        .await
+        .map_err(device_attempt)?;
     verify::check_settings("read back", &asked, &read_back).map_err(Attempt::Retake)?;
     let timeout = Duration::from_secs_f64(exposure_s) + camera.timeout();
     // A dark of a camera that cannot cover its lens is an ordinary frame, the lens capped by hand.
@@ -328,6 +333,8 @@ async fn take_once(
         Exposure::Light
     };
     let mut frame = camera
+        .camera()
+        .map_err(device_attempt)?
         .expose(exposure, timeout)
         .await
         .map_err(|e| match e {

@@ -10,8 +10,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use lumitexel_daemon::prompts::PromptQueue;
 use lumitexel_daemon::{Rig, Storage, config, motion};
 use lumitexel_protocol::{
-    AxisMotion, CaptureRequest, DarkLibraryMode, DeviceKind, DeviceStatus, Event, PixelFormat,
-    RegisterRequest,
+    AxisMotion, CaptureRequest, DarkLibraryMode, DeviceStatus, Event, PixelFormat, RegisterRequest,
 };
 use tokio::sync::broadcast;
 
@@ -109,11 +108,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             place(&rig, spec).await?;
         }
         if let Some(switch) = args.lamp {
-            for lamp in rig
-                .devices()
-                .iter()
-                .filter(|d| d.kind() == DeviceKind::Lamp)
-            {
+            for lamp in rig.devices().iter().filter_map(|d| d.lamp().ok()) {
                 let intensity = match lamp.last_status() {
                     Some(DeviceStatus::Lamp(s)) if s.intensity > 0.0 => s.intensity,
                     _ => 1.0,

@@ -26,7 +26,10 @@ pub(super) async fn check(device: &Arc<DeviceHandle>, checks: &mut Checks<'_>) {
     checks.record("capabilities", capabilities(&limits));
     let tolerance = arrival_tolerance(&limits);
     let started = Instant::now();
-    let status = device.axis_status().await;
+    let status = match device.axis() {
+        Ok(axis) => axis.axis_status().await,
+        Err(e) => Err(e),
+    };
     checks.record(
         "status",
         match &status {
@@ -115,7 +118,12 @@ async fn move_to(
         .await
         .map_err(|e| e.to_string())?;
     // Read back on its own, as a caller would after the move.
-    let status = device.axis_status().await.map_err(|e| e.to_string())?;
+    let status = device
+        .axis()
+        .map_err(|e| e.to_string())?
+        .axis_status()
+        .await
+        .map_err(|e| e.to_string())?;
     let error = (status.position - target).abs();
     let detail = format!(
         "to {}, read back {} (off by {}, tolerance {})",
@@ -137,10 +145,20 @@ async fn refuse_beyond(
     limits: &AxisCapabilities,
     tolerance: f64,
 ) -> Result<String, String> {
-    let before = device.axis_status().await.map_err(|e| e.to_string())?;
+    let before = device
+        .axis()
+        .map_err(|e| e.to_string())?
+        .axis_status()
+        .await
+        .map_err(|e| e.to_string())?;
     let beyond = 0.1 * (limits.max - limits.min);
     for target in [limits.max + beyond, limits.min - beyond] {
-        match device.start_move(target).await {
+        match device
+            .axis()
+            .map_err(|e| e.to_string())?
+            .start_move(target)
+            .await
+        {
             Err(CommandError::Device(e)) if e.kind == DeviceErrorKind::OutOfRange => {}
             Err(CommandError::Estopped { .. }) => {
                 return Err(format!("{}: {LATCHED_MESSAGE}", show(target, limits)));
@@ -161,7 +179,12 @@ async fn refuse_beyond(
             }
         }
     }
-    let after = device.axis_status().await.map_err(|e| e.to_string())?;
+    let after = device
+        .axis()
+        .map_err(|e| e.to_string())?
+        .axis_status()
+        .await
+        .map_err(|e| e.to_string())?;
     if after.moving || (after.position - before.position).abs() > tolerance {
         return Err(format!(
             "refused, but the axis moved from {} to {}",
@@ -179,7 +202,12 @@ async fn refuse_beyond(
 
 /// Start a long move and stop it once it is under way: the axis must stand, short of the target.
 async fn stop(device: &Arc<DeviceHandle>, limits: &AxisCapabilities) -> Result<String, String> {
-    let start = device.axis_status().await.map_err(|e| e.to_string())?;
+    let start = device
+        .axis()
+        .map_err(|e| e.to_string())?
+        .axis_status()
+        .await
+        .map_err(|e| e.to_string())?;
     let margin = 0.05 * (limits.max - limits.min);
     let far = if start.position - limits.min > limits.max - start.position {
         limits.min + margin
@@ -193,7 +221,12 @@ async fn stop(device: &Arc<DeviceHandle>, limits: &AxisCapabilities) -> Result<S
     let stopped: AxisStatus = motion::stop(device, true)
         .await
         .map_err(|e| e.to_string())?;
-    let again = device.axis_status().await.map_err(|e| e.to_string())?;
+    let again = device
+        .axis()
+        .map_err(|e| e.to_string())?
+        .axis_status()
+        .await
+        .map_err(|e| e.to_string())?;
     if stopped.moving || again.moving || again.position != stopped.position {
         return Err(format!(
             "still moving after stop: {} then {}",
@@ -260,7 +293,12 @@ async fn under_way(device: &DeviceHandle, from: f64, tolerance: f64) -> Result<(
     let mut ticks = tokio::time::interval(motion::POLL_INTERVAL);
     loop {
         ticks.tick().await;
-        let status = device.axis_status().await.map_err(|e| e.to_string())?;
+        let status = device
+            .axis()
+            .map_err(|e| e.to_string())?
+            .axis_status()
+            .await
+            .map_err(|e| e.to_string())?;
         if !status.moving || (status.position - from).abs() > tolerance {
             return Ok(());
         }

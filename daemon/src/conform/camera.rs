@@ -100,7 +100,12 @@ async fn configure(
     device: &DeviceHandle,
     settings: ExposureSettings,
 ) -> Result<FrameSettings, String> {
-    device.configure(settings).await.map_err(|e| e.to_string())
+    device
+        .camera()
+        .map_err(|e| e.to_string())?
+        .configure(settings)
+        .await
+        .map_err(|e| e.to_string())
 }
 
 fn exposure_matches(
@@ -139,6 +144,8 @@ async fn frame(
         Exposure::Light
     };
     let frame: Frame = device
+        .camera()
+        .map_err(|e| e.to_string())?
         .expose(exposure, timeout)
         .await
         .map_err(|e| e.to_string())?;
@@ -189,6 +196,8 @@ async fn refuse(
 ) -> Result<String, String> {
     let beyond = caps.exposure_max_s * 4.0;
     let answer = device
+        .camera()
+        .map_err(|e| e.to_string())?
         .configure(ExposureSettings {
             exposure_s: beyond,
             ..settings

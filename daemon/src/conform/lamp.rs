@@ -48,10 +48,17 @@ pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
 /// Switch and read back with a separate status call.
 async fn switch(device: &DeviceHandle, on: bool, intensity: f64) -> Result<String, String> {
     let answered = device
+        .lamp()
+        .map_err(|e| e.to_string())?
         .lamp_set(on, intensity)
         .await
         .map_err(|e| e.to_string())?;
-    let status = device.lamp_status().await.map_err(|e| e.to_string())?;
+    let status = device
+        .lamp()
+        .map_err(|e| e.to_string())?
+        .lamp_status()
+        .await
+        .map_err(|e| e.to_string())?;
     let dimmable = matches!(device.capabilities(), Capabilities::Lamp(c) if c.dimmable);
     let wrong = status.on != on
         || status != answered
@@ -66,9 +73,19 @@ async fn switch(device: &DeviceHandle, on: bool, intensity: f64) -> Result<Strin
 
 /// The driver must refuse intensities outside 0..1 and leave the lamp as it was.
 async fn refuse(device: &DeviceHandle) -> Result<String, String> {
-    let before = device.lamp_status().await.map_err(|e| e.to_string())?;
+    let before = device
+        .lamp()
+        .map_err(|e| e.to_string())?
+        .lamp_status()
+        .await
+        .map_err(|e| e.to_string())?;
     for intensity in [1.5, -0.1] {
-        match device.lamp_set(true, intensity).await {
+        match device
+            .lamp()
+            .map_err(|e| e.to_string())?
+            .lamp_set(true, intensity)
+            .await
+        {
             Err(CommandError::Device(e)) if e.kind == DeviceErrorKind::OutOfRange => {}
             Err(CommandError::Estopped { .. }) => {
                 return Err(format!("intensity {intensity}: {LATCHED_MESSAGE}"));
@@ -80,7 +97,11 @@ async fn refuse(device: &DeviceHandle) -> Result<String, String> {
                 ));
             }
             Ok(status) => {
-                let _ = device.lamp_set(false, before.intensity).await;
+                let _ = device
+                    .lamp()
+                    .map_err(|e| e.to_string())?
+                    .lamp_set(false, before.intensity)
+                    .await;
                 return Err(format!(
                     "the driver accepted intensity {intensity} and reports {}",
                     show(&status)
@@ -88,7 +109,12 @@ async fn refuse(device: &DeviceHandle) -> Result<String, String> {
             }
         }
     }
-    let after = device.lamp_status().await.map_err(|e| e.to_string())?;
+    let after = device
+        .lamp()
+        .map_err(|e| e.to_string())?
+        .lamp_status()
+        .await
+        .map_err(|e| e.to_string())?;
     if after != before {
         return Err(format!(
             "refused, but the lamp changed from {} to {}",

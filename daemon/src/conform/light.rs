@@ -29,37 +29,59 @@ pub(super) async fn check(
     let timeout = camera.timeout() + Duration::from_secs_f64(read_back.exposure_s);
     let mut before = Vec::new();
     for lamp in lamps {
-        match lamp.lamp_status().await {
+        let status = match lamp.lamp() {
+            Ok(lamp) => lamp.lamp_status().await,
+            Err(e) => Err(e),
+        };
+        match status {
             Ok(status) => before.push((lamp.clone(), status)),
             Err(e) => return Some(Err(format!("lamp `{}`: {e}", lamp.id()))),
         }
     }
     let taken = async {
         for lamp in lamps {
-            lamp.lamp_set(true, 1.0)
+            lamp.lamp()
+                .map_err(|e| e.to_string())?
+                .lamp_set(true, 1.0)
                 .await
                 .map_err(|e| format!("switching lamp `{}` on: {e}", lamp.id()))?;
         }
         let light = camera
+            .camera()
+            .map_err(|e| e.to_string())?
             .expose(Exposure::Light, timeout)
             .await
             .map_err(|e| e.to_string())?;
         let dark = if caps.lens_cap {
-            camera.expose(Exposure::Dark, timeout).await
+            camera
+                .camera()
+                .map_err(|e| e.to_string())?
+                .expose(Exposure::Dark, timeout)
+                .await
         } else {
             for lamp in lamps {
-                lamp.lamp_set(false, 1.0)
+                lamp.lamp()
+                    .map_err(|e| e.to_string())?
+                    .lamp_set(false, 1.0)
                     .await
                     .map_err(|e| format!("switching lamp `{}` off: {e}", lamp.id()))?;
             }
-            camera.expose(Exposure::Light, timeout).await
+            camera
+                .camera()
+                .map_err(|e| e.to_string())?
+                .expose(Exposure::Light, timeout)
+                .await
         }
         .map_err(|e| e.to_string())?;
         Ok::<_, String>((light, dark))
     }
     .await;
     for (lamp, status) in before {
-        if let Err(e) = lamp.lamp_set(status.on, status.intensity).await {
+        let put_back = match lamp.lamp() {
+            Ok(lamp) => lamp.lamp_set(status.on, status.intensity).await,
+            Err(e) => Err(e.into()),
+        };
+        if let Err(e) = put_back {
             tracing::warn!(lamp = lamp.id(), "not put back as it was: {e}");
         }
     }

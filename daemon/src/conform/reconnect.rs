@@ -24,7 +24,12 @@ async fn reconnect(device: &Arc<DeviceHandle>) -> Result<String, String> {
     let reopened = format!("reopened in {} ms", started.elapsed().as_millis());
     match device.kind() {
         DeviceKind::Axis => {
-            let status = device.axis_status().await.map_err(|e| e.to_string())?;
+            let status = device
+                .axis()
+                .map_err(|e| e.to_string())?
+                .axis_status()
+                .await
+                .map_err(|e| e.to_string())?;
             let homes = axis_limits(device).is_ok_and(|l| l.homing);
             if status.homed || !homes {
                 return Ok(format!("{reopened}, position kept"));
@@ -39,6 +44,8 @@ async fn reconnect(device: &Arc<DeviceHandle>) -> Result<String, String> {
             }
         }
         DeviceKind::Lamp => device
+            .lamp()
+            .map_err(|e| e.to_string())?
             .lamp_status()
             .await
             .map(|s| format!("{reopened}, lamp reports on = {}", s.on))

@@ -43,9 +43,18 @@ pub fn angular_covariance(offset: &Vector3<f64>, sigma_rad: f64) -> Matrix3<f64>
     (distance * sigma_rad).powi(2) * (Matrix3::identity() - u * u.transpose())
 }
 
+/// Largest squared Mahalanobis distance (3 degrees of freedom) between the lamp found from the
+/// bar and where it was asked to go: beyond it one of them is wrong (a stray highlight taken for
+/// the lamp's, a person who put the lamp elsewhere), and the fix is not used. χ²₃ exceeds 25
+/// with probability 1.4·10⁻⁵.
+pub const MAX_DISAGREEMENT_CHI2: f64 = 25.0;
+
 /// How well the lamp was found, as the journal records it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LightFix {
+    /// Spheres of the bar whose highlights located the lamp (at least 3 of 6).
+    #[serde(default = "all_spheres")]
+    pub spheres: usize,
     /// RMS distance of the six reflected rays from the lamp, m.
     pub residual_m: f64,
     /// RMS distance of the predicted from the found highlights, px.
@@ -55,6 +64,10 @@ pub struct LightFix {
     /// σ of the light position used along the object's x, y, z, m (the fit, with the
     /// registration's rotation, fused with where the person was asked to put the lamp).
     pub sigma_m: [f64; 3],
+}
+
+fn all_spheres() -> usize {
+    lumitexel_core::light::BAR_SPHERES
 }
 
 /// Pixels beyond the registered object's outline that are masked out with it (registration
@@ -112,11 +125,24 @@ pub fn locate(
             + angular_covariance(&(measured - centre), REGISTRATION_SIGMA_DEG.to_radians());
     let asked = Point3::from(asked);
     let hand = asked_sigma_m;
+    let disagreement = chi2_apart(
+        (&measured, &measured_covariance),
+        (&asked, &Matrix3::from_diagonal_element(hand * hand)),
+    );
+    if disagreement > MAX_DISAGREEMENT_CHI2 {
+        return Err(format!(
+            "the lamp found from the bar is {:.0} mm from where it was asked to go, {:.1} σ: one \
+             of them is wrong",
+            1e3 * (measured - asked).norm(),
+            disagreement.sqrt()
+        ));
+    }
     let (position, covariance) = fuse(
         (&measured, &measured_covariance),
         (&asked, &Matrix3::from_diagonal_element(hand * hand)),
     );
     let fix = LightFix {
+        spheres: fit.lamp_highlights.iter().flatten().count(),
         residual_m: fit.lamp.residual_m,
         reprojection_rms_px: fit.lamp.reprojection_rms_px,
         confidence: fit.lamp.confidence,
@@ -165,6 +191,19 @@ fn object_pixels(camera: &Camera, object: &RayCaster, margin: i64) -> Vec<(u32, 
     pixels
 }
 
+/// Squared Mahalanobis distance between two estimates of one point under the sum of their
+/// covariances; infinite where that cannot be inverted.
+fn chi2_apart(
+    (a, a_cov): (&Point3<f64>, &Matrix3<f64>),
+    (b, b_cov): (&Point3<f64>, &Matrix3<f64>),
+) -> f64 {
+    let d = a - b;
+    (a_cov + b_cov)
+        .try_inverse()
+        .filter(|inverse| inverse.iter().all(|v| v.is_finite()))
+        .map_or(f64::INFINITY, |inverse| (d.transpose() * inverse * d)[0])
+}
+
 /// Two estimates of one point combined by their inverse covariances; the second alone where
 /// the first's covariance cannot be inverted.
 fn fuse(
@@ -199,6 +238,17 @@ mod tests {
         assert!(p.x.abs() < 1e-3 && p.y.abs() < 1e-3, "{p}");
         assert!((p.z - 1.0).abs() < 0.02, "{p}");
         assert!(cov[(2, 2)] < 0.01 && cov[(0, 0)] < 1e-6);
+        // Apart by 10 σ along x (σ² 0.01 + 0.01 m²): far past the gate; 1 σ is within it.
+        let each = Matrix3::from_diagonal_element(0.01);
+        let origin = Point3::origin();
+        let far = Point3::new(10.0 * 0.02f64.sqrt(), 0.0, 0.0);
+        let apart = chi2_apart((&far, &each), (&origin, &each));
+        assert!(
+            (apart - 100.0).abs() < 1e-9 && apart > MAX_DISAGREEMENT_CHI2,
+            "{apart}"
+        );
+        let near = Point3::new(0.02f64.sqrt(), 0.0, 0.0);
+        assert!(chi2_apart((&near, &each), (&origin, &each)) < MAX_DISAGREEMENT_CHI2);
         // An infinite covariance leaves the asked position.
         let infinite = Matrix3::from_diagonal_element(f64::INFINITY);
         let (p, _) = fuse((&measured, &infinite), (&asked, &asked_cov));

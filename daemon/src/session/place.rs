@@ -100,12 +100,14 @@ pub async fn light(rig: &Rig, view: u32, flash: bool) -> Result<(), SessionError
             _ => false,
         };
         if !already {
-            lamp.lamp_set(wanted, 1.0)
-                .await
-                .map_err(|e| SessionError::Lamp {
-                    view,
-                    message: format!("lamp `{}`: {e}", lamp.id()),
-                })?;
+            let switched = match lamp.lamp() {
+                Ok(lamp) => lamp.lamp_set(wanted, 1.0).await,
+                Err(e) => Err(e.into()),
+            };
+            switched.map_err(|e| SessionError::Lamp {
+                view,
+                message: format!("lamp `{}`: {e}", lamp.id()),
+            })?;
         }
     }
     Ok(())
