@@ -85,6 +85,8 @@ pub struct Knobs {
     pub drifting_light: bool,
     /// Each frame also comes as the camera's own file (`DSC_<sequence>.NEF`, a few bytes).
     pub original_files: bool,
+    /// Light frames take their exposure time in real time, and end early when interrupted.
+    pub real_time_exposures: bool,
     /// Commands now blocked by `stall`, by device id.
     blocked: HashMap<String, u32>,
 }
@@ -531,6 +533,27 @@ impl Camera for FakeCamera {
         })
     }
     fn capture(&mut self) -> Result<Frame, DeviceError> {
+        self.frame(false)
+    }
+    fn capture_interruptible(
+        &mut self,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Frame, DeviceError> {
+        if self.world.knobs().real_time_exposures {
+            let open =
+                std::time::Duration::from_secs_f64(self.settings.map_or(0.0, |s| s.exposure_s));
+            let start = std::time::Instant::now();
+            while start.elapsed() < open {
+                if interrupted() {
+                    return Err(DeviceError::new(
+                        DeviceErrorKind::Cancelled,
+                        &self.info.id,
+                        "exposure ended early",
+                    ));
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+        }
         self.frame(false)
     }
     fn capture_dark(&mut self) -> Result<Frame, DeviceError> {

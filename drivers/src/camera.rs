@@ -67,6 +67,15 @@ pub trait Camera: Device {
     fn configure(&mut self, settings: &ExposureSettings) -> Result<FrameSettings, DeviceError>;
     /// Expose and download one frame with the configured settings.
     fn capture(&mut self) -> Result<Frame, DeviceError>;
+    /// `capture`, ending the exposure early (`Cancelled`) once `interrupted` says so (an
+    /// e-stop); a driver that cannot end one early takes the whole frame, as this default does.
+    fn capture_interruptible(
+        &mut self,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Frame, DeviceError> {
+        let _ = interrupted;
+        self.capture()
+    }
     /// Expose one frame with the lens capped (or shutter closed) with the configured settings.
     fn capture_dark(&mut self) -> Result<Frame, DeviceError>;
     /// Bring a wedged camera back (re-open it, reset its port) keeping its settings; drivers

@@ -179,6 +179,13 @@ impl Camera for Recovering {
         self.run("capture", |c| c.capture())
     }
 
+    fn capture_interruptible(
+        &mut self,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Frame, DeviceError> {
+        self.run("capture", |c| c.capture_interruptible(interrupted))
+    }
+
     fn capture_dark(&mut self) -> Result<Frame, DeviceError> {
         self.run("capture_dark", |c| c.capture_dark())
     }

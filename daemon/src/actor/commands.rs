@@ -264,7 +264,8 @@ impl CameraCommands<'_> {
     }
 
     /// Take one frame within `timeout` unless the e-stop is latched (checked on the device
-    /// thread); a frame whose exposure an e-stop interrupted is discarded and refused too.
+    /// thread); an e-stop during the exposure ends it where the driver can (a bulb exposure)
+    /// and the frame is refused.
     pub async fn expose(
         &self,
         exposure: Exposure,
@@ -282,11 +283,16 @@ impl CameraCommands<'_> {
                 if latch.is_latched() {
                     return Ok(None);
                 }
+                let interrupted = || latch.trips() != trips;
                 let frame = match exposure {
-                    Exposure::Light => camera.capture()?,
-                    Exposure::Dark => camera.capture_dark()?,
+                    Exposure::Light => camera.capture_interruptible(&interrupted),
+                    Exposure::Dark => camera.capture_dark(),
                 };
-                Ok((latch.trips() == trips).then_some(frame))
+                // An e-stop during the exposure: whatever the driver made of it is refused.
+                if interrupted() {
+                    return Ok(None);
+                }
+                frame.map(Some)
             })
             .await?;
         frame.ok_or_else(|| CommandError::Estopped {
@@ -359,6 +365,56 @@ mod tests {
     use crate::actor::tests::{handle, lamp_and_axis};
     use crate::fake::FakeWorld;
     use lumitexel_drivers::DeviceErrorKind;
+
+    /// A 5 s exposure on a camera that can end one early: the e-stop 100 ms into it ends it
+    /// within a few polls, refused as `estopped`, and no frame is counted.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn an_estop_ends_a_long_exposure_where_the_driver_can() {
+        use crate::fake::FakeFactory;
+        use lumitexel_drivers::{DeviceSpec, DriverFactory};
+        use lumitexel_protocol::PixelFormat;
+        let world = FakeWorld::new();
+        world.knobs().real_time_exposures = true;
+        let spec = DeviceSpec {
+            id: "camera".into(),
+            kind: DeviceKind::Camera,
+            driver: "fake".into(),
+            options: toml::Table::new(),
+        };
+        let device = FakeFactory(world.clone()).open(&spec).unwrap();
+        let (events, _rx) = tokio::sync::broadcast::channel(16);
+        let latch = std::sync::Arc::new(crate::latch::EstopLatch::new());
+        let camera =
+            DeviceHandle::spawn(device, Duration::from_secs(2), events, latch.clone()).unwrap();
+        let settings = ExposureSettings {
+            exposure_s: 5.0,
+            iso: 100,
+            format: PixelFormat::RawLinear,
+        };
+        camera.camera().unwrap().configure(settings).await.unwrap();
+        let trip = tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            latch.trip();
+        });
+        let started = std::time::Instant::now();
+        let refused = camera
+            .camera()
+            .unwrap()
+            .expose(Exposure::Light, Duration::from_secs(10))
+            .await
+            .unwrap_err();
+        trip.await.unwrap();
+        assert!(
+            matches!(refused, CommandError::Estopped { .. }),
+            "{refused:?}"
+        );
+        assert!(
+            started.elapsed() < Duration::from_secs(1),
+            "the exposure ran {:?} after the e-stop",
+            started.elapsed()
+        );
+        assert_eq!(world.knobs().frames_taken, 0);
+    }
 
     #[tokio::test]
     async fn a_latched_estop_refuses_moves_and_lamp_on_until_reset() {

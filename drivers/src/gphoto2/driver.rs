@@ -493,8 +493,13 @@ impl Gphoto2Camera {
         Ok(())
     }
 
-    /// Take the exposure and return where the camera put the file.
-    fn expose(&self, plan: &ExposurePlan) -> Result<(String, String), DeviceError> {
+    /// Take the exposure and return where the camera put the file; a bulb exposure is closed
+    /// early (`Cancelled`) once `interrupted` says so.
+    fn expose(
+        &self,
+        plan: &ExposurePlan,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<(String, String), DeviceError> {
         let camera = self.camera()?;
         let id = &self.info.id;
         match plan {
@@ -520,8 +525,22 @@ impl Gphoto2Camera {
                     )
                 };
                 bulb(true)?;
-                std::thread::sleep(Duration::from_secs_f64(*seconds));
+                let open = Duration::from_secs_f64(*seconds);
+                let held = hold_open(open, interrupted);
                 bulb(false)?;
+                if held < open {
+                    // The camera still writes what it took; it is not downloaded.
+                    let _ = self.wait_for_file();
+                    return Err(DeviceError::new(
+                        DeviceErrorKind::Cancelled,
+                        id,
+                        format!(
+                            "bulb exposure closed after {:.2} s of {:.2} s: interrupted",
+                            held.as_secs_f64(),
+                            open.as_secs_f64()
+                        ),
+                    ));
+                }
                 self.wait_for_file()
             }
         }
@@ -878,6 +897,24 @@ impl Device for Gphoto2Camera {
     }
 }
 
+/// How often a bulb exposure looks whether it is to end early.
+const BULB_POLL: Duration = Duration::from_millis(20);
+
+/// Keep the shutter open for `open`, or until `interrupted` says so; how long it stayed open.
+fn hold_open(open: Duration, interrupted: &dyn Fn() -> bool) -> Duration {
+    let start = Instant::now();
+    loop {
+        let held = start.elapsed();
+        if held >= open {
+            return open;
+        }
+        if interrupted() {
+            return held;
+        }
+        std::thread::sleep(BULB_POLL.min(open - held));
+    }
+}
+
 impl Camera for Gphoto2Camera {
     fn camera_capabilities(&self) -> CameraCapabilities {
         let offer = &self.offer;
@@ -972,6 +1009,13 @@ impl Camera for Gphoto2Camera {
     }
 
     fn capture(&mut self) -> Result<Frame, DeviceError> {
+        self.capture_interruptible(&|| false)
+    }
+
+    fn capture_interruptible(
+        &mut self,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Frame, DeviceError> {
         let id = self.info.id.clone();
         let applied = self.applied.clone().ok_or_else(|| {
             DeviceError::new(
@@ -980,7 +1024,7 @@ impl Camera for Gphoto2Camera {
                 "configure the camera before capturing",
             )
         })?;
-        let (folder, name) = self.expose(&applied.plan)?;
+        let (folder, name) = self.expose(&applied.plan, interrupted)?;
         let file = self.download(&folder, &name)?;
         self.drain_events()?;
         let mut settings = applied.settings;
@@ -1088,6 +1132,20 @@ impl Camera for Gphoto2Camera {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A bulb exposure ends within a poll of the interruption, and runs its full time without.
+    #[test]
+    fn a_bulb_exposure_is_closed_when_interrupted() {
+        let open = Duration::from_secs(5);
+        let start = Instant::now();
+        let held = hold_open(open, &|| start.elapsed() > Duration::from_millis(100));
+        assert!(held < Duration::from_millis(300), "held {held:?}");
+        assert!(start.elapsed() < Duration::from_millis(300));
+        assert_eq!(
+            hold_open(Duration::from_millis(50), &|| false),
+            Duration::from_millis(50)
+        );
+    }
 
     #[test]
     fn sizes_and_f_numbers_parse() {
