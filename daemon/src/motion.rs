@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use lumitexel_drivers::DeviceError;
 use lumitexel_protocol::{
-    AxisCapabilities, AxisMotion, AxisStatus, Capabilities, ErrorCode, Event,
+    AxisCapabilities, AxisMotion, AxisStatus, Capabilities, DeviceState, ErrorCode, Event,
 };
 use tokio::task::JoinHandle;
 use tokio::time::{Instant, MissedTickBehavior};
@@ -213,11 +213,14 @@ pub async fn home(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, 
 /// Stop the axis where it is, whoever moves it; with `wait`, answer once it stands still.
 pub async fn stop(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, MotionError> {
     let limits = axis_limits(device)?;
+    // Moving: a move's task holds the axis and lets it go once it sees the stop. Standing, the
+    // holder is a capture (or another stop), which the stop does not wait for.
+    let was_moving = device.state() == DeviceState::Moving;
     device.axis()?.stop_axis().await?;
     let braking = travel_time(&limits, 0.0) * 2 + MARGIN;
     // A move being stopped holds the axis, and its task watches it already.
     let claim = device.try_claim();
-    let held = claim.is_none();
+    let held = claim.is_none() && was_moving;
     let settling = spawn_settle(device, claim.into_iter().collect(), braking, Goal::Still);
     let status = answer(device, settling, wait).await?;
     if wait && held {
@@ -422,7 +425,14 @@ mod tests {
             home(arm, false).await,
             Err(MotionError::Busy { .. })
         ));
+        // The holder here stands still (a capture): stop answers without waiting for it.
+        let stopping = std::time::Instant::now();
         assert!(!stop(arm, true).await.unwrap().moving);
+        assert!(
+            stopping.elapsed() < arm.timeout() / 2,
+            "stop waited {:?} for a claim no move holds",
+            stopping.elapsed()
+        );
         drop(claim);
         assert!(home(arm, true).await.unwrap().homed);
     }
