@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use lumitexel_drivers::DeviceError;
 use lumitexel_protocol::{
-    AxisCapabilities, AxisMotion, AxisStatus, Capabilities, DeviceState, ErrorCode, Event,
+    AxisCapabilities, AxisMotion, AxisStatus, Capabilities, ErrorCode, Event,
 };
 use tokio::task::JoinHandle;
 use tokio::time::{Instant, MissedTickBehavior};
@@ -138,7 +138,7 @@ pub fn arrival_tolerance(limits: &AxisCapabilities) -> f64 {
 }
 
 /// What settling waits for.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Goal {
     /// Standing at this position, within the arrival tolerance.
     At(f64),
@@ -213,9 +213,9 @@ pub async fn home(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, 
 /// Stop the axis where it is, whoever moves it; with `wait`, answer once it stands still.
 pub async fn stop(device: &Arc<DeviceHandle>, wait: bool) -> Result<AxisStatus, MotionError> {
     let limits = axis_limits(device)?;
-    // Moving: a move's task holds the axis and lets it go once it sees the stop. Standing, the
-    // holder is a capture (or another stop), which the stop does not wait for.
-    let was_moving = device.state() == DeviceState::Moving;
+    // A move's task holds the axis and lets it go once it sees the stop; any other holder (a
+    // capture) is not waited for.
+    let was_moving = device.is_settling();
     device.axis()?.stop_axis().await?;
     let braking = travel_time(&limits, 0.0) * 2 + MARGIN;
     // A move being stopped holds the axis, and its task watches it already.
@@ -266,8 +266,9 @@ fn spawn_settle(
     goal: Goal,
 ) -> JoinHandle<Result<AxisStatus, MotionError>> {
     let device = device.clone();
+    let mark = (goal != Goal::Still).then(|| device.mark_settling());
     tokio::spawn(async move {
-        let _held = held;
+        let _held = (held, mark);
         let result = settle(&device, budget, goal).await;
         if let Err(e) = &result
             && !matches!(e, MotionError::Device(_))

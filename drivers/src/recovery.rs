@@ -183,7 +183,17 @@ impl Camera for Recovering {
         &mut self,
         interrupted: &dyn Fn() -> bool,
     ) -> Result<Frame, DeviceError> {
-        self.run("capture", |c| c.capture_interruptible(interrupted))
+        // A retry after an interruption would start a fresh exposure: none is started.
+        self.run("capture", |c| {
+            if interrupted() {
+                return Err(DeviceError::new(
+                    DeviceErrorKind::Cancelled,
+                    &c.info().id,
+                    "interrupted before the exposure",
+                ));
+            }
+            c.capture_interruptible(interrupted)
+        })
     }
 
     fn capture_dark(&mut self) -> Result<Frame, DeviceError> {

@@ -62,12 +62,25 @@ pub fn calibrate(
         bar,
         &options.flash_position,
     )?;
-    let per_sphere = highlight_per_disc(lamp, Shot::Lamp, &fit.outlines(intrinsics));
-    let seen: Vec<(usize, Point2<f64>)> = per_sphere
-        .iter()
-        .enumerate()
-        .filter_map(|(k, h)| h.as_ref().ok().map(|h| (k, h.pixel)))
-        .collect();
+    let mut per_sphere = highlight_per_disc(lamp, Shot::Lamp, &fit.outlines(intrinsics));
+    // A highlight on a sphere's very rim may reflect off it in no direction: that sphere is
+    // left out too while three remain.
+    let lamp_fit = loop {
+        let seen: Vec<(usize, Point2<f64>)> = per_sphere
+            .iter()
+            .enumerate()
+            .filter_map(|(k, h)| h.as_ref().ok().map(|h| (k, h.pixel)))
+            .collect();
+        if seen.len() < MIN_LAMP_SPHERES {
+            break None;
+        }
+        match locate_lamp_from(intrinsics, &fit, &seen, options.world_to_camera.as_ref()) {
+            Err(e @ LightError::OffSphere { sphere, .. }) if seen.len() > MIN_LAMP_SPHERES => {
+                per_sphere[sphere] = Err(e);
+            }
+            other => break Some(other?),
+        }
+    };
     let (lamp_highlights, lamp_missing): (Vec<Option<Highlight>>, Vec<LightError>) = {
         let mut missing = Vec::new();
         let found = per_sphere
@@ -76,16 +89,16 @@ pub fn calibrate(
             .collect();
         (found, missing)
     };
-    if seen.len() < MIN_LAMP_SPHERES {
+    let Some(lamp_fit) = lamp_fit else {
+        let found = lamp_highlights.iter().flatten().count();
         return Err(lamp_missing
             .into_iter()
             .next()
             .unwrap_or(LightError::TooFewHighlights {
                 shot: Shot::Lamp,
-                found: seen.len(),
+                found,
             }));
-    }
-    let lamp_fit = locate_lamp_from(intrinsics, &fit, &seen, options.world_to_camera.as_ref())?;
+    };
     Ok(LightCalibration {
         bar: fit,
         flash_highlights,

@@ -270,14 +270,16 @@ pub fn assemble(
     lumitexels
 }
 
-/// Adds (σ·m)² to every channel's variance of every sample, m the median over all samples of
-/// their reflectance (mean of the channels): one scale for the whole object, so a lumitexel
-/// that only hidden views saw (all its samples black) weighs no more than any other.
+/// Adds (σ·m)² to every channel's variance of every sample, m the median over the samples that
+/// are not black of their reflectance (mean of the channels): one scale for the whole object,
+/// so a lumitexel that only hidden views saw (all its samples black) weighs no more than any
+/// other, however many samples are black.
 fn add_correspondence_variance(per_texel: &mut [Vec<RawSample>], sigma: f64) {
     let mut levels: Vec<f32> = per_texel
         .iter()
         .flatten()
         .map(|s| (s.reflectance[0] + s.reflectance[1] + s.reflectance[2]) / 3.0)
+        .filter(|level| *level > 0.0)
         .collect();
     if levels.is_empty() || sigma <= 0.0 {
         return;

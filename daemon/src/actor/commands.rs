@@ -1,6 +1,6 @@
 //! The fixed set of commands a device handle offers, by kind (`CameraCommands`, `AxisCommands`,
-//! `LampCommands`: a move of a camera does not compile); nothing outside the actor runs a
-//! closure on a device. Starting a move, homing, switching a lamp on and exposing check the rig's
+//! `LampCommands`: a move needs axis commands, taken once from a handle of that kind, so no
+//! move reaches a camera by accident); nothing outside the actor runs a closure on a device. Starting a move, homing, switching a lamp on and exposing check the rig's
 //! e-stop latch on the device thread, so an e-stop sent before the command reached the device
 //! always wins, and no caller (API, capture, conform, session) can forget the check.
 

@@ -3,7 +3,7 @@
 //! Commands that start motion or light check the rig's e-stop latch on the device thread.
 
 use std::panic::{self, AssertUnwindSafe};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, mpsc};
 use std::time::Duration;
 
@@ -74,6 +74,17 @@ pub struct DeviceHandle {
     fault_clearer: Option<Arc<dyn FaultClearer>>,
     /// Faults were injected and not cleared since: failures are logged as expected ones.
     injected: AtomicBool,
+    /// Moves and homings being watched to rest (`Settling` marks).
+    settling: Arc<AtomicUsize>,
+}
+
+/// Held while a move or homing of an axis is watched to rest; see `DeviceHandle::is_settling`.
+pub struct Settling(Arc<AtomicUsize>);
+
+impl Drop for Settling {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 impl DeviceHandle {
@@ -128,6 +139,7 @@ impl DeviceHandle {
             operator_wait,
             fault_clearer,
             injected: AtomicBool::new(false),
+            settling: Arc::new(AtomicUsize::new(0)),
         })
     }
 
@@ -234,6 +246,17 @@ impl DeviceHandle {
         };
         let planner = self.planners.as_ref()?.of(&limits.controller?);
         Some(planner.lock_owned().await)
+    }
+
+    /// Mark a move or homing of this axis as being watched to rest, until the mark is dropped.
+    pub fn mark_settling(&self) -> Settling {
+        self.settling.fetch_add(1, Ordering::SeqCst);
+        Settling(self.settling.clone())
+    }
+
+    /// Whether a move or homing of this axis is being watched to rest.
+    pub fn is_settling(&self) -> bool {
+        self.settling.load(Ordering::SeqCst) > 0
     }
 
     /// Claim the device for a long operation, or None when another one holds it.

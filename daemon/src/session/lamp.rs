@@ -39,10 +39,8 @@ pub fn of_view(
         (Some(hands), Some(calibration), true) => {
             // Where it was placed (a turntable turned by hand included), as one σ per axis.
             let placed = (hands.free, false);
-            let sigma = place::light_sigma(rig, kinematics, position_m, placed);
-            let asked_sigma_m = (sigma.iter().map(|s| s * s).sum::<f64>() / 3.0)
-                .sqrt()
-                .max(1e-4);
+            let asked_sigma_m =
+                place::light_sigma(rig, kinematics, position_m, placed).map(|s| s.max(1e-4));
             let located = tokio::task::block_in_place(|| {
                 light_fix::locate(
                     (&folder.path.join(silhouette_folder), silhouette),

@@ -55,7 +55,7 @@ pub struct LightFix {
     /// Spheres of the bar whose highlights located the lamp (at least 3 of 6).
     #[serde(default = "all_spheres")]
     pub spheres: usize,
-    /// RMS distance of the six reflected rays from the lamp, m.
+    /// RMS distance of the reflected rays from the lamp, m.
     pub residual_m: f64,
     /// RMS distance of the predicted from the found highlights, px.
     pub reprojection_rms_px: f64,
@@ -76,14 +76,14 @@ const MASK_MARGIN: f64 = 0.01;
 
 /// The lamp of the view in `view_folder` in the object's frame (m), from the flash-lit
 /// silhouette in `silhouette_folder` and its registration `silhouette`, fused with `asked`
-/// (where the lamp was asked to go; object frame, m) of σ `asked_sigma_m` (m, each axis);
+/// (where the lamp was asked to go; object frame, m) of σ `asked_sigma_m` (m, along x, y, z);
 /// `object` is the session's mesh in its own frame, `centre` the point it turns about.
 pub fn locate(
     (silhouette_folder, silhouette): (&Path, &CaptureRecord),
     view_folder: &Path,
     (intrinsics, object): (&Intrinsics, &RayCaster),
     bar: &BarSpec,
-    (asked, asked_sigma_m, centre): ([f64; 3], f64, Point3<f64>),
+    (asked, asked_sigma_m, centre): ([f64; 3], [f64; 3], Point3<f64>),
 ) -> Result<([f64; 3], LightFix), String> {
     let result = silhouette
         .registration
@@ -123,11 +123,17 @@ pub fn locate(
     let measured_covariance =
         to_object.matrix() * fit.lamp.covariance_camera * to_object.matrix().transpose()
             + angular_covariance(&(measured - centre), REGISTRATION_SIGMA_DEG.to_radians());
+    if fit.lamp.confidence < MIN_CONFIDENCE {
+        return Err(format!(
+            "the highlights do not agree with one bar and one lamp (confidence {:.2}, {:.2} px)",
+            fit.lamp.confidence, fit.lamp.reprojection_rms_px
+        ));
+    }
     let asked = Point3::from(asked);
-    let hand = asked_sigma_m;
+    let asked_covariance = Matrix3::from_diagonal(&Vector3::from(asked_sigma_m.map(|s| s * s)));
     let disagreement = chi2_apart(
         (&measured, &measured_covariance),
-        (&asked, &Matrix3::from_diagonal_element(hand * hand)),
+        (&asked, &asked_covariance),
     );
     if disagreement > MAX_DISAGREEMENT_CHI2 {
         return Err(format!(
@@ -139,7 +145,7 @@ pub fn locate(
     }
     let (position, covariance) = fuse(
         (&measured, &measured_covariance),
-        (&asked, &Matrix3::from_diagonal_element(hand * hand)),
+        (&asked, &asked_covariance),
     );
     let fix = LightFix {
         spheres: fit.lamp_highlights.iter().flatten().count(),
@@ -148,12 +154,6 @@ pub fn locate(
         confidence: fit.lamp.confidence,
         sigma_m: std::array::from_fn(|k| covariance[(k, k)].max(0.0).sqrt()),
     };
-    if fix.confidence < MIN_CONFIDENCE {
-        return Err(format!(
-            "the highlights do not agree with one bar and one lamp (confidence {:.2}, {:.2} px)",
-            fix.confidence, fix.reprojection_rms_px
-        ));
-    }
     Ok((position.coords.into(), fix))
 }
 
@@ -192,11 +192,15 @@ fn object_pixels(camera: &Camera, object: &RayCaster, margin: i64) -> Vec<(u32, 
 }
 
 /// Squared Mahalanobis distance between two estimates of one point under the sum of their
-/// covariances; infinite where that cannot be inverted.
+/// covariances; 0 where a covariance is not finite (an estimate that says nothing disagrees with
+/// nothing), infinite where the sum cannot be inverted.
 fn chi2_apart(
     (a, a_cov): (&Point3<f64>, &Matrix3<f64>),
     (b, b_cov): (&Point3<f64>, &Matrix3<f64>),
 ) -> f64 {
+    if !a_cov.iter().chain(b_cov.iter()).all(|v| v.is_finite()) {
+        return 0.0;
+    }
     let d = a - b;
     (a_cov + b_cov)
         .try_inverse()
@@ -249,6 +253,8 @@ mod tests {
         );
         let near = Point3::new(0.02f64.sqrt(), 0.0, 0.0);
         assert!(chi2_apart((&near, &each), (&origin, &each)) < MAX_DISAGREEMENT_CHI2);
+        let unknown = Matrix3::from_diagonal_element(f64::INFINITY);
+        assert_eq!(chi2_apart((&far, &unknown), (&origin, &each)), 0.0);
         // An infinite covariance leaves the asked position.
         let infinite = Matrix3::from_diagonal_element(f64::INFINITY);
         let (p, _) = fuse((&measured, &infinite), (&asked, &asked_cov));
