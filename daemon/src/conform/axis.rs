@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use lumitexel_drivers::DeviceErrorKind;
 use lumitexel_protocol::{AxisCapabilities, AxisMotion, AxisStatus};
 
-use super::Checks;
+use super::{Checks, status_in_words};
 use crate::actor::{CommandError, DeviceHandle};
 use crate::latch::LATCHED_MESSAGE;
 use crate::motion::{self, arrival_tolerance, axis_limits};
@@ -118,12 +118,7 @@ async fn move_to(
         .await
         .map_err(|e| e.to_string())?;
     // Read back on its own, as a caller would after the move.
-    let status = device
-        .axis()
-        .map_err(|e| e.to_string())?
-        .axis_status()
-        .await
-        .map_err(|e| e.to_string())?;
+    let status = status_in_words(device).await?;
     let error = (status.position - target).abs();
     let detail = format!(
         "to {}, read back {} (off by {}, tolerance {})",
@@ -145,12 +140,7 @@ async fn refuse_beyond(
     limits: &AxisCapabilities,
     tolerance: f64,
 ) -> Result<String, String> {
-    let before = device
-        .axis()
-        .map_err(|e| e.to_string())?
-        .axis_status()
-        .await
-        .map_err(|e| e.to_string())?;
+    let before = status_in_words(device).await?;
     let beyond = 0.1 * (limits.max - limits.min);
     for target in [limits.max + beyond, limits.min - beyond] {
         match device
@@ -179,12 +169,7 @@ async fn refuse_beyond(
             }
         }
     }
-    let after = device
-        .axis()
-        .map_err(|e| e.to_string())?
-        .axis_status()
-        .await
-        .map_err(|e| e.to_string())?;
+    let after = status_in_words(device).await?;
     if after.moving || (after.position - before.position).abs() > tolerance {
         return Err(format!(
             "refused, but the axis moved from {} to {}",
@@ -202,12 +187,7 @@ async fn refuse_beyond(
 
 /// Start a long move and stop it once it is under way: the axis must stand, short of the target.
 async fn stop(device: &Arc<DeviceHandle>, limits: &AxisCapabilities) -> Result<String, String> {
-    let start = device
-        .axis()
-        .map_err(|e| e.to_string())?
-        .axis_status()
-        .await
-        .map_err(|e| e.to_string())?;
+    let start = status_in_words(device).await?;
     let margin = 0.05 * (limits.max - limits.min);
     let far = if start.position - limits.min > limits.max - start.position {
         limits.min + margin
@@ -221,12 +201,7 @@ async fn stop(device: &Arc<DeviceHandle>, limits: &AxisCapabilities) -> Result<S
     let stopped: AxisStatus = motion::stop(device, true)
         .await
         .map_err(|e| e.to_string())?;
-    let again = device
-        .axis()
-        .map_err(|e| e.to_string())?
-        .axis_status()
-        .await
-        .map_err(|e| e.to_string())?;
+    let again = status_in_words(device).await?;
     if stopped.moving || again.moving || again.position != stopped.position {
         return Err(format!(
             "still moving after stop: {} then {}",
@@ -293,12 +268,7 @@ async fn under_way(device: &DeviceHandle, from: f64, tolerance: f64) -> Result<(
     let mut ticks = tokio::time::interval(motion::POLL_INTERVAL);
     loop {
         ticks.tick().await;
-        let status = device
-            .axis()
-            .map_err(|e| e.to_string())?
-            .axis_status()
-            .await
-            .map_err(|e| e.to_string())?;
+        let status = status_in_words(device).await?;
         if !status.moving || (status.position - from).abs() > tolerance {
             return Ok(());
         }

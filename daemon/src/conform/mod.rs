@@ -177,6 +177,16 @@ pub async fn check_device(
 
 /// An error and its direct cause on one line (a device error's message already carries its
 /// driver's cause).
+/// The axis's status, or what kept it, in words.
+pub(crate) async fn status_in_words(
+    device: &DeviceHandle,
+) -> Result<lumitexel_protocol::AxisStatus, String> {
+    match device.axis() {
+        Ok(axis) => axis.axis_status().await.map_err(|e| e.to_string()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 fn chain(error: &dyn std::error::Error) -> String {
     match error.source() {
         Some(cause) => format!("{error}: {cause}"),

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use lumitexel_protocol::DeviceKind;
 
-use super::Checks;
+use super::{Checks, status_in_words};
 use crate::actor::DeviceHandle;
 use crate::motion::{self, axis_limits};
 
@@ -24,12 +24,7 @@ async fn reconnect(device: &Arc<DeviceHandle>) -> Result<String, String> {
     let reopened = format!("reopened in {} ms", started.elapsed().as_millis());
     match device.kind() {
         DeviceKind::Axis => {
-            let status = device
-                .axis()
-                .map_err(|e| e.to_string())?
-                .axis_status()
-                .await
-                .map_err(|e| e.to_string())?;
+            let status = status_in_words(device).await?;
             let homes = axis_limits(device).is_ok_and(|l| l.homing);
             if status.homed || !homes {
                 return Ok(format!("{reopened}, position kept"));
