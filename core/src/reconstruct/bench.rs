@@ -60,9 +60,28 @@ pub fn run(
     let kept = rendered.split_off(setup.views);
     let views: Vec<View> = rendered.into_iter().map(|v| v.view).collect();
     let heldout_views: Vec<View> = kept.into_iter().map(noise_free).collect();
+    let mut run = reconstruct_simulated(object, &views, &heldout_views, options, progress)?;
+    run.report
+        .timings_s
+        .insert("rendering".into(), render_seconds);
+    run.report
+        .timings_s
+        .insert("total".into(), started.elapsed().as_secs_f64());
+    Ok(run)
+}
+
+/// Reconstruct `object` from `views` and report it against the truth, scored on
+/// `heldout_views` (noise-free).
+fn reconstruct_simulated(
+    object: &BuiltinObject,
+    views: &[View],
+    heldout_views: &[View],
+    options: &ReconstructOptions,
+    progress: &dyn Progress,
+) -> Result<BenchRun, BenchError> {
     let atlas = build(&object.mesh, options.atlas_size, &AtlasOptions::default())?;
-    let (reconstruction, lumitexels, figures) = reconstruct(atlas, &views, options, progress)?;
-    let (heldout, images) = heldout_against_truth(&reconstruction, object, &heldout_views);
+    let (reconstruction, lumitexels, figures) = reconstruct(atlas, views, options, progress)?;
+    let (heldout, images) = heldout_against_truth(&reconstruction, object, heldout_views);
     let mut report = report(
         object.name,
         views.len(),
@@ -72,10 +91,6 @@ pub fn run(
     );
     report.heldout = heldout;
     add_truth(&mut report, &reconstruction, &lumitexels, &figures, object);
-    report.timings_s.insert("rendering".into(), render_seconds);
-    report
-        .timings_s
-        .insert("total".into(), started.elapsed().as_secs_f64());
     Ok(BenchRun {
         reconstruction,
         report,
@@ -540,17 +555,9 @@ mod tests {
             seed: 4,
             ..ReconstructOptions::default()
         };
-        let atlas = build(&object.mesh, options.atlas_size, &AtlasOptions::default()).unwrap();
-        let (reconstruction, lumitexels, figures) =
-            reconstruct(atlas, &views, &options, &NoProgress).unwrap();
-        let mut report = report(
-            object.name,
-            views.len(),
-            &reconstruction,
-            &lumitexels,
-            &figures,
-        );
-        add_truth(&mut report, &reconstruction, &lumitexels, &figures, &object);
+        let report = reconstruct_simulated(&object, &views, &[], &options, &NoProgress)
+            .unwrap()
+            .report;
         let truth = report.truth.unwrap();
         // Without it: the one-BRDF fit of all lumitexels predicted black (RMS 1.0), and the
         // clusters' diffuse albedo was 0 (error 1.0). The hidden texels seen only while hidden

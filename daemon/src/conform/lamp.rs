@@ -5,7 +5,7 @@ use lumitexel_drivers::DeviceErrorKind;
 use lumitexel_protocol::{Capabilities, LampStatus};
 
 use super::Checks;
-use crate::actor::{CommandError, DeviceHandle};
+use crate::actor::{CommandError, DeviceHandle, LampCommands};
 use crate::latch::LATCHED_MESSAGE;
 
 /// How far a read-back intensity may be from the one set: one step of an 8-bit dimmer.
@@ -35,31 +35,28 @@ pub(super) async fn check(device: &DeviceHandle, checks: &mut Checks<'_>) {
             )),
         },
     );
-    checks.record("on", switch(device, true, 1.0).await);
+    let lamp = match device.lamp() {
+        Ok(lamp) => lamp,
+        Err(e) => return checks.record("on", Err(e.to_string())),
+    };
+    checks.record("on", switch(lamp, true, 1.0).await);
     if capabilities.dimmable {
-        checks.record("intensity", switch(device, true, 0.5).await);
+        checks.record("intensity", switch(lamp, true, 0.5).await);
     } else {
         checks.skip("intensity", "the lamp is not dimmable");
     }
-    checks.record("off", switch(device, false, 0.5).await);
-    checks.record("out of range", refuse(device).await);
+    checks.record("off", switch(lamp, false, 0.5).await);
+    checks.record("out of range", refuse(lamp).await);
 }
 
 /// Switch and read back with a separate status call.
-async fn switch(device: &DeviceHandle, on: bool, intensity: f64) -> Result<String, String> {
-    let answered = device
-        .lamp()
-        .map_err(|e| e.to_string())?
+async fn switch(lamp: LampCommands<'_>, on: bool, intensity: f64) -> Result<String, String> {
+    let answered = lamp
         .lamp_set(on, intensity)
         .await
         .map_err(|e| e.to_string())?;
-    let status = device
-        .lamp()
-        .map_err(|e| e.to_string())?
-        .lamp_status()
-        .await
-        .map_err(|e| e.to_string())?;
-    let dimmable = matches!(device.capabilities(), Capabilities::Lamp(c) if c.dimmable);
+    let status = lamp.lamp_status().await.map_err(|e| e.to_string())?;
+    let dimmable = matches!(lamp.capabilities(), Capabilities::Lamp(c) if c.dimmable);
     let wrong = status.on != on
         || status != answered
         || (on && dimmable && (status.intensity - intensity).abs() > INTENSITY_TOLERANCE);
@@ -72,20 +69,10 @@ async fn switch(device: &DeviceHandle, on: bool, intensity: f64) -> Result<Strin
 }
 
 /// The driver must refuse intensities outside 0..1 and leave the lamp as it was.
-async fn refuse(device: &DeviceHandle) -> Result<String, String> {
-    let before = device
-        .lamp()
-        .map_err(|e| e.to_string())?
-        .lamp_status()
-        .await
-        .map_err(|e| e.to_string())?;
+async fn refuse(lamp: LampCommands<'_>) -> Result<String, String> {
+    let before = lamp.lamp_status().await.map_err(|e| e.to_string())?;
     for intensity in [1.5, -0.1] {
-        match device
-            .lamp()
-            .map_err(|e| e.to_string())?
-            .lamp_set(true, intensity)
-            .await
-        {
+        match lamp.lamp_set(true, intensity).await {
             Err(CommandError::Device(e)) if e.kind == DeviceErrorKind::OutOfRange => {}
             Err(CommandError::Estopped { .. }) => {
                 return Err(format!("intensity {intensity}: {LATCHED_MESSAGE}"));
@@ -97,11 +84,7 @@ async fn refuse(device: &DeviceHandle) -> Result<String, String> {
                 ));
             }
             Ok(status) => {
-                let _ = device
-                    .lamp()
-                    .map_err(|e| e.to_string())?
-                    .lamp_set(false, before.intensity)
-                    .await;
+                let _ = lamp.lamp_set(false, before.intensity).await;
                 return Err(format!(
                     "the driver accepted intensity {intensity} and reports {}",
                     show(&status)
@@ -109,12 +92,7 @@ async fn refuse(device: &DeviceHandle) -> Result<String, String> {
             }
         }
     }
-    let after = device
-        .lamp()
-        .map_err(|e| e.to_string())?
-        .lamp_status()
-        .await
-        .map_err(|e| e.to_string())?;
+    let after = lamp.lamp_status().await.map_err(|e| e.to_string())?;
     if after != before {
         return Err(format!(
             "refused, but the lamp changed from {} to {}",
