@@ -13,7 +13,7 @@ pub(super) enum FaultKind {
     Estop,
     /// A device failed: try the view again, then pause.
     Retry,
-    /// Writing failed (disk full, permissions): pause at once.
+    /// Writing or reading the folder back failed (disk full, permissions): pause at once.
     Pause,
     /// A person did not confirm: pause; resuming asks again.
     Operator,
@@ -42,7 +42,9 @@ impl SessionError {
             },
             SessionError::Lamp { .. } => FaultKind::Retry,
             SessionError::Operator { .. } | SessionError::Interrupted => FaultKind::Operator,
-            SessionError::Folder(_) | SessionError::Journal(_) => FaultKind::Pause,
+            SessionError::Folder(_)
+            | SessionError::Journal(_)
+            | SessionError::Unreadable { .. } => FaultKind::Pause,
             _ => FaultKind::Fatal,
         }
     }

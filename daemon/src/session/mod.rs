@@ -65,6 +65,9 @@ pub enum SessionError {
     Capture { view: u32, error: CaptureError },
     #[error("view {view}: {message}")]
     Measuring { view: u32, message: String },
+    /// A journalled view's files cannot be read back (a folder gone, a failing disk).
+    #[error("view {view}: {message}")]
+    Unreadable { view: u32, message: String },
     #[error("reconstructing: {0}")]
     Reconstructing(String),
     /// A person did not confirm a placement (declined, or nobody answered in time).
@@ -490,10 +493,16 @@ fn measured_view(
     if !captured.registered {
         return Ok(None);
     }
+    use crate::reconstruct_input::InputError;
     crate::reconstruct_input::session_view(&folder.path, captured)
         .map(Some)
-        .map_err(|e| SessionError::Measuring {
-            view: captured.view,
-            message: e.to_string(),
+        .map_err(|e| {
+            let (view, message) = (captured.view, e.to_string());
+            match e {
+                InputError::File { .. } | InputError::NotFound { .. } => {
+                    SessionError::Unreadable { view, message }
+                }
+                _ => SessionError::Measuring { view, message },
+            }
         })
 }
