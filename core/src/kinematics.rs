@@ -367,6 +367,34 @@ impl Kinematics {
         })
     }
 
+    /// Camera and lamp in the rig's frame (the object's at turntable 0) at the positions that
+    /// reach `wanted`, or the nearest the rig reaches.
+    pub fn rig_placement(&self, wanted: &Directions) -> Placement {
+        let positions = self
+            .solve(wanted, true)
+            .expect("clamped solutions always exist");
+        let at = |mount: &Mount| {
+            mount
+                .world_position(&self.centre, &positions)
+                .expect("a clamped solution names every axis")
+        };
+        Placement {
+            camera: at(&self.camera),
+            lamp: at(&self.lamp),
+        }
+    }
+
+    /// `point` of the object's frame in the rig's frame at `positions` (the turntable's turn).
+    pub fn to_rig_frame(
+        &self,
+        positions: &BTreeMap<String, f64>,
+        point: &Point3<f64>,
+    ) -> Result<Point3<f64>, KinematicsError> {
+        let turn = self.turntable_angle(positions)?.to_radians();
+        let to_rig = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), turn);
+        Ok(self.centre + to_rig * (point - self.centre))
+    }
+
     /// The camera at `positions` in the object's frame, looking at the centre, its image's up
     /// along the mount's meridian (defined at ±90° elevation too).
     pub fn camera(

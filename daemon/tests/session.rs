@@ -281,6 +281,21 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
     for view in &captured {
         let fix = &view["light_fix"];
         assert!(fix["confidence"].as_f64().unwrap() > 0.5, "{view}");
+        // The simulator's bar in the rig's frame, whatever the person turned the table to:
+        // six spheres 2.2 cm apart along y (first and last in the image's order).
+        let end = |k: usize| -> Vec<f64> {
+            (0..3)
+                .map(|i| fix["bar_m"][k][i].as_f64().unwrap())
+                .collect()
+        };
+        let (first, last) = (end(0), end(1));
+        let along: Vec<f64> = (0..3).map(|i| last[i] - first[i]).collect();
+        let length = along.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!((length - 0.11).abs() < 0.003, "bar {length} m long: {fix}");
+        assert!(
+            along[1].abs() / length > 6f64.to_radians().cos(),
+            "bar along {along:?}: {fix}"
+        );
     }
     let truth = &report["truth"];
     let light = truth["light_position_error_rel_p95"].as_f64().unwrap();

@@ -7,6 +7,7 @@ pub mod highlights;
 pub mod lamp;
 pub mod mirror;
 pub mod psf;
+pub mod shadowing;
 pub mod simulated;
 mod solve;
 
@@ -16,6 +17,7 @@ pub use highlights::{
     Disc, Highlight, PixelRect, bar_highlights, highlight_per_disc, highlights_in_discs,
 };
 pub use lamp::{LampFit, MIN_LAMP_SPHERES, locate_lamp, locate_lamp_from};
+pub use shadowing::BarPlace;
 
 /// Spheres on the bar.
 pub const BAR_SPHERES: usize = 6;

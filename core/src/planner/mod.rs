@@ -9,7 +9,9 @@ pub mod search;
 pub mod state;
 
 pub use hessian::{LobeParams, TexelHessian, Uncertainty, uncertainty};
-pub use search::{PlanRun, Planner, RunLimits, SearchOptions, StopReason, Workspace, plan_run};
+pub use search::{
+    LampBar, PlanRun, Planner, RunLimits, SearchOptions, StopReason, Workspace, plan_run,
+};
 pub use state::{PlanningState, ViewPose};
 
 use crate::atlas::Atlas;

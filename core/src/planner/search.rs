@@ -8,6 +8,7 @@ use nalgebra::{DVector, Rotation3, Unit, Vector3};
 use rand::{Rng, RngExt};
 
 use crate::kinematics::{Angle, Directions, Kinematics};
+use crate::light::BarPlace;
 use crate::planner::state::{PlanningState, ViewPose};
 use crate::reconstruct::Progress;
 use crate::registration::simplex::{SimplexOptions, minimise};
@@ -20,6 +21,17 @@ use crate::registration::simplex::{SimplexOptions, minimise};
 pub struct Workspace {
     pub kinematics: Kinematics,
     pub min_separation_deg: f64,
+    /// A bar of mirror spheres that must show the lamp, where the lamp is found from it.
+    pub lamp_bar: Option<LampBar>,
+}
+
+/// A bar the lamp is located from (a person's lamp in a manual session): where it stands in the
+/// rig's frame (the object's at turntable 0), and how far (radians, seen from the bar) from where
+/// it is asked a lamp may land. Views whose lamp it could not locate there are not proposed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LampBar {
+    pub bar: BarPlace,
+    pub sigma_rad: f64,
 }
 
 /// A view as the four angles the search moves: camera azimuth and elevation, lamp azimuth and
@@ -101,10 +113,18 @@ impl Workspace {
         }
     }
 
-    fn separated(&self, angles: &ViewAngles) -> bool {
+    /// Whether the view is one to propose: camera and lamp far enough apart (section 7.6.2), and
+    /// a lamp the bar can locate where the lamp is found from one.
+    fn allowed(&self, angles: &ViewAngles) -> bool {
         let pose = self.pose(angles);
         let c = &self.kinematics.centre;
-        (pose.camera - c).angle(&(pose.light - c)) >= self.min_separation_deg.to_radians() - 1e-9
+        let separated = (pose.camera - c).angle(&(pose.light - c))
+            >= self.min_separation_deg.to_radians() - 1e-9;
+        separated
+            && self.lamp_bar.as_ref().is_none_or(|b| {
+                let rig = self.kinematics.rig_placement(&angles.directions());
+                b.bar.locates(&rig.camera, &rig.lamp, b.sigma_rad)
+            })
     }
 }
 
@@ -239,7 +259,7 @@ pub fn propose(
                 };
                 let reached = workspace.reach(&wish);
                 last = Some(reached);
-                if workspace.separated(&reached) {
+                if workspace.allowed(&reached) {
                     break;
                 }
             }
@@ -264,11 +284,11 @@ pub fn propose(
     workspace.reach(&wish)
 }
 
-/// Gain of the reachable view nearest to `angles` (0 where camera and lamp are closer than the
-/// workspace allows, section 7.6.2), and that view.
+/// Gain of the reachable view nearest to `angles` (0 where the workspace does not allow it:
+/// camera and lamp too close, section 7.6.2, or a lamp the bar cannot locate), and that view.
 fn gain_of(state: &PlanningState, workspace: &Workspace, angles: &ViewAngles) -> (f64, ViewAngles) {
     let reached = workspace.reach(angles);
-    let gain = if workspace.separated(&reached) {
+    let gain = if workspace.allowed(&reached) {
         state.gain(&workspace.pose(&reached))
     } else {
         0.0
@@ -448,6 +468,7 @@ pub fn plan_run(
 mod tests {
     use super::*;
     use crate::atlas::{AtlasOptions, build};
+    use crate::light::BarPlace;
     use crate::objects::builtin;
     use crate::planner::truth_params;
     use crate::reconstruct::NoProgress;
@@ -462,6 +483,7 @@ mod tests {
         Workspace {
             kinematics: Kinematics::manual(CENTRE, (0.6, camera_elevation), (0.5, light_elevation)),
             min_separation_deg: 10.0,
+            lamp_bar: None,
         }
     }
 
@@ -494,6 +516,7 @@ mod tests {
                 },
             },
             min_separation_deg: 10.0,
+            lamp_bar: None,
         }
     }
     const FAST: SearchOptions = SearchOptions {
@@ -559,10 +582,61 @@ mod tests {
                         "{planner:?}: {placed:?} vs {pose:?}"
                     );
                     assert!(
-                        workspace.separated(&angles),
+                        workspace.allowed(&angles),
                         "{planner:?}: camera and lamp too close: {angles:?}"
                     );
                 }
+            }
+        }
+    }
+
+    /// With a bar the lamp is found from (the simulator's: 1 cm spheres 2.2 cm apart beside the
+    /// object, along −y of the rig), the uncertainty planner proposes only views whose lamp the
+    /// bar can locate, ±5° included, on a manual rig and on a turntable rig (whose bar turns
+    /// against the object); a fair share of the workspace is ruled out.
+    #[test]
+    fn with_a_bar_the_planner_keeps_the_lamp_where_the_bar_can_locate_it() {
+        let state = sphere5_state();
+        let mut rng = Pcg64::seed_from_u64(8);
+        let bar = LampBar {
+            bar: BarPlace::between(
+                [Point3::new(0.0, -0.2, 0.1), Point3::new(0.0, -0.31, 0.1)],
+                0.01,
+            ),
+            sigma_rad: 5f64.to_radians(),
+        };
+        for plain in [manual((0.0, 60.0), (0.0, 60.0)), turntable()] {
+            let workspace = Workspace {
+                lamp_bar: Some(bar.clone()),
+                ..plain.clone()
+            };
+            let grid: Vec<ViewAngles> = (0..12)
+                .flat_map(|c| (0..24).map(move |l| (c, l)))
+                .map(|(c, l)| ViewAngles {
+                    camera: ((30.0 * f64::from(c)).to_radians(), 0.2),
+                    light: ((15.0 * f64::from(l)).to_radians(), 0.1),
+                })
+                .map(|a| workspace.reach(&a))
+                .filter(|a| plain.allowed(a))
+                .collect();
+            let ruled_out = grid.iter().filter(|a| !workspace.allowed(a)).count();
+            let share = ruled_out as f64 / grid.len() as f64;
+            assert!((0.02..0.6).contains(&share), "{share}");
+            for index in 0..4 {
+                let angles = propose(
+                    Planner::Uncertainty,
+                    &state,
+                    &workspace,
+                    &FAST,
+                    index,
+                    4,
+                    &mut rng,
+                );
+                let rig = workspace.kinematics.rig_placement(&angles.directions());
+                assert!(
+                    bar.bar.showing(&rig.camera, &rig.lamp) >= crate::light::MIN_LAMP_SPHERES,
+                    "{angles:?}"
+                );
             }
         }
     }

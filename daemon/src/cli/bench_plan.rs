@@ -122,6 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ),
         ),
         min_separation_deg: args.min_separation,
+        lamp_bar: None,
     };
     let options = SearchOptions {
         directions: args.directions,

@@ -102,7 +102,7 @@ impl Done {
                         return Err(out(format!("{} is journalled twice", captured.folder)));
                     }
                     done.planned = None;
-                    done.captured.push(captured);
+                    done.captured.push(*captured);
                 }
                 Entry::Stopped { reason, .. } => done.stopped = Some(reason),
                 Entry::Reconstructed => done.reconstructed = true,

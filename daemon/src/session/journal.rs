@@ -31,7 +31,7 @@ pub enum Entry {
     /// A view is planned (journalled before its axes move).
     Planned(PlannedView),
     /// A view is captured, its records written (journalled before it is measured).
-    Captured(CapturedView),
+    Captured(Box<CapturedView>),
     /// No more views, and why.
     Stopped { views: u32, reason: String },
     /// The model and report.json are written.

@@ -3,9 +3,12 @@
 //! it, or turned with the registered turn where a person turned the object alone.
 
 use lumitexel_core::kinematics::Kinematics;
+use lumitexel_core::light::BarPlace;
+use lumitexel_core::planner::LampBar;
 use lumitexel_protocol::CaptureRecord;
 
 use super::by_hand::ByHand;
+use super::folder::CapturedView;
 use super::light_fix::{self, LightFix};
 use super::{SessionError, SessionFolder, place, trusted};
 use crate::rig::Rig;
@@ -41,6 +44,8 @@ pub fn of_view(
             let placed = (hands.free, false);
             let asked_sigma_m =
                 place::light_sigma(rig, kinematics, position_m, placed).map(|s| s.max(1e-4));
+            let positions = place::axis_positions(view);
+            let to_rig = |p: &nalgebra::Point3<f64>| kinematics.to_rig_frame(&positions, p).ok();
             let located = tokio::task::block_in_place(|| {
                 light_fix::locate(
                     (&folder.path.join(silhouette_folder), silhouette),
@@ -48,6 +53,7 @@ pub fn of_view(
                     (&hands.camera_intrinsics, hands.object()),
                     &calibration.bar,
                     (position_m, asked_sigma_m, kinematics.centre),
+                    &to_rig,
                 )
             });
             match located {
@@ -89,5 +95,21 @@ pub fn of_view(
         intensity_w_sr,
         fix,
         sigma_m,
+    })
+}
+
+/// Where a later view's lamp must stay for the bar to locate it: the bar as `captured` found it
+/// (rig frame), with a margin of the person's placement error where the lamp is placed by hand
+/// (`free`) and of 1° where an arm places it. None where the view's lamp was not found from it.
+pub fn bar_for_planning(rig: &Rig, captured: &CapturedView, free: bool) -> Option<LampBar> {
+    let ends = captured.light_fix.as_ref()?.bar_m?;
+    let radius = rig.light_calibration()?.bar.radius;
+    Some(LampBar {
+        bar: BarPlace::between(ends.map(Into::into), radius),
+        sigma_rad: if free {
+            light_fix::HAND_SIGMA
+        } else {
+            1f64.to_radians()
+        },
     })
 }

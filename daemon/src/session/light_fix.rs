@@ -64,6 +64,10 @@ pub struct LightFix {
     /// σ of the light position used along the object's x, y, z, m (the fit, with the
     /// registration's rotation, fused with where the person was asked to put the lamp).
     pub sigma_m: [f64; 3],
+    /// The bar's first and last sphere centres in the rig's frame (the object's at turntable 0),
+    /// m: where the planner keeps later lamps out of the bar's shadows.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bar_m: Option<[[f64; 3]; 2]>,
 }
 
 fn all_spheres() -> usize {
@@ -77,13 +81,15 @@ const MASK_MARGIN: f64 = 0.01;
 /// The lamp of the view in `view_folder` in the object's frame (m), from the flash-lit
 /// silhouette in `silhouette_folder` and its registration `silhouette`, fused with `asked`
 /// (where the lamp was asked to go; object frame, m) of σ `asked_sigma_m` (m, along x, y, z);
-/// `object` is the session's mesh in its own frame, `centre` the point it turns about.
+/// `object` is the session's mesh in its own frame, `centre` the point it turns about;
+/// `to_rig` takes a point of the object's frame to the rig's at this view.
 pub fn locate(
     (silhouette_folder, silhouette): (&Path, &CaptureRecord),
     view_folder: &Path,
     (intrinsics, object): (&Intrinsics, &RayCaster),
     bar: &BarSpec,
     (asked, asked_sigma_m, centre): ([f64; 3], [f64; 3], Point3<f64>),
+    to_rig: &dyn Fn(&Point3<f64>) -> Option<Point3<f64>>,
 ) -> Result<([f64; 3], LightFix), String> {
     let result = silhouette
         .registration
@@ -153,6 +159,14 @@ pub fn locate(
         reprojection_rms_px: fit.lamp.reprojection_rms_px,
         confidence: fit.lamp.confidence,
         sigma_m: std::array::from_fn(|k| covariance[(k, k)].max(0.0).sqrt()),
+        bar_m: {
+            let centres = fit.bar.centres();
+            let end = |c: &Point3<f64>| {
+                to_rig(&object_to_camera.inverse_transform_point(c)).map(|p| p.coords.into())
+            };
+            let (first, last) = (centres.first().and_then(end), centres.last().and_then(end));
+            first.zip(last).map(|(a, b)| [a, b])
+        },
     };
     Ok((position.coords.into(), fix))
 }

@@ -187,14 +187,15 @@ pub async fn run(
         field: "kinematics",
         message: "the rig file does not say where its axes put camera and lamp: set [kinematics] with camera_distance_m".into(),
     })?;
-    let workspace = Workspace {
-        kinematics,
+    let mut workspace = Workspace {
+        kinematics: kinematics.clone(),
         min_separation_deg: options.min_separation_deg,
+        lamp_bar: None,
     };
     let hands = by_hand::ByHand::new(
         &rig,
         &folder.path,
-        &workspace.kinematics,
+        &kinematics,
         &camera,
         &mesh,
         (options.manual, options.simulated_operator, options.seed),
@@ -219,6 +220,7 @@ pub async fn run(
             views: folder.done.captured.len(),
         });
         for captured in folder.done.captured.clone() {
+            keep_lamp_in_view_of_bar(&mut workspace, &rig, hands.as_ref(), &captured);
             let view = measured_view(&folder, &captured)?;
             tokio::task::block_in_place(|| estimate.add(view.as_ref()));
         }
@@ -254,7 +256,7 @@ pub async fn run(
             let shot = shot::Shot {
                 rig: &rig,
                 folder: &folder,
-                kinematics: &workspace.kinematics,
+                kinematics: &kinematics,
                 camera: &camera,
                 options: &options,
                 hands: hands.as_ref(),
@@ -290,7 +292,7 @@ pub async fn run(
         let view_folder = format!("{}/{}", crate::storage::VIEWS_FOLDER, record.id);
         let silhouette_folder = format!("{}/{}", folder::SILHOUETTES_FOLDER, silhouette.id);
         let lamp = lamp::of_view(
-            (&rig, &workspace.kinematics, hands.as_ref()),
+            (&rig, &kinematics, hands.as_ref()),
             &folder,
             (index, &silhouette, &record),
             (&silhouette_folder, &view_folder),
@@ -308,9 +310,12 @@ pub async fn run(
                 .simulated_world()
                 .and_then(|world| view_truth(world, &rig, &camera)),
         };
-        folder.journal.append(Entry::Captured(captured.clone()))?;
+        folder
+            .journal
+            .append(Entry::Captured(Box::new(captured.clone())))?;
         folder.done.planned = None;
         folder.done.captured.push(captured.clone());
+        keep_lamp_in_view_of_bar(&mut workspace, &rig, hands.as_ref(), &captured);
         let resampling = Instant::now();
         let view = measured_view(&folder, &captured)?;
         let before = (
@@ -483,6 +488,21 @@ fn view_truth(
         t: pose.translation.vector.into(),
         light_position_m: lamp.coords.into(),
     })
+}
+
+/// Once a view's lamp was found from the bar, later views keep their lamps where the bar can
+/// locate them (the bar stands still while a person moves camera and lamp).
+fn keep_lamp_in_view_of_bar(
+    workspace: &mut Workspace,
+    rig: &Rig,
+    hands: Option<&by_hand::ByHand<'_>>,
+    captured: &CapturedView,
+) {
+    if workspace.lamp_bar.is_none()
+        && let Some(hands) = hands
+    {
+        workspace.lamp_bar = lamp::bar_for_planning(rig, captured, hands.free);
+    }
 }
 
 /// A captured view as the reconstruction takes it (`None`: not registered, so unused).

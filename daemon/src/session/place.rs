@@ -146,7 +146,7 @@ pub fn light_of(
 }
 
 /// The axes' positions `record` was taken at (API units).
-fn axis_positions(record: &CaptureRecord) -> BTreeMap<String, f64> {
+pub fn axis_positions(record: &CaptureRecord) -> BTreeMap<String, f64> {
     record
         .rig
         .iter()
