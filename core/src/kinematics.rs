@@ -62,7 +62,8 @@ pub struct Kinematics {
     pub lamp: Mount,
 }
 
-/// Camera and lamp positions in the object's frame (m, about the object's frame origin).
+/// Camera and lamp positions, m: in the object's frame (about its origin), except from
+/// `rig_placement`, which gives the rig's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Placement {
     pub camera: Point3<f64>,
@@ -679,5 +680,32 @@ mod tests {
             rig.forward(&missing),
             Err(KinematicsError::MissingAxis(a)) if a == "camera_elevation"
         ));
+    }
+
+    /// The rig's frame is the object's turned back by the turntable: a point of the object's
+    /// frame taken to the rig's lands where the axes put camera and lamp in the rig's frame.
+    #[test]
+    fn the_rig_frame_is_the_object_frame_turned_back() {
+        let rig = turntable_rig();
+        let wanted = Directions {
+            camera: (-70.0, 20.0),
+            lamp: (35.0, 40.0),
+        };
+        let positions = rig.inverse(&wanted).unwrap();
+        assert!((positions["turntable"] - 70f64.to_radians()).abs() < 1e-9);
+        let object = rig.forward(&positions).unwrap();
+        let in_rig = rig.rig_placement(&wanted);
+        for (o, r) in [(object.camera, in_rig.camera), (object.lamp, in_rig.lamp)] {
+            assert!(
+                (rig.to_rig_frame(&positions, &o).unwrap() - r).norm() < 1e-9,
+                "{o} {r}"
+            );
+        }
+        // The camera's arc is fixed at azimuth 0 in the rig.
+        assert!(
+            in_rig.camera.y.abs() < 1e-9 && in_rig.camera.x > 0.0,
+            "{}",
+            in_rig.camera
+        );
     }
 }

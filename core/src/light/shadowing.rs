@@ -5,7 +5,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::{BAR_SPHERES, BarFit, MIN_LAMP_SPHERES, mirror::specular_point};
+use super::{BAR_SPHERES, MIN_LAMP_SPHERES, mirror::specular_point};
 use crate::geometry::Ray;
 use crate::render::props::sphere_hit;
 
@@ -25,14 +25,6 @@ impl BarPlace {
                 .map(|i| ends[0] + step * i as f64)
                 .collect(),
             radius,
-        }
-    }
-
-    /// The fitted bar, its centres taken by `to_frame` (camera to the wanted frame).
-    pub fn of_fit(fit: &BarFit, to_frame: impl Fn(&Point3<f64>) -> Point3<f64>) -> Self {
-        Self {
-            centres: fit.centres().iter().map(to_frame).collect(),
-            radius: fit.radius,
         }
     }
 
@@ -57,21 +49,20 @@ impl BarPlace {
     }
 
     /// Whether enough spheres show the lamp to locate it (`MIN_LAMP_SPHERES`) at `lamp` and
-    /// wherever within `sigma_rad` of it (seen from the bar's middle) a person may put it.
-    pub fn locates(&self, camera: &Point3<f64>, lamp: &Point3<f64>, sigma_rad: f64) -> bool {
+    /// `reach_m` to either side of it, across the line from the bar's middle (where a person's
+    /// placement error turns the lamp about the bar).
+    pub fn locates(&self, camera: &Point3<f64>, lamp: &Point3<f64>, reach_m: f64) -> bool {
         let middle = Point3::from(
             self.centres.iter().map(|c| c.coords).sum::<Vector3<f64>>()
                 / self.centres.len().max(1) as f64,
         );
-        let offset = lamp - middle;
-        let (u, v) = across(&offset);
-        let reach = offset.norm() * sigma_rad.tan();
+        let (u, v) = across(&(lamp - middle));
         let shifts = [
             Vector3::zeros(),
-            u * reach,
-            -u * reach,
-            v * reach,
-            -v * reach,
+            u * reach_m,
+            -u * reach_m,
+            v * reach_m,
+            -v * reach_m,
         ];
         shifts
             .iter()
@@ -127,14 +118,14 @@ mod tests {
             at(-45.0, 10.0, 0.8),
         ] {
             assert_eq!(bar.showing(&camera, &lamp), BAR_SPHERES, "{lamp}");
-            assert!(bar.locates(&camera, &lamp, 5f64.to_radians()), "{lamp}");
+            assert!(bar.locates(&camera, &lamp, 0.07), "{lamp}");
         }
-        // Just outside the shadowing cone: located where placed exactly, not within ±10°.
+        // Just outside the shadowing cone: located where placed exactly, not 14 cm (10°) aside.
         let edge = (0..90)
             .map(|k| at(-90.0 + f64::from(k), 5.0, 0.8))
             .find(|l| bar.locates(&camera, l, 0.0))
             .expect("some azimuth clears the shadows");
-        assert!(!bar.locates(&camera, &edge, 10f64.to_radians()));
+        assert!(!bar.locates(&camera, &edge, 0.14));
     }
 
     #[test]
@@ -167,10 +158,10 @@ mod rendered {
         };
         let camera = scene.camera.position();
         let towards_camera = (camera - scene.centre()).normalize();
-        let across = (towards_camera - scene.axis * towards_camera.dot(&scene.axis)).normalize();
+        let sideways = (towards_camera - scene.axis * towards_camera.dot(&scene.axis)).normalize();
         let lamp_at = |from_axis_deg: f64, end: f64| {
             let psi = from_axis_deg.to_radians();
-            scene.centre() + (scene.axis * (end * psi.cos()) + across * psi.sin()) * 1.2
+            scene.centre() + (scene.axis * (end * psi.cos()) + sideways * psi.sin()) * 1.2
         };
         let flash = scene.render(&scene.flash(), 1);
         let (mut located, mut refused) = (0, 0);

@@ -26,12 +26,12 @@ pub struct Workspace {
 }
 
 /// A bar the lamp is located from (a person's lamp in a manual session): where it stands in the
-/// rig's frame (the object's at turntable 0), and how far (radians, seen from the bar) from where
-/// it is asked a lamp may land. Views whose lamp it could not locate there are not proposed.
+/// rig's frame (the object's at turntable 0), and how far (σ, m) from where it is asked a lamp
+/// may land. The uncertainty planner proposes no view whose lamp it could not locate there.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LampBar {
     pub bar: BarPlace,
-    pub sigma_rad: f64,
+    pub lamp_sigma_m: f64,
 }
 
 /// A view as the four angles the search moves: camera azimuth and elevation, lamp azimuth and
@@ -123,7 +123,7 @@ impl Workspace {
         separated
             && self.lamp_bar.as_ref().is_none_or(|b| {
                 let rig = self.kinematics.rig_placement(&angles.directions());
-                b.bar.locates(&rig.camera, &rig.lamp, b.sigma_rad)
+                b.bar.locates(&rig.camera, &rig.lamp, b.lamp_sigma_m)
             })
     }
 }
@@ -284,20 +284,23 @@ pub fn propose(
     workspace.reach(&wish)
 }
 
-/// Gain of the reachable view nearest to `angles` (0 where the workspace does not allow it:
-/// camera and lamp too close, section 7.6.2, or a lamp the bar cannot locate), and that view.
+/// Gain of the reachable view nearest to `angles` (−1, below any real gain, where the workspace
+/// does not allow it: camera and lamp too close, section 7.6.2, or a lamp the bar cannot
+/// locate), and that view.
 fn gain_of(state: &PlanningState, workspace: &Workspace, angles: &ViewAngles) -> (f64, ViewAngles) {
     let reached = workspace.reach(angles);
     let gain = if workspace.allowed(&reached) {
         state.gain(&workspace.pose(&reached))
     } else {
-        0.0
+        -1.0
     };
     (gain, reached)
 }
 
 /// The uncertainty planner's view: the best pair of sphere directions (each moved to the
-/// nearest view the rig reaches), refined by the downhill simplex over the four angles.
+/// nearest view the rig reaches), refined by the downhill simplex over the four angles. Views
+/// the workspace does not allow rank below every allowed one; only where no candidate is
+/// allowed is one of them returned.
 pub fn best_view(
     state: &PlanningState,
     workspace: &Workspace,
@@ -592,8 +595,8 @@ mod tests {
 
     /// With a bar the lamp is found from (the simulator's: 1 cm spheres 2.2 cm apart beside the
     /// object, along −y of the rig), the uncertainty planner proposes only views whose lamp the
-    /// bar can locate, ±5° included, on a manual rig and on a turntable rig (whose bar turns
-    /// against the object); a fair share of the workspace is ruled out.
+    /// bar can locate, 4 cm either side included, on a manual rig and on a turntable rig (whose
+    /// bar turns against the object); a fair share of the workspace is ruled out.
     #[test]
     fn with_a_bar_the_planner_keeps_the_lamp_where_the_bar_can_locate_it() {
         let state = sphere5_state();
@@ -603,7 +606,7 @@ mod tests {
                 [Point3::new(0.0, -0.2, 0.1), Point3::new(0.0, -0.31, 0.1)],
                 0.01,
             ),
-            sigma_rad: 5f64.to_radians(),
+            lamp_sigma_m: 0.04,
         };
         for plain in [manual((0.0, 60.0), (0.0, 60.0)), turntable()] {
             let workspace = Workspace {
@@ -634,7 +637,7 @@ mod tests {
                 );
                 let rig = workspace.kinematics.rig_placement(&angles.directions());
                 assert!(
-                    bar.bar.showing(&rig.camera, &rig.lamp) >= crate::light::MIN_LAMP_SPHERES,
+                    bar.bar.locates(&rig.camera, &rig.lamp, bar.lamp_sigma_m),
                     "{angles:?}"
                 );
             }

@@ -337,6 +337,23 @@ impl<'a> ByHand<'a> {
                 .any(by_hand)
     }
 
+    /// Whether the registered camera shows how far a turntable a person turns stood off its
+    /// recorded turn: the turntable is turned by hand and the camera's azimuth is not (fixed, or
+    /// set by a motor).
+    pub fn turn_shows_in_registration(&self) -> bool {
+        use lumitexel_core::kinematics::Angle;
+        let turned_by_hand = self
+            .kinematics
+            .turntable
+            .as_ref()
+            .is_some_and(|t| self.by_hand.contains(&t.id));
+        let camera_azimuth_by_hand = match &self.kinematics.camera.azimuth {
+            Angle::Fixed(_) => false,
+            Angle::Axis { id, .. } => self.by_hand.contains(id),
+        };
+        turned_by_hand && !camera_azimuth_by_hand
+    }
+
     /// Whether the person moves the camera and the lamp for `step` with the axes of `asked`:
     /// both freely in a manual session (the camera for the silhouette only); on a mixed rig,
     /// only those whose arm's axes are asked (a turntable alone leaves both to the rig).

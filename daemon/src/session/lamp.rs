@@ -44,8 +44,21 @@ pub fn of_view(
             let placed = (hands.free, false);
             let asked_sigma_m =
                 place::light_sigma(rig, kinematics, position_m, placed).map(|s| s.max(1e-4));
+            // The bar stands in the rig's frame: the object's at the turn the registration shows
+            // where a person turned the table, else at the recorded turn.
             let positions = place::axis_positions(view);
-            let to_rig = |p: &nalgebra::Point3<f64>| kinematics.to_rig_frame(&positions, p).ok();
+            let turn_off = hands
+                .turn_shows_in_registration()
+                .then(|| place::registered_turn_error(kinematics, silhouette))
+                .flatten()
+                .unwrap_or(0.0);
+            let to_rig = |p: &nalgebra::Point3<f64>| {
+                let at_recorded_turn =
+                    place::turned_about_axis(kinematics, p.coords.into(), -turn_off);
+                kinematics
+                    .to_rig_frame(&positions, &at_recorded_turn.into())
+                    .ok()
+            };
             let located = tokio::task::block_in_place(|| {
                 light_fix::locate(
                     (&folder.path.join(silhouette_folder), silhouette),
@@ -100,16 +113,22 @@ pub fn of_view(
 
 /// Where a later view's lamp must stay for the bar to locate it: the bar as `captured` found it
 /// (rig frame), with a margin of the person's placement error where the lamp is placed by hand
-/// (`free`) and of 1° where an arm places it. None where the view's lamp was not found from it.
-pub fn bar_for_planning(rig: &Rig, captured: &CapturedView, free: bool) -> Option<LampBar> {
+/// (`free`: σ 8 % of the lamp's distance) and of 1° where an arm places it. None where the
+/// view's lamp was not found from it.
+pub fn bar_for_planning(
+    (rig, kinematics): (&Rig, &Kinematics),
+    captured: &CapturedView,
+    free: bool,
+) -> Option<LampBar> {
     let ends = captured.light_fix.as_ref()?.bar_m?;
     let radius = rig.light_calibration()?.bar.radius;
+    let share = if free {
+        light_fix::HAND_SIGMA
+    } else {
+        1f64.to_radians()
+    };
     Some(LampBar {
         bar: BarPlace::between(ends.map(Into::into), radius),
-        sigma_rad: if free {
-            light_fix::HAND_SIGMA
-        } else {
-            1f64.to_radians()
-        },
+        lamp_sigma_m: share * kinematics.lamp.distance_m,
     })
 }

@@ -490,8 +490,8 @@ fn view_truth(
     })
 }
 
-/// Once a view's lamp was found from the bar, later views keep their lamps where the bar can
-/// locate them (the bar stands still while a person moves camera and lamp).
+/// Once a view's lamp was found from the bar, the uncertainty planner keeps later views' lamps
+/// where the bar can locate them (the bar stands still in the rig while a person moves things).
 fn keep_lamp_in_view_of_bar(
     workspace: &mut Workspace,
     rig: &Rig,
@@ -501,7 +501,8 @@ fn keep_lamp_in_view_of_bar(
     if workspace.lamp_bar.is_none()
         && let Some(hands) = hands
     {
-        workspace.lamp_bar = lamp::bar_for_planning(rig, captured, hands.free);
+        workspace.lamp_bar =
+            lamp::bar_for_planning((rig, &workspace.kinematics), captured, hands.free);
     }
 }
 

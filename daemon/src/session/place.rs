@@ -157,6 +157,34 @@ pub fn axis_positions(record: &CaptureRecord) -> BTreeMap<String, f64> {
         .collect()
 }
 
+/// How far (radians, about the turntable's axis) the registered `silhouette` shows the object
+/// stood off its recorded turn, as the camera's object-frame azimuth registered against where
+/// the recorded axes put it; `None` where the silhouette is not registered or the camera stands
+/// too near the axis for its azimuth to say anything.
+pub fn registered_turn_error(kinematics: &Kinematics, silhouette: &CaptureRecord) -> Option<f64> {
+    let pose = silhouette.registration.as_ref()?.result.as_ref()?;
+    let r = nalgebra::Matrix3::from_fn(|i, j| pose.r[i][j]);
+    let registered = -(r.transpose() * nalgebra::Vector3::from(pose.t));
+    let expected = kinematics.forward(&axis_positions(silhouette)).ok()?.camera;
+    let centre = kinematics.centre;
+    let horizontal = |x: f64, y: f64| (x - centre.x).hypot(y - centre.y);
+    let nearest = horizontal(expected.x, expected.y).min(horizontal(registered.x, registered.y));
+    if nearest < 0.05 * (expected - centre).norm() {
+        return None;
+    }
+    let azimuth = |x: f64, y: f64| (y - centre.y).atan2(x - centre.x);
+    Some(azimuth(registered.x, registered.y) - azimuth(expected.x, expected.y))
+}
+
+/// `point` (object frame, m) turned about the turntable's axis by `angle` (radians).
+pub fn turned_about_axis(kinematics: &Kinematics, point: [f64; 3], angle: f64) -> [f64; 3] {
+    let centre = kinematics.centre;
+    let rotation = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), angle);
+    (centre + rotation * (nalgebra::Point3::from(point) - centre))
+        .coords
+        .into()
+}
+
 /// `lamp` (object frame, m) turned about the turntable's axis by as much as the registered
 /// `silhouette` shows the object stood off its recorded turn: for a turntable a person turns,
 /// whose error moves the lamp with the camera. `None` where the silhouette is not registered.
@@ -165,22 +193,8 @@ pub fn turned_as_registered(
     silhouette: &CaptureRecord,
     lamp: [f64; 3],
 ) -> Option<[f64; 3]> {
-    let pose = silhouette.registration.as_ref()?.result.as_ref()?;
-    let r = nalgebra::Matrix3::from_fn(|i, j| pose.r[i][j]);
-    let registered = -(r.transpose() * nalgebra::Vector3::from(pose.t));
-    let expected = kinematics.forward(&axis_positions(silhouette)).ok()?.camera;
-    let centre = kinematics.centre;
-    // Seen from near the turntable's axis the camera's azimuth says nothing about the turn.
-    let horizontal = |x: f64, y: f64| (x - centre.x).hypot(y - centre.y);
-    let nearest = horizontal(expected.x, expected.y).min(horizontal(registered.x, registered.y));
-    if nearest < 0.05 * (expected - centre).norm() {
-        return None;
-    }
-    let azimuth = |x: f64, y: f64| (y - centre.y).atan2(x - centre.x);
-    let turn = azimuth(registered.x, registered.y) - azimuth(expected.x, expected.y);
-    let rotation = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), turn);
-    let turned = centre + rotation * (nalgebra::Point3::from(lamp) - centre);
-    Some(turned.coords.into())
+    let turn = registered_turn_error(kinematics, silhouette)?;
+    Some(turned_about_axis(kinematics, lamp, turn))
 }
 
 /// The axes the kinematics moves.
