@@ -278,6 +278,7 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
         .filter(|e| e["step"] == "captured")
         .collect();
     assert_eq!(captured.len(), VIEWS);
+    let mut middles = Vec::new();
     for view in &captured {
         let fix = &view["light_fix"];
         assert!(fix["confidence"].as_f64().unwrap() > 0.5, "{view}");
@@ -293,9 +294,24 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
         let length = along.iter().map(|v| v * v).sum::<f64>().sqrt();
         assert!((length - 0.11).abs() < 0.003, "bar {length} m long: {fix}");
         assert!(
-            along[1].abs() / length > 6f64.to_radians().cos(),
+            along[1].abs() / length > 2f64.to_radians().cos(),
             "bar along {along:?}: {fix}"
         );
+        middles.push(
+            (0..3)
+                .map(|i| (first[i] + last[i]) / 2.0)
+                .collect::<Vec<f64>>(),
+        );
+    }
+    // The bar stands still in the rig: every view finds it in one place (the table's turn read
+    // off the registration, not where the person was asked to turn it), beside the object at x 0.
+    for middle in &middles {
+        let apart = (0..3)
+            .map(|i| (middle[i] - middles[0][i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(apart < 0.003, "bar found {apart} m apart: {middles:?}");
+        assert!(middle[0].abs() < 0.01, "{middles:?}");
     }
     let truth = &report["truth"];
     let light = truth["light_position_error_rel_p95"].as_f64().unwrap();
