@@ -286,7 +286,7 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
         // six spheres 2.2 cm apart along y (first and last in the image's order).
         let end = |k: usize| -> Vec<f64> {
             (0..3)
-                .map(|i| fix["bar_m"][k][i].as_f64().unwrap())
+                .map(|i| view["bar_m"][k][i].as_f64().unwrap())
                 .collect()
         };
         let (first, last) = (end(0), end(1));

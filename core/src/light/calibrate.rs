@@ -42,26 +42,60 @@ pub fn calibrate(
     bar: &BarSpec,
     options: &CalibrationOptions,
 ) -> Result<LightCalibration, LightError> {
-    bar.validate()?;
-    for (shot, image) in [(Shot::Flash, flash), (Shot::Lamp, lamp)] {
-        if (image.width, image.height) != (intrinsics.width, intrinsics.height) {
-            return Err(LightError::ImageSize {
-                shot,
-                width: image.width,
-                height: image.height,
-                expected_width: intrinsics.width,
-                expected_height: intrinsics.height,
-            });
-        }
+    let found = find_bar(flash, intrinsics, bar, options)?;
+    calibrate_lamp(found, lamp, intrinsics, options)
+}
+
+/// The bar as the flash image shows it: the flash's highlights and the bar they place.
+#[derive(Debug, Clone)]
+pub struct FoundBar {
+    pub flash_highlights: Vec<Highlight>,
+    pub bar: BarFit,
+}
+
+fn check_size(shot: Shot, image: &LinearImage, intrinsics: &Intrinsics) -> Result<(), LightError> {
+    if (image.width, image.height) != (intrinsics.width, intrinsics.height) {
+        return Err(LightError::ImageSize {
+            shot,
+            width: image.width,
+            height: image.height,
+            expected_width: intrinsics.width,
+            expected_height: intrinsics.height,
+        });
     }
-    let pixels = |h: &[Highlight]| h.iter().map(|h| h.pixel).collect::<Vec<Point2<f64>>>();
+    Ok(())
+}
+
+/// The bar's spheres from the ring-flash image alone.
+pub fn find_bar(
+    flash: &LinearImage,
+    intrinsics: &Intrinsics,
+    bar: &BarSpec,
+    options: &CalibrationOptions,
+) -> Result<FoundBar, LightError> {
+    bar.validate()?;
+    check_size(Shot::Flash, flash, intrinsics)?;
     let flash_highlights = bar_highlights(flash, Shot::Flash, options.region.as_ref())?;
-    let fit = triangulate_bar(
-        intrinsics,
-        &pixels(&flash_highlights),
-        bar,
-        &options.flash_position,
-    )?;
+    let pixels: Vec<Point2<f64>> = flash_highlights.iter().map(|h| h.pixel).collect();
+    let fit = triangulate_bar(intrinsics, &pixels, bar, &options.flash_position)?;
+    Ok(FoundBar {
+        flash_highlights,
+        bar: fit,
+    })
+}
+
+/// The lamp from its highlights in `lamp` on the spheres of the bar `found`.
+pub fn calibrate_lamp(
+    found: FoundBar,
+    lamp: &LinearImage,
+    intrinsics: &Intrinsics,
+    options: &CalibrationOptions,
+) -> Result<LightCalibration, LightError> {
+    check_size(Shot::Lamp, lamp, intrinsics)?;
+    let FoundBar {
+        flash_highlights,
+        bar: fit,
+    } = found;
     let mut per_sphere = highlight_per_disc(lamp, Shot::Lamp, &fit.outlines(intrinsics));
     // A highlight on a sphere's very rim may reflect off it in no direction: that sphere is
     // left out too while three remain.

@@ -12,7 +12,9 @@ pub mod simulated;
 mod solve;
 
 pub use bar::{BarFit, triangulate_bar};
-pub use calibrate::{CalibrationOptions, LightCalibration, calibrate};
+pub use calibrate::{
+    CalibrationOptions, FoundBar, LightCalibration, calibrate, calibrate_lamp, find_bar,
+};
 pub use highlights::{
     Disc, Highlight, PixelRect, bar_highlights, highlight_per_disc, highlights_in_discs,
 };

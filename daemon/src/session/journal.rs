@@ -69,6 +69,11 @@ pub struct CapturedView {
     /// mirror-sphere bar), how well it was found; absent: from the axes' positions.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub light_fix: Option<super::light_fix::LightFix>,
+    /// The bar of mirror spheres as this view's flash image placed it (manual sessions with a
+    /// ring flash): its first and last sphere centres in the rig's frame (the object's at
+    /// turntable 0), m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bar_m: Option<[[f64; 3]; 2]>,
     /// σ of `light_position_m` along the object's x, y, z, m: the light fit's, else where a
     /// person was asked to put the lamp, else the axes' repeatability.
     #[serde(default, skip_serializing_if = "Option::is_none")]

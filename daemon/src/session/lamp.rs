@@ -22,6 +22,9 @@ pub struct ViewLamp {
     pub fix: Option<LightFix>,
     /// σ of `position_m` along x, y, z, m.
     pub sigma_m: [f64; 3],
+    /// The bar's first and last sphere centres in the rig's frame, m, where the flash image
+    /// placed it (a manual session's).
+    pub bar_m: Option<[[f64; 3]; 2]>,
 }
 
 /// The lamp of view `index` (its registered `silhouette` and its `view`, in the session folder's
@@ -38,6 +41,7 @@ pub fn of_view(
             message,
         })?;
     let registered = trusted(silhouette);
+    let mut bar_m = None;
     let fix = match (hands, rig.light_calibration(), registered) {
         (Some(hands), Some(calibration), true) => {
             // Where it was placed (a turntable turned by hand included), as one σ per axis.
@@ -69,7 +73,8 @@ pub fn of_view(
                     &to_rig,
                 )
             });
-            match located {
+            bar_m = located.bar_m;
+            match located.lamp {
                 Ok((position, fix)) => {
                     position_m = position;
                     Some(fix)
@@ -108,19 +113,20 @@ pub fn of_view(
         intensity_w_sr,
         fix,
         sigma_m,
+        bar_m,
     })
 }
 
 /// Where a later view's lamp must stay for the bar to locate it: the bar as `captured` found it
 /// (rig frame), with a margin of the person's placement error where the lamp is placed by hand
 /// (`free`: σ 8 % of the lamp's distance) and of 1° where an arm places it. None where the
-/// view's lamp was not found from it.
+/// view's flash image did not place the bar.
 pub fn bar_for_planning(
     (rig, kinematics): (&Rig, &Kinematics),
     captured: &CapturedView,
     free: bool,
 ) -> Option<LampBar> {
-    let ends = captured.light_fix.as_ref()?.bar_m?;
+    let ends = captured.bar_m?;
     let radius = rig.light_calibration()?.bar.radius;
     let share = if free {
         light_fix::HAND_SIGMA

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use lumitexel_core::camera::{Camera, Intrinsics};
 use lumitexel_core::geometry::RayCaster;
-use lumitexel_core::light::{BarSpec, CalibrationOptions, calibrate};
+use lumitexel_core::light::{BarPlace, BarSpec, CalibrationOptions, calibrate_lamp, find_bar};
 use lumitexel_core::linear_image::LinearImage;
 use lumitexel_protocol::CaptureRecord;
 use nalgebra::{
@@ -64,10 +64,6 @@ pub struct LightFix {
     /// σ of the light position used along the object's x, y, z, m (the fit, with the
     /// registration's rotation, fused with where the person was asked to put the lamp).
     pub sigma_m: [f64; 3],
-    /// The bar's first and last sphere centres in the rig's frame (the object's at turntable 0),
-    /// m: where the planner keeps later lamps out of the bar's shadows.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub bar_m: Option<[[f64; 3]; 2]>,
 }
 
 fn all_spheres() -> usize {
@@ -84,12 +80,42 @@ const MASK_MARGIN: f64 = 0.01;
 /// `object` is the session's mesh in its own frame, `centre` the point it turns about;
 /// `to_rig` takes a point of the object's frame to the rig's at this view.
 pub fn locate(
+    silhouette: (&Path, &CaptureRecord),
+    view_folder: &Path,
+    object: (&Intrinsics, &RayCaster),
+    bar: &BarSpec,
+    asked: ([f64; 3], [f64; 3], Point3<f64>),
+    to_rig: &dyn Fn(&Point3<f64>) -> Option<Point3<f64>>,
+) -> Located {
+    let mut bar_m = None;
+    let lamp = locate_lamp(silhouette, view_folder, object, bar, asked, &mut |found| {
+        let centres = &found.centres;
+        let end = |c: &Point3<f64>| to_rig(c).map(|p| p.coords.into());
+        let (first, last) = (centres.first().and_then(end), centres.last().and_then(end));
+        bar_m = first.zip(last).map(|(a, b)| [a, b]);
+    });
+    Located { bar_m, lamp }
+}
+
+/// What a view's images showed: where the bar stands and where the lamp was.
+#[derive(Debug)]
+pub struct Located {
+    /// The bar's first and last sphere centres in the rig's frame (the object's at turntable 0),
+    /// m; None where the flash image did not place the bar.
+    pub bar_m: Option<[[f64; 3]; 2]>,
+    /// The lamp (object frame, m) and how well it was found, or why it was not.
+    pub lamp: Result<([f64; 3], LightFix), String>,
+}
+
+/// `locate`'s lamp; `bar_found` is told the bar's centres in the object's frame once the flash
+/// image has placed it.
+fn locate_lamp(
     (silhouette_folder, silhouette): (&Path, &CaptureRecord),
     view_folder: &Path,
     (intrinsics, object): (&Intrinsics, &RayCaster),
     bar: &BarSpec,
     (asked, asked_sigma_m, centre): ([f64; 3], [f64; 3], Point3<f64>),
-    to_rig: &dyn Fn(&Point3<f64>) -> Option<Point3<f64>>,
+    bar_found: &mut dyn FnMut(&BarPlace),
 ) -> Result<([f64; 3], LightFix), String> {
     let result = silhouette
         .registration
@@ -120,7 +146,17 @@ pub fn locate(
         flash_position: Point3::origin(),
         world_to_camera: Some(object_to_camera),
     };
-    let fit = calibrate(&flash, &lamp, intrinsics, bar, &options).map_err(|e| e.to_string())?;
+    let found = find_bar(&flash, intrinsics, bar, &options).map_err(|e| e.to_string())?;
+    bar_found(&BarPlace {
+        centres: found
+            .bar
+            .centres()
+            .iter()
+            .map(|c| object_to_camera.inverse_transform_point(c))
+            .collect(),
+        radius: found.bar.radius,
+    });
+    let fit = calibrate_lamp(found, &lamp, intrinsics, &options).map_err(|e| e.to_string())?;
     let measured = fit
         .lamp
         .position_world
@@ -159,14 +195,6 @@ pub fn locate(
         reprojection_rms_px: fit.lamp.reprojection_rms_px,
         confidence: fit.lamp.confidence,
         sigma_m: std::array::from_fn(|k| covariance[(k, k)].max(0.0).sqrt()),
-        bar_m: {
-            let centres = fit.bar.centres();
-            let end = |c: &Point3<f64>| {
-                to_rig(&object_to_camera.inverse_transform_point(c)).map(|p| p.coords.into())
-            };
-            let (first, last) = (centres.first().and_then(end), centres.last().and_then(end));
-            first.zip(last).map(|(a, b)| [a, b])
-        },
     };
     Ok((position.coords.into(), fix))
 }

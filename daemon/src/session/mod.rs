@@ -306,6 +306,7 @@ pub async fn run(
             registered,
             light_fix: lamp.fix,
             light_sigma_m: Some(lamp.sigma_m),
+            bar_m: lamp.bar_m,
             truth: rig
                 .simulated_world()
                 .and_then(|world| view_truth(world, &rig, &camera)),
@@ -490,7 +491,7 @@ fn view_truth(
     })
 }
 
-/// Once a view's lamp was found from the bar, the uncertainty planner keeps later views' lamps
+/// Once a view's flash image placed the bar, the uncertainty planner keeps later views' lamps
 /// where the bar can locate them (the bar stands still in the rig while a person moves things).
 fn keep_lamp_in_view_of_bar(
     workspace: &mut Workspace,
