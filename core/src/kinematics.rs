@@ -62,8 +62,7 @@ pub struct Kinematics {
     pub lamp: Mount,
 }
 
-/// Camera and lamp positions, m: in the object's frame (about its origin), except from
-/// `rig_placement`, which gives the rig's.
+/// Camera and lamp positions in the object's frame (m, about the object's frame origin).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Placement {
     pub camera: Point3<f64>,
@@ -368,21 +367,14 @@ impl Kinematics {
         })
     }
 
-    /// Camera and lamp in the rig's frame (the object's at turntable 0) at the positions that
-    /// reach `wanted`, or the nearest the rig reaches.
-    pub fn rig_placement(&self, wanted: &Directions) -> Placement {
+    /// The turntable's turn (degrees: the object turned by it) at the positions that reach
+    /// `wanted`, or the nearest the rig reaches; 0 without a turntable.
+    pub fn turn_for(&self, wanted: &Directions) -> f64 {
         let positions = self
             .solve(wanted, true)
             .expect("clamped solutions always exist");
-        let at = |mount: &Mount| {
-            mount
-                .world_position(&self.centre, &positions)
-                .expect("a clamped solution names every axis")
-        };
-        Placement {
-            camera: at(&self.camera),
-            lamp: at(&self.lamp),
-        }
+        self.turntable_angle(&positions)
+            .expect("a clamped solution names every axis")
     }
 
     /// `point` of the object's frame in the rig's frame at `positions` (the turntable's turn).
@@ -682,8 +674,8 @@ mod tests {
         ));
     }
 
-    /// The rig's frame is the object's turned back by the turntable: a point of the object's
-    /// frame taken to the rig's lands where the axes put camera and lamp in the rig's frame.
+    /// The rig's frame is the object's turned back by the turntable: the camera on its fixed arc
+    /// stands at azimuth 0 in the rig's frame whatever the object's azimuth asked for.
     #[test]
     fn the_rig_frame_is_the_object_frame_turned_back() {
         let rig = turntable_rig();
@@ -692,20 +684,12 @@ mod tests {
             lamp: (35.0, 40.0),
         };
         let positions = rig.inverse(&wanted).unwrap();
-        assert!((positions["turntable"] - 70f64.to_radians()).abs() < 1e-9);
+        assert!((rig.turn_for(&wanted) - 70.0).abs() < 1e-9);
         let object = rig.forward(&positions).unwrap();
-        let in_rig = rig.rig_placement(&wanted);
-        for (o, r) in [(object.camera, in_rig.camera), (object.lamp, in_rig.lamp)] {
-            assert!(
-                (rig.to_rig_frame(&positions, &o).unwrap() - r).norm() < 1e-9,
-                "{o} {r}"
-            );
-        }
-        // The camera's arc is fixed at azimuth 0 in the rig.
-        assert!(
-            in_rig.camera.y.abs() < 1e-9 && in_rig.camera.x > 0.0,
-            "{}",
-            in_rig.camera
-        );
+        let camera = rig.to_rig_frame(&positions, &object.camera).unwrap();
+        assert!(camera.y.abs() < 1e-9 && camera.x > 0.0, "{camera}");
+        let lamp = rig.to_rig_frame(&positions, &object.lamp).unwrap() - rig.centre;
+        let azimuth = lamp.y.atan2(lamp.x).to_degrees();
+        assert!(close(azimuth, 35.0 + 70.0), "{azimuth}");
     }
 }

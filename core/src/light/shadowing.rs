@@ -28,8 +28,14 @@ impl BarPlace {
         }
     }
 
-    /// Spheres whose highlight of `lamp` the `camera` sees, unshadowed and unhidden by the others.
-    pub fn showing(&self, camera: &Point3<f64>, lamp: &Point3<f64>) -> usize {
+    /// Spheres whose highlight of `lamp` the `camera` sees, unshadowed and unhidden by the
+    /// others and by whatever `object` says blocks a segment (from, to).
+    pub fn showing(
+        &self,
+        camera: &Point3<f64>,
+        lamp: &Point3<f64>,
+        object: &dyn Fn(&Point3<f64>, &Point3<f64>) -> bool,
+    ) -> usize {
         let blocked = |from: &Point3<f64>, to: &Point3<f64>, own: usize| {
             let ray = Ray::new(*from, to - from);
             // The ray runs from t = 0 (the highlight) to t = 1 (camera or lamp).
@@ -37,6 +43,7 @@ impl BarPlace {
                 .iter()
                 .enumerate()
                 .any(|(j, c)| j != own && sphere_hit(c, self.radius, &ray, 1e-9, 1.0).is_some())
+                || object(from, to)
         };
         self.centres
             .iter()
@@ -50,8 +57,13 @@ impl BarPlace {
 
     /// Whether enough spheres show the lamp to locate it (`MIN_LAMP_SPHERES`) at `lamp` and
     /// `reach_m` to either side of it, across the line from the bar's middle (where a person's
-    /// placement error turns the lamp about the bar).
-    pub fn locates(&self, camera: &Point3<f64>, lamp: &Point3<f64>, reach_m: f64) -> bool {
+    /// placement error turns the lamp about the bar); `object` as for `showing`.
+    pub fn locates(
+        &self,
+        (camera, lamp): (&Point3<f64>, &Point3<f64>),
+        reach_m: f64,
+        object: &dyn Fn(&Point3<f64>, &Point3<f64>) -> bool,
+    ) -> bool {
         let middle = Point3::from(
             self.centres.iter().map(|c| c.coords).sum::<Vector3<f64>>()
                 / self.centres.len().max(1) as f64,
@@ -66,8 +78,26 @@ impl BarPlace {
         ];
         shifts
             .iter()
-            .all(|s| self.showing(camera, &(lamp + s)) >= MIN_LAMP_SPHERES)
+            .all(|s| self.showing(camera, &(lamp + s), object) >= MIN_LAMP_SPHERES)
     }
+
+    /// The bar turned by `angle` (radians) about the vertical axis through `centre`.
+    pub fn turned(&self, centre: &Point3<f64>, angle: f64) -> Self {
+        let rotation = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), angle);
+        Self {
+            centres: self
+                .centres
+                .iter()
+                .map(|c| centre + rotation * (c - centre))
+                .collect(),
+            radius: self.radius,
+        }
+    }
+}
+
+/// Nothing in the way.
+pub fn nothing(_: &Point3<f64>, _: &Point3<f64>) -> bool {
+    false
 }
 
 /// Two unit vectors at right angles to `d` and to each other.
@@ -109,30 +139,30 @@ mod tests {
         let camera = at(0.0, 10.0, 1.0);
         // Along the bar (−y), low: each sphere shadows the next one's highlight.
         let along = at(-90.0, 5.0, 0.8);
-        assert_eq!(bar.showing(&camera, &along), 1);
-        assert!(!bar.locates(&camera, &along, 0.0));
+        assert_eq!(bar.showing(&camera, &along, &nothing), 1);
+        assert!(!bar.locates((&camera, &along), 0.0, &nothing));
         // Beside the camera, or high above: every sphere shows it.
         for lamp in [
             at(30.0, 20.0, 0.8),
             at(-90.0, 60.0, 0.8),
             at(-45.0, 10.0, 0.8),
         ] {
-            assert_eq!(bar.showing(&camera, &lamp), BAR_SPHERES, "{lamp}");
-            assert!(bar.locates(&camera, &lamp, 0.07), "{lamp}");
+            assert_eq!(bar.showing(&camera, &lamp, &nothing), BAR_SPHERES, "{lamp}");
+            assert!(bar.locates((&camera, &lamp), 0.07, &nothing), "{lamp}");
         }
         // Just outside the shadowing cone: located where placed exactly, not 14 cm (10°) aside.
         let edge = (0..90)
             .map(|k| at(-90.0 + f64::from(k), 5.0, 0.8))
-            .find(|l| bar.locates(&camera, l, 0.0))
+            .find(|l| bar.locates((&camera, l), 0.0, &nothing))
             .expect("some azimuth clears the shadows");
-        assert!(!bar.locates(&camera, &edge, 0.14));
+        assert!(!bar.locates((&camera, &edge), 0.14, &nothing));
     }
 
     #[test]
     fn a_camera_looking_along_the_bar_sees_only_the_nearest_highlight() {
         let bar = bar();
         let (camera, lamp) = (at(-90.0, 3.0, 1.0), at(0.0, 20.0, 0.8));
-        assert_eq!(bar.showing(&camera, &lamp), 1);
+        assert_eq!(bar.showing(&camera, &lamp, &nothing), 1);
     }
 }
 
@@ -178,9 +208,10 @@ mod rendered {
         .enumerate()
         {
             let lamp = lamp_at(from_axis, end);
-            let predicted = bar.showing(&camera, &lamp);
+            let predicted = bar.showing(&camera, &lamp, &nothing);
             let steady = [-3.0, 3.0].iter().all(|d| {
-                (bar.showing(&camera, &lamp_at(from_axis + d, end)) >= 3) == (predicted >= 3)
+                (bar.showing(&camera, &lamp_at(from_axis + d, end), &nothing) >= 3)
+                    == (predicted >= 3)
             });
             if !steady {
                 continue;

@@ -4,9 +4,10 @@
 
 use std::f64::consts::PI;
 
-use nalgebra::{DVector, Rotation3, Unit, Vector3};
+use nalgebra::{DVector, Point3, Rotation3, Unit, Vector3};
 use rand::{Rng, RngExt};
 
+use crate::geometry::Ray;
 use crate::kinematics::{Angle, Directions, Kinematics};
 use crate::light::BarPlace;
 use crate::planner::state::{PlanningState, ViewPose};
@@ -114,16 +115,26 @@ impl Workspace {
     }
 
     /// Whether the view is one to propose: camera and lamp far enough apart (section 7.6.2), and
-    /// a lamp the bar can locate where the lamp is found from one.
-    fn allowed(&self, angles: &ViewAngles) -> bool {
+    /// where the lamp is found from a bar, a lamp the bar can locate (its spheres neither hidden
+    /// nor shadowed by each other or by the object, `state`'s mesh).
+    fn allowed(&self, state: &PlanningState, angles: &ViewAngles) -> bool {
         let pose = self.pose(angles);
         let c = &self.kinematics.centre;
         let separated = (pose.camera - c).angle(&(pose.light - c))
             >= self.min_separation_deg.to_radians() - 1e-9;
         separated
             && self.lamp_bar.as_ref().is_none_or(|b| {
-                let rig = self.kinematics.rig_placement(&angles.directions());
-                b.bar.locates(&rig.camera, &rig.lamp, b.lamp_sigma_m)
+                let turn = self.kinematics.turn_for(&angles.directions()).to_radians();
+                let bar = b.bar.turned(c, -turn);
+                let object = |from: &Point3<f64>, to: &Point3<f64>| {
+                    let d = to - from;
+                    let length = d.norm();
+                    length > 0.0
+                        && state
+                            .caster()
+                            .occluded(&Ray::new(*from, d / length), length)
+                };
+                bar.locates((&pose.camera, &pose.light), b.lamp_sigma_m, &object)
             })
     }
 }
@@ -259,7 +270,7 @@ pub fn propose(
                 };
                 let reached = workspace.reach(&wish);
                 last = Some(reached);
-                if workspace.allowed(&reached) {
+                if workspace.allowed(state, &reached) {
                     break;
                 }
             }
@@ -289,7 +300,7 @@ pub fn propose(
 /// locate), and that view.
 fn gain_of(state: &PlanningState, workspace: &Workspace, angles: &ViewAngles) -> (f64, ViewAngles) {
     let reached = workspace.reach(angles);
-    let gain = if workspace.allowed(&reached) {
+    let gain = if workspace.allowed(state, &reached) {
         state.gain(&workspace.pose(&reached))
     } else {
         -1.0
@@ -585,7 +596,7 @@ mod tests {
                         "{planner:?}: {placed:?} vs {pose:?}"
                     );
                     assert!(
-                        workspace.allowed(&angles),
+                        workspace.allowed(&state, &angles),
                         "{planner:?}: camera and lamp too close: {angles:?}"
                     );
                 }
@@ -620,9 +631,12 @@ mod tests {
                     light: ((15.0 * f64::from(l)).to_radians(), 0.1),
                 })
                 .map(|a| workspace.reach(&a))
-                .filter(|a| plain.allowed(a))
+                .filter(|a| plain.allowed(&state, a))
                 .collect();
-            let ruled_out = grid.iter().filter(|a| !workspace.allowed(a)).count();
+            let ruled_out = grid
+                .iter()
+                .filter(|a| !workspace.allowed(&state, a))
+                .count();
             let share = ruled_out as f64 / grid.len() as f64;
             assert!((0.02..0.6).contains(&share), "{share}");
             for index in 0..4 {
@@ -635,13 +649,37 @@ mod tests {
                     4,
                     &mut rng,
                 );
-                let rig = workspace.kinematics.rig_placement(&angles.directions());
+                assert!(workspace.allowed(&state, &angles), "{angles:?}");
+                // The same in the rig's frame, the bar where it stands (the object aside).
+                let k = &workspace.kinematics;
+                let positions = k.inverse(&angles.directions()).unwrap();
+                let pose = workspace.pose(&angles);
+                let in_rig = |p: &Point3<f64>| k.to_rig_frame(&positions, p).unwrap();
+                let (camera, lamp) = (in_rig(&pose.camera), in_rig(&pose.light));
                 assert!(
-                    bar.bar.locates(&rig.camera, &rig.lamp, bar.lamp_sigma_m),
+                    bar.bar.locates(
+                        (&camera, &lamp),
+                        bar.lamp_sigma_m,
+                        &crate::light::shadowing::nothing
+                    ),
                     "{angles:?}"
                 );
             }
         }
+        // A lamp beyond the object from the bar, high enough for the spheres not to shadow each
+        // other: the object shadows the bar.
+        let workspace = Workspace {
+            lamp_bar: Some(bar.clone()),
+            ..manual((0.0, 60.0), (0.0, 60.0))
+        };
+        let behind = ViewAngles {
+            camera: (0.0, 10f64.to_radians()),
+            light: (90f64.to_radians(), 38f64.to_radians()),
+        };
+        let nothing = &crate::light::shadowing::nothing;
+        let pose = workspace.pose(&behind);
+        assert!(bar.bar.locates((&pose.camera, &pose.light), 0.0, nothing));
+        assert!(!workspace.allowed(&state, &behind));
     }
 
     /// The objective never rises over a run, and the run ends at its budget.

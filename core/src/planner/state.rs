@@ -62,6 +62,11 @@ impl PlanningState {
         }
     }
 
+    /// The object's ray caster (its own frame).
+    pub fn caster(&self) -> &RayCaster {
+        &self.caster
+    }
+
     /// Per texel: its accumulated Hessian.
     pub fn hessians(&self) -> &[TexelHessian] {
         &self.hessians
