@@ -292,10 +292,10 @@ fn a_manual_session_answered_by_the_simulated_person_registers_and_finds_every_l
         let (first, last) = (end(0), end(1));
         let along: Vec<f64> = (0..3).map(|i| last[i] - first[i]).collect();
         let length = along.iter().map(|v| v * v).sum::<f64>().sqrt();
-        assert!((length - 0.11).abs() < 0.003, "bar {length} m long: {fix}");
+        assert!((length - 0.11).abs() < 0.003, "bar {length} m long: {view}");
         assert!(
             along[1].abs() / length > 2f64.to_radians().cos(),
-            "bar along {along:?}: {fix}"
+            "bar along {along:?}: {view}"
         );
         middles.push(
             (0..3)

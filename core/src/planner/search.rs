@@ -674,11 +674,15 @@ mod tests {
         };
         let behind = ViewAngles {
             camera: (0.0, 10f64.to_radians()),
-            light: (90f64.to_radians(), 38f64.to_radians()),
+            light: (90f64.to_radians(), 40f64.to_radians()),
         };
         let nothing = &crate::light::shadowing::nothing;
         let pose = workspace.pose(&behind);
-        assert!(bar.bar.locates((&pose.camera, &pose.light), 0.0, nothing));
+        let margin = bar.lamp_sigma_m;
+        assert!(
+            bar.bar
+                .locates((&pose.camera, &pose.light), margin, nothing)
+        );
         assert!(!workspace.allowed(&state, &behind));
     }
 
