@@ -7,6 +7,7 @@ use nalgebra::{Point3, Vector3};
 
 use super::{BAR_SPHERES, MIN_LAMP_SPHERES, mirror::specular_point};
 use crate::geometry::Ray;
+use crate::projection::normals::tangents;
 use crate::render::props::sphere_hit;
 
 /// A bar where it stands: its spheres' centres and their radius, in one frame (m).
@@ -68,7 +69,8 @@ impl BarPlace {
             self.centres.iter().map(|c| c.coords).sum::<Vector3<f64>>()
                 / self.centres.len().max(1) as f64,
         );
-        let (u, v) = across(&(lamp - middle));
+        let away = (lamp - middle).try_normalize(1e-15).unwrap_or(Vector3::z());
+        let (u, v) = tangents(&away);
         let shifts = [
             Vector3::zeros(),
             u * reach_m,
@@ -98,18 +100,6 @@ impl BarPlace {
 /// Nothing in the way.
 pub fn nothing(_: &Point3<f64>, _: &Point3<f64>) -> bool {
     false
-}
-
-/// Two unit vectors at right angles to `d` and to each other.
-fn across(d: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let d = d.try_normalize(1e-15).unwrap_or(Vector3::z());
-    let other = if d.z.abs() < 0.9 {
-        Vector3::z()
-    } else {
-        Vector3::x()
-    };
-    let u = d.cross(&other).normalize();
-    (u, d.cross(&u))
 }
 
 #[cfg(test)]
